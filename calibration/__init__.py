@@ -1,0 +1,1 @@
+"""Fitting sensor parameters from frames with force/torque ground truth."""

@@ -1,0 +1,10 @@
+"""Linear membrane finite-element model of an air-filled soft bubble.
+
+``from fem import BubbleModel`` is the entry point. Only numpy, scipy and trimesh are needed.
+"""
+
+from fem.estimate import Estimate
+from fem.meshes import elliptic_dome, icosphere
+from fem.model import BubbleModel
+
+__all__ = ["BubbleModel", "Estimate", "elliptic_dome", "icosphere"]

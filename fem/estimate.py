@@ -1,0 +1,92 @@
+"""The force estimate of one frame and the quantities derived from it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from fem.sparse_solver import SolveResult
+
+if TYPE_CHECKING:
+    from fem.model import BubbleModel
+
+
+def pressure_load(delta_p: float, vertex_areas: np.ndarray, vertex_normals: np.ndarray) -> np.ndarray:
+    """(M, 3) N: the air-pressure load ``dp a n`` at every vertex."""
+    return delta_p * vertex_areas[:, None] * vertex_normals
+
+
+def direct_forces(stiffness: "np.ndarray", displacements: np.ndarray, load: np.ndarray) -> np.ndarray:
+    """(M, 3) N: force on the membrane ``F = K U - dp a n`` for displacements (M, 3) m."""
+    return (stiffness @ displacements.ravel()).reshape(-1, 3) - load
+
+
+@dataclass(frozen=True, eq=False)
+class Estimate:
+    """Forces on a membrane for one frame, with the pressure and net wrench derived from them.
+
+    Attributes:
+        model: the `BubbleModel` that produced it.
+        forces: (M, 3) float64, N, force the environment applies at each vertex; on rim
+            vertices these are the clamp reactions.
+        displacements: (M, 3) float64, m, the displacements used (the solver's u when sparse).
+        delta_p: Pa, air pressure change used.
+        sparsity: lambda, m^2/N, that produced it (0 for the direct estimate).
+        solve: the group-sparse solver's result (iterations, duality gap), None when direct.
+    """
+
+    model: "BubbleModel"
+    forces: np.ndarray
+    displacements: np.ndarray
+    delta_p: float
+    sparsity: float = 0.0
+    solve: SolveResult | None = field(default=None, repr=False)
+
+    @cached_property
+    def pressure(self) -> np.ndarray:
+        """(M, 3) float64, Pa: traction, forces / vertex areas."""
+        return self.forces / self.model.vertex_areas[:, None]
+
+    @cached_property
+    def normal_pressure(self) -> np.ndarray:
+        """(M,) float64, Pa: normal traction, positive when pushing into the bubble."""
+        return -np.einsum("ij,ij->i", self.pressure, self.model.vertex_normals)
+
+    @cached_property
+    def net_force(self) -> np.ndarray:
+        """(3,) float64, N: sum of the forces over non-rim vertices."""
+        return self.forces[self.model.interior].sum(axis=0)
+
+    @cached_property
+    def net_torque(self) -> np.ndarray:
+        """(3,) float64, N*m: sum of ``p x f`` over non-rim vertices, p the reference positions.
+
+        Reference positions keep the torque consistent with the linear model, whose
+        stiffness is exactly torque-free for any displacement about the reference shape.
+        """
+        interior = self.model.interior
+        return np.cross(self.model.vertices[interior], self.forces[interior]).sum(axis=0)
+
+    @cached_property
+    def contact_mask(self) -> np.ndarray:
+        """(M,) bool: non-rim vertices whose normal pressure exceeds the model's threshold."""
+        mask = self.normal_pressure > self.model.contact_threshold
+        mask[self.model.rim] = False
+        return mask
+
+    @property
+    def contact_area(self) -> float:
+        """m^2: total lumped area of the vertices in contact."""
+        return float(self.model.vertex_areas[self.contact_mask].sum())
+
+    @property
+    def wrench(self) -> np.ndarray:
+        """(6,) float64: ``[net_force, net_torque]`` in N and N*m."""
+        return np.concatenate([self.net_force, self.net_torque])
+
+    def pressure_at(self, triangle_ids, barycentric) -> np.ndarray:
+        """(P,) Pa: normal pressure interpolated inside triangles (see `BubbleModel.pressure_at`)."""
+        return self.model.pressure_at(triangle_ids, barycentric, self.normal_pressure)

@@ -1,0 +1,166 @@
+"""`BubbleModel`: the linear membrane FEM of an air-filled bubble, and its force estimates."""
+
+from __future__ import annotations
+
+from functools import cached_property
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from fem import assembly, element, geometry, validation
+from fem.estimate import Estimate, direct_forces, pressure_load
+from fem.sparse_solver import DEFAULT_TOLERANCE, GroupSparseSolver
+
+DEFAULT_CONTACT_THRESHOLD = 2000.0  # Pa, normal pressure above which a vertex is in contact
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    array.flags.writeable = False
+    return array
+
+
+class BubbleModel:
+    """Linear membrane model of a soft bubble about its reference (inflated, no contact) shape.
+
+    Args:
+        vertices: (M, 3) float64, m, reference shape.
+        triangles: (T, 3) int, consistently wound (either way; normals are oriented out of
+            the bubble automatically).
+        boundary: rim vertex indices held fixed; default, the vertices of the open edges.
+        stiffness: E * t, N/m, > 0.
+        poisson: Poisson ratio nu in [0, 0.5].
+        contact_threshold: Pa, normal pressure above which a vertex counts as in contact.
+
+    Raises:
+        ValueError: naming the argument, on any malformed input (see `fem.validation`).
+    """
+
+    def __init__(self, vertices, triangles, boundary=None, stiffness: float = 800.0,
+                 poisson: float = 0.5, contact_threshold: float = DEFAULT_CONTACT_THRESHOLD):
+        vertices, triangles, rim = validation.membrane_mesh(vertices, triangles, boundary)
+        self.stiffness = validation.finite_scalar("stiffness", stiffness, "N/m (E * thickness)",
+                                                  minimum=0.0, strict_minimum=True)
+        self.poisson = validation.finite_scalar("poisson", poisson, "(dimensionless)", 0.0, 0.5)
+        self.contact_threshold = validation.finite_scalar("contact_threshold", contact_threshold, "Pa")
+        n = len(vertices)
+        crosses = geometry.triangle_crosses(vertices, triangles)
+        sign = geometry.outward_sign(vertices, triangles, rim)
+        self.vertices = _read_only(vertices)
+        self.triangles = _read_only(triangles)
+        self.rim = _read_only(rim)
+        interior = np.ones(n, dtype=bool)
+        interior[rim] = False
+        self.interior = _read_only(interior)
+        self.triangle_areas = _read_only(geometry.triangle_areas(crosses))
+        self.vertex_areas = _read_only(geometry.vertex_areas(n, triangles, self.triangle_areas))
+        self.vertex_normals = _read_only(sign * geometry.vertex_normals(n, triangles, crosses))
+        self.frames = _read_only(geometry.local_frames(vertices, triangles, sign * crosses))
+        self._strain = element.strain_displacement(vertices, triangles, self.frames, self.triangle_areas)
+        blocks = element.element_stiffness(self._strain, self.triangle_areas, self.stiffness, self.poisson)
+        self.K: sp.csr_matrix = assembly.assemble(blocks, triangles, n)
+
+    @classmethod
+    def from_trimesh(cls, mesh, boundary=None, **parameters) -> "BubbleModel":
+        """Build from a ``trimesh.Trimesh`` (vertices in m); keyword parameters as the constructor."""
+        return cls(np.asarray(mesh.vertices), np.asarray(mesh.faces), boundary=boundary, **parameters)
+
+    def with_parameters(self, stiffness: float | None = None, poisson: float | None = None) -> "BubbleModel":
+        """A new model on the same mesh with other material parameters."""
+        return BubbleModel(self.vertices, self.triangles, self.rim,
+                           stiffness=self.stiffness if stiffness is None else stiffness,
+                           poisson=self.poisson if poisson is None else poisson,
+                           contact_threshold=self.contact_threshold)
+
+    @property
+    def n_vertices(self) -> int:
+        return len(self.vertices)
+
+    @cached_property
+    def free_dofs(self) -> np.ndarray:
+        """(3 * interior count,) int: dof indices of the non-rim vertices."""
+        return _read_only((3 * np.flatnonzero(self.interior)[:, None] + np.arange(3)).ravel())
+
+    @cached_property
+    def _stiffness_free(self) -> sp.csr_matrix:
+        if len(self.rim) == 0:
+            raise ValueError("boundary: the mesh has no fixed (rim) vertex, so the membrane is free "
+                             "to move rigidly; give boundary indices or use sparsity=0")
+        free = self.free_dofs
+        return self.K[free][:, free].tocsc()
+
+    @cached_property
+    def _forward_lu(self):
+        return spla.splu(self._stiffness_free)
+
+    @cached_property
+    def _sparse_solver(self) -> GroupSparseSolver:
+        return GroupSparseSolver(self._stiffness_free)
+
+    def displacements_under(self, forces, delta_p: float = 0.0) -> np.ndarray:
+        """(M, 3) m: the forward problem, displacements under given forces with the rim fixed.
+
+        Solves ``K_ff U_f = F_f + dp a_f n_f`` (the inverse of the direct estimate).
+
+        Args:
+            forces: (M, 3) N, external forces on the membrane (rim entries are ignored).
+            delta_p: Pa, pressure change.
+        """
+        forces = validation.finite_array("forces", forces, (self.n_vertices, 3), "N")
+        delta_p = validation.finite_scalar("delta_p", delta_p, "Pa")
+        rhs = (forces + pressure_load(delta_p, self.vertex_areas, self.vertex_normals)).ravel()
+        displacements = np.zeros(3 * self.n_vertices)
+        displacements[self.free_dofs] = self._forward_lu.solve(rhs[self.free_dofs])
+        return displacements.reshape(-1, 3)
+
+    def estimate(self, displacements, delta_p: float, sparsity: float = 0.0,
+                 initial: Estimate | None = None, tolerance: float = DEFAULT_TOLERANCE) -> Estimate:
+        """Forces on the membrane from observed displacements and the pressure change.
+
+        Args:
+            displacements: (M, 3) m, from the reference shape.
+            delta_p: Pa, current minus reference air pressure.
+            sparsity: lambda >= 0, m^2/N. 0 gives the direct estimate ``F = K U - dp a n``;
+                > 0 the group-sparse estimate (see `fem.sparse_solver`), rim held fixed.
+            initial: a previous estimate of this model to warm-start the sparse solver from.
+            tolerance: relative duality gap at which the sparse solver stops.
+        """
+        displacements = validation.finite_array("displacements", displacements, (self.n_vertices, 3), "m")
+        delta_p = validation.finite_scalar("delta_p", delta_p, "Pa")
+        sparsity = validation.finite_scalar("sparsity", sparsity, "m^2/N", minimum=0.0)
+        if initial is not None and (not isinstance(initial, Estimate) or initial.model is not self):
+            raise ValueError("initial: expected an Estimate produced by this same model")
+        load = pressure_load(delta_p, self.vertex_areas, self.vertex_normals)
+        if sparsity == 0.0:
+            return Estimate(self, direct_forces(self.K, displacements, load), displacements, delta_p)
+        tolerance = validation.finite_scalar("tolerance", tolerance, "(relative)", 0.0, strict_minimum=True)
+        solver = self._sparse_solver
+        free = self.free_dofs
+        state = initial.solve.state if initial is not None and initial.solve is not None else None
+        result = solver.solve(displacements.ravel()[free], load.ravel()[free], sparsity, state, tolerance)
+        solved = np.zeros(3 * self.n_vertices)
+        solved[free] = result.u
+        solved = solved.reshape(-1, 3)
+        return Estimate(self, direct_forces(self.K, solved, load), solved, delta_p, sparsity, result)
+
+    def pressure_at(self, triangle_ids, barycentric, pressure) -> np.ndarray:
+        """Continuous field by barycentric interpolation of a per-vertex field.
+
+        Args:
+            triangle_ids: (P,) int, triangles containing the query points.
+            barycentric: (P, 3) float, barycentric coordinates in those triangles (rows sum to 1).
+            pressure: (M,) or (M, 3) Pa, per-vertex field, e.g. ``estimate.normal_pressure``.
+        Returns:
+            (P,) or (P, 3) Pa.
+        """
+        ids = np.asarray(triangle_ids)
+        if ids.ndim != 1 or ids.dtype.kind not in "iu" or (ids.size and (ids.min() < 0 or ids.max() >= len(self.triangles))):
+            raise ValueError(f"triangle_ids: expected (P,) integers in [0, {len(self.triangles)})")
+        weights = validation.finite_array("barycentric", barycentric, (len(ids), 3), "(dimensionless)")
+        if not np.allclose(weights.sum(axis=1), 1.0, atol=1e-9):
+            raise ValueError("barycentric: rows must sum to 1")
+        field = np.asarray(pressure, dtype=np.float64)
+        if field.shape[0] != self.n_vertices or field.ndim not in (1, 2):
+            raise ValueError(f"pressure: expected ({self.n_vertices},) or ({self.n_vertices}, 3) Pa, got {field.shape}")
+        corners = field[self.triangles[ids]]  # (P, 3) or (P, 3, 3)
+        return np.einsum("pk,pk...->p...", weights, corners)

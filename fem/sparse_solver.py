@@ -1,0 +1,140 @@
+"""ADMM solver for the group-sparse force estimate.
+
+Problem, over the free (non-rim) dofs with the rim held at zero displacement::
+
+    minimise_u  1/2 |u - U|^2 + lam * sum_i |f_i(u)|_2,    f(u) = K u - b
+
+with ``K`` the free-free block of the stiffness (N/m), ``U`` the observed displacements (m),
+``b = dp a n`` the pressure load (N) and ``f_i`` the 3-vector force at free vertex i.
+
+ADMM on the split ``z = K u - b``: the u-step solves ``(I + rho K^2) u = r``, which is the
+real part of ``(I + i sqrt(rho) K)^{-1} r`` for the real symmetric K, so one complex sparse
+LU with K's own sparsity pattern (no fill from K^2) serves every frame. The penalty rho is
+picked from ``lam`` and the data at a cold start, on a ladder of powers of two, and each
+level's factorisation is cached on the solver; warm starts keep their level. The z-step
+is a group soft threshold.
+
+Stopping rule: the duality gap. The dual of the problem is::
+
+    maximise_y  y . (K U - b) - 1/2 |K y|^2    subject to  |y_i|_2 <= lam,
+
+so ``P(u) - D(y)`` with ``y`` the ADMM multiplier projected onto the balls bounds the
+primal suboptimality. The solver stops when the gap is at most ``tolerance * P(u)``:
+the returned objective is then within ``tolerance`` (relative) of the optimum.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+DEFAULT_TOLERANCE = 1e-4  # relative duality gap at which the solver stops
+RELAXATION = 1.6  # ADMM over-relaxation factor (Boyd et al. 2011, sec. 3.4.3)
+GAP_CHECK_EVERY = 10  # iterations between duality-gap evaluations
+PENALTY_SCALE = 32.0  # rho = PENALTY_SCALE * lam / typical vertex force; tuned on dome presses (bench/)
+
+
+@dataclass(frozen=True)
+class SolverState:
+    """ADMM iterates kept for a warm start: split variable z (N), scaled multiplier w (N),
+    and the penalty level (``rho = 2**level``) they belong to."""
+
+    z: np.ndarray
+    w: np.ndarray
+    level: int
+
+
+@dataclass(frozen=True)
+class SolveResult:
+    """Outcome of one solve: free-dof displacements ``u`` (m), the state, and diagnostics."""
+
+    u: np.ndarray
+    state: SolverState
+    objective: float
+    gap: float
+    iterations: int
+    converged: bool
+
+
+class GroupSparseSolver:
+    """Solves the group-sparse problem for one stiffness block, factorised once.
+
+    Args:
+        stiffness_free: (n, n) sparse symmetric, N/m, the free-free block of K; n = 3 * free vertices.
+    """
+
+    def __init__(self, stiffness_free: sp.spmatrix):
+        self.K = sp.csr_matrix(stiffness_free)
+        self._K_csc = self.K.tocsc()
+        self._factors: dict[int, spla.SuperLU] = {}
+
+    def penalty_level(self, data_force: np.ndarray, sparsity: float) -> int:
+        """Pick the ADMM penalty for a cold start, as an integer level: ``rho = 2**level``, m^2/N^2.
+
+        The z-step soft-thresholds vertex forces by ``lam / rho``; convergence is fastest when
+        that threshold is comparable to the typical vertex force of the data, so
+        ``rho ~ lam / median_i |(K U - b)_i|``, rounded to a power of two so that
+        factorisations are shared between frames.
+        """
+        typical = float(np.median(np.linalg.norm(data_force.reshape(-1, 3), axis=1)))
+        typical = max(typical, 1e-12)
+        return int(np.round(np.log2(PENALTY_SCALE * sparsity / typical)))
+
+    def _factor(self, level: int) -> spla.SuperLU:
+        """Complex LU of ``I + i sqrt(rho) K`` for ``rho = 2**level``, cached."""
+        if level not in self._factors:
+            n = self.K.shape[0]
+            system = sp.identity(n, dtype=np.complex128, format="csc") + 1j * np.sqrt(2.0**level) * self._K_csc
+            self._factors[level] = spla.splu(system.tocsc(), permc_spec="MMD_AT_PLUS_A",
+                                             options={"SymmetricMode": True})
+        return self._factors[level]
+
+    def objective(self, u: np.ndarray, observed: np.ndarray, load: np.ndarray, sparsity: float) -> float:
+        """``1/2 |u - U|^2 + lam sum_i |f_i|``, m^2 (free dofs only)."""
+        forces = (self.K @ u - load).reshape(-1, 3)
+        return 0.5 * float(np.sum((u - observed) ** 2)) + sparsity * float(np.linalg.norm(forces, axis=1).sum())
+
+    def solve(self, observed: np.ndarray, load: np.ndarray, sparsity: float,
+              state: SolverState | None = None, tolerance: float = DEFAULT_TOLERANCE,
+              max_iterations: int = 5000) -> SolveResult:
+        """Minimise the objective for observed free displacements ``U`` (n,) m and load ``b`` (n,) N."""
+        K = self.K
+        data_force = K @ observed - load  # K U - b, N
+        if state is None:
+            level = self.penalty_level(data_force, sparsity)
+            z, w = data_force.copy(), np.zeros_like(data_force)
+        else:
+            level, z, w = state.level, state.z.copy(), state.w.copy()
+        lu, rho = self._factor(level), 2.0**level
+        threshold = sparsity / rho
+        best_u, best_objective, gap = observed, np.inf, np.inf
+        iteration = 0
+        for iteration in range(1, max_iterations + 1):
+            u = lu.solve((observed + rho * (K @ (z - w + load))).astype(np.complex128)).real
+            ku = K @ u
+            mixed = RELAXATION * (ku - load) + (1.0 - RELAXATION) * z
+            v = (mixed + w).reshape(-1, 3)
+            norms = np.linalg.norm(v, axis=1, keepdims=True)
+            z_new = (np.maximum(0.0, 1.0 - threshold / np.maximum(norms, 1e-300)) * v).ravel()
+            w = w + mixed - z_new
+            z = z_new
+            if iteration % GAP_CHECK_EVERY == 0 or iteration == max_iterations:
+                primal = self.objective(u, observed, load, sparsity)
+                if primal < best_objective:
+                    best_u, best_objective = u, primal
+                gap = best_objective - self._dual(rho * w, data_force, sparsity)
+                if gap <= tolerance * best_objective:
+                    break
+        converged = gap <= tolerance * best_objective
+        return SolveResult(best_u, SolverState(z, w, level), best_objective, gap, iteration, converged)
+
+    def _dual(self, y: np.ndarray, data_force: np.ndarray, sparsity: float) -> float:
+        """Dual objective, m^2, at the multiplier ``y`` (m^2/N) projected onto the balls |y_i| <= lam."""
+        groups = y.reshape(-1, 3)
+        norms = np.linalg.norm(groups, axis=1, keepdims=True)
+        y = (groups * np.minimum(1.0, sparsity / np.maximum(norms, 1e-300))).ravel()
+        ky = self.K @ y
+        return float(y @ data_force) - 0.5 * float(ky @ ky)

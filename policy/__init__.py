@@ -1,0 +1,1 @@
+"""Visuo-tactile manipulation policies (TARS) in MuJoCo; also the ``tars`` command line."""
