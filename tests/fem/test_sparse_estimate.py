@@ -1,0 +1,82 @@
+"""The group-sparse estimate against a generic convex solver (cvxpy + Clarabel)."""
+
+import numpy as np
+import pytest
+
+cp = pytest.importorskip("cvxpy")
+
+from fem import BubbleModel, elliptic_dome  # noqa: E402
+from fem.synthetic import moving_press  # noqa: E402
+
+# Documented accuracy of the ADMM solve: at the default tolerance the objective is within
+# 1e-4 (relative) of the optimum, certified by the duality gap. At a tight tolerance the
+# vertex forces agree with an interior-point solution to 1e-3 of the largest force.
+FORCE_TOLERANCE = 1e-3
+
+
+@pytest.fixture(scope="module")
+def problem():
+    vertices, triangles, rim = elliptic_dome(80)
+    model = BubbleModel(vertices, triangles, rim, stiffness=800.0, poisson=0.5)
+    frames = moving_press(model, 5, noise=1e-4, rng=np.random.default_rng(1), radius=0.015)
+    return model, frames
+
+
+def reference_solution(model, observed, delta_p, sparsity):
+    """Solve the same problem with cvxpy/Clarabel; returns (objective, forces (M,3))."""
+    free = model.free_dofs
+    K = model.K[free][:, free]
+    load = (delta_p * model.vertex_areas[:, None] * model.vertex_normals).ravel()[free]
+    u = cp.Variable(len(free))
+    forces = cp.reshape(K @ u - load, (len(free) // 3, 3), order="C")
+    objective = 0.5 * cp.sum_squares(u - observed.ravel()[free]) + sparsity * cp.sum(cp.norm(forces, 2, axis=1))
+    problem = cp.Problem(cp.Minimize(objective))
+    problem.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-10, tol_feas=1e-10)
+    constant = 0.5 * np.sum(observed[model.rim] ** 2)
+    full = np.zeros(3 * model.n_vertices)
+    full[free] = u.value
+    return problem.value + constant, model.estimate(full.reshape(-1, 3), delta_p).forces
+
+
+def full_objective(model, estimate, observed):
+    forces = np.linalg.norm(estimate.forces[model.interior], axis=1).sum()
+    return 0.5 * np.sum((estimate.displacements - observed) ** 2) + estimate.sparsity * forces
+
+
+@pytest.mark.parametrize("sparsity", [1e-6, 1e-5, 1e-4])
+def test_admm_matches_clarabel(problem, sparsity):
+    model, frames = problem
+    frame = frames[2]
+    best, reference_forces = reference_solution(model, frame.observed, frame.delta_p, sparsity)
+    tight = model.estimate(frame.observed, frame.delta_p, sparsity=sparsity, tolerance=1e-9)
+    assert tight.solve.converged
+    assert abs(full_objective(model, tight, frame.observed) - best) <= 1e-6 * best
+    scale = np.abs(reference_forces).max()
+    assert np.abs(tight.forces - reference_forces).max() <= FORCE_TOLERANCE * scale
+    default = model.estimate(frame.observed, frame.delta_p, sparsity=sparsity)
+    assert full_objective(model, default, frame.observed) <= best * (1 + 1e-4)
+    assert np.all(tight.displacements[model.rim] == 0.0)
+
+
+def test_warm_start_reaches_the_same_optimum_faster(problem):
+    model, frames = problem
+    sparsity = 1e-5
+    previous = model.estimate(frames[1].observed, frames[1].delta_p, sparsity=sparsity, tolerance=1e-8)
+    cold = model.estimate(frames[2].observed, frames[2].delta_p, sparsity=sparsity, tolerance=1e-8)
+    warm = model.estimate(frames[2].observed, frames[2].delta_p, sparsity=sparsity, tolerance=1e-8,
+                          initial=previous)
+    assert warm.solve.converged and cold.solve.converged
+    assert abs(warm.solve.objective - cold.solve.objective) <= 1e-7 * cold.solve.objective
+    assert warm.solve.iterations <= cold.solve.iterations
+
+
+def test_sparsity_suppresses_noise_forces(problem):
+    model, frames = problem
+    frame = frames[2]
+    direct = model.estimate(frame.observed, frame.delta_p)
+    sparse = model.estimate(frame.observed, frame.delta_p, sparsity=1e-4)
+    true_zero = np.linalg.norm(frame.forces, axis=1) < 1e-6
+    true_zero &= model.interior
+    spurious_direct = np.linalg.norm(direct.forces[true_zero], axis=1).sum()
+    spurious_sparse = np.linalg.norm(sparse.forces[true_zero], axis=1).sum()
+    assert spurious_sparse < 0.5 * spurious_direct
