@@ -54,6 +54,10 @@ class BubbleSimConfig:
         poisson: Poisson ratio, in [0, 0.5).
         thickness: m, membrane thickness (E * thickness is the membrane stiffness).
         density: kg/m^3, latex density (sets the flex mass).
+        mass_scaling: factor on the membrane's mass. Quasi-static mass scaling: the presses
+            are slow, so inertia hardly matters, while a heavier membrane lets MuJoCo's soft
+            contacts (whose stiffness scales with the effective mass of the constraint) stay
+            stiff at a 1 ms step, keeping penetration far below the deflection.
         elastic_damping: s, MuJoCo flex elasticity damping (Rayleigh, stiffness-proportional);
             numerical damping so the quasi-static presses settle.
         reference_gauge: Pa, gauge pressure at which the dome is inflated and sealed.
@@ -80,6 +84,7 @@ class BubbleSimConfig:
     poisson: float = 0.45
     thickness: float = 0.00065
     density: float = 1000.0
+    mass_scaling: float = 10.0
     elastic_damping: float = 0.01
     reference_gauge: float = 1500.0
     dead_volume: float = 1.0e-4
@@ -97,7 +102,7 @@ class BubbleSimConfig:
     def __post_init__(self):
         if int(self.n_vertices) != self.n_vertices or self.n_vertices < 50:
             raise ValueError(f"n_vertices: expected an integer >= 50, got {self.n_vertices!r}")
-        for name in ("dome_height", "young", "thickness", "density", "reference_gauge",
+        for name in ("dome_height", "young", "thickness", "density", "mass_scaling", "reference_gauge",
                      "dead_volume", "atmospheric", "timestep", "contact_radius", "friction",
                      "servo_kp", "servo_kp_twist", "indenter_mass"):
             _check_positive(name, float(getattr(self, name)))
@@ -153,10 +158,15 @@ class Indenter:
             raise ValueError(f"kind: expected one of {INDENTER_KINDS}, got {self.kind!r}")
         _check_positive("size", float(self.size))
 
-    def geoms_xml(self, friction: float) -> str:
-        """MJCF ``<geom>`` elements of the indenter in its own frame (tip at the origin)."""
+    def geoms_xml(self, friction: float, solref: str, solimp: str) -> str:
+        """MJCF ``<geom>`` elements of the indenter in its own frame (tip at the origin).
+
+        ``solref``, ``solimp``: MJCF attribute strings, the same as the membrane's so that
+        MuJoCo's mixing of the two bodies' contact parameters leaves them unchanged.
+        """
         s = float(self.size)
-        common = f'friction="{friction} 0.005 0.0001" contype="1" conaffinity="1" rgba="0.8 0.3 0.2 1"'
+        common = (f'friction="{friction} 0.005 0.0001" solref="{solref}" solimp="{solimp}" '
+                  'contype="1" conaffinity="1" rgba="0.8 0.3 0.2 1"')
         if self.kind == "sphere":
             return f'<geom type="sphere" size="{s}" pos="0 0 {-s}" {common}/>'
         if self.kind == "cylinder":
@@ -394,7 +404,7 @@ class BubbleSimulation:
         elements = " ".join(str(int(i)) for i in self.triangles.ravel())
         pins = " ".join(str(int(i)) for i in self.rim)
         area = _mesh_area(self.rest_vertices, self.triangles)
-        mass = c.density * c.thickness * area
+        mass = c.mass_scaling * c.density * c.thickness * area
         quat = _quat_from_matrix(approach[:3, :3])
         pos = approach[:3, 3]
         kp, kpt, m = c.servo_kp, c.servo_kp_twist, c.indenter_mass
@@ -423,7 +433,7 @@ class BubbleSimulation:
         <joint name="iy" type="slide" axis="0 1 0"/>
         <joint name="iz" type="slide" axis="0 0 1"/>
         <joint name="itwist" type="hinge" axis="0 0 1"/>
-        {self.indenter.geoms_xml(c.friction)}
+        {self.indenter.geoms_xml(c.friction, solref, solimp)}
       </body>
     </body>
   </worldbody>
