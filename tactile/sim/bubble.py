@@ -604,12 +604,12 @@ def simulate_press(config: BubbleSimConfig, indenter: Indenter, plan: PressPlan,
     without it the dome is inflated first and, to aim the indenter, once more without one.
     """
     if reference is None:
-        reference = BubbleSimulation(config, indenter, _parked_pose(config)).inflate()
+        reference = BubbleSimulation(config, indenter, parked_pose(config)).inflate()
     approach = approach_pose(reference.vertices, config.mesh()[1], plan.vertex, plan.standoff)
     return BubbleSimulation(config, indenter, approach).run_press(plan, reference, progress)
 
 
-def _parked_pose(config: BubbleSimConfig) -> np.ndarray:
+def parked_pose(config: BubbleSimConfig) -> np.ndarray:
     """An indenter pose well clear of the membrane, used while inflating."""
     pose = np.eye(4)
     pose[:3, 3] = [config.centre[0], config.centre[1], config.rim_z + config.dome_height + 0.05]
@@ -644,5 +644,5 @@ def random_plans(reference: np.ndarray, rim: np.ndarray, count: int, rng: np.ran
 
 
 __all__ = ["ATMOSPHERIC_PA", "INDENTER_KINDS", "PHASES", "BubbleSimConfig", "BubbleSimulation",
-           "Indenter", "PressPlan", "PressResult", "ReferenceState", "approach_pose",
+           "Indenter", "PressPlan", "PressResult", "ReferenceState", "approach_pose", "parked_pose",
            "enclosed_volume", "gas_pressure", "pressure_forces", "random_plans", "simulate_press"]
