@@ -12,9 +12,9 @@ A rigid indenter (sphere, cylinder, box edge, flat plate, irregular cluster) han
 slide joints and one twist hinge driven by stiff position servos. A press is: approach along
 the inward normal, press in, hold, slide (shear), twist, hold, release. Per recorded frame
 the simulation returns vertex positions, the air pressure, the contact force on every
-membrane vertex (from MuJoCo's contact constraint forces, ``mj_contactForce``, distributed
-to the triangle's vertices barycentrically, which is how MuJoCo's contact Jacobian spreads
-a flex-element contact), the net wrench on the membrane and the servo force on the indenter.
+membrane vertex (from MuJoCo's contact constraint forces, ``mj_contactForce``, split over
+the contacted triangle's vertices with the weights of MuJoCo's own contact Jacobian), the
+net wrench on the membrane and the servo force on the indenter.
 
 Everything is in the sensor's mesh frame (the simulation's world frame), SI units. "Force on
 the membrane" is the force the indenter applies to the membrane. ``mujoco`` is imported only
@@ -395,6 +395,8 @@ class BubbleSimulation:
         self.indenter_body = self.model.body("indenter").id
         self.indenter_dofs = np.array([self.model.joint(name).dofadr[0] for name in ("ix", "iy", "iz", "itwist")])
         self.base_rotation = approach[:3, :3]
+        self.actuator_ids = np.array([self.model.actuator(name).id for name in ("sx", "sy", "sz", "stwist")])
+        self.sparse = bool(mujoco.mj_isSparse(self.model))
         self.gas_constant = None
         self._force_buffer = np.zeros(6)
 
@@ -524,11 +526,53 @@ class BubbleSimulation:
                 vertex_forces[contact.vert[slot]] += force
             else:
                 element = m.flex_elem[3 * (elem_start + contact.elem[slot]):][:3]
-                weights = _barycentric(contact.pos, *x[element])
+                weights = self._contact_weights(contact, element)
                 vertex_forces[element] += weights[:, None] * force
             wrench[:3] += force
             wrench[3:] += np.cross(contact.pos, force)
         return vertex_forces, wrench, penetration, count
+
+    def step(self, target: np.ndarray) -> None:
+        """Advance one step with servo ``target`` (x, y, z m in the base frame, twist rad).
+
+        The air pressure of the current enclosed volume is applied first (needs `inflate`).
+        """
+        import mujoco
+
+        if self.gas_constant is None:
+            raise ValueError("step: inflate() the membrane before stepping")
+        self.data.ctrl[self.actuator_ids] = target
+        self._apply_pressure(None)
+        mujoco.mj_step(self.model, self.data)
+
+    def _contact_weights(self, contact, element: np.ndarray) -> np.ndarray:
+        """(3,) share of a flex-element contact carried by each vertex of ``element``.
+
+        Read from MuJoCo's contact Jacobian (its normal row on each free vertex's slide dofs),
+        so the split is the one MuJoCo applies; pinned vertices have no dofs and share the
+        remainder in proportion to their barycentric weights.
+        """
+        m, d = self.model, self.data
+        row = contact.efc_address
+        if self.sparse:
+            start, count = d.efc_J_rowadr[row], d.efc_J_rownnz[row]
+            jacobian = np.zeros(m.nv)
+            jacobian[d.efc_J_colind[start:start + count]] = d.efc_J[start:start + count]
+        else:
+            jacobian = d.efc_J[row * m.nv:(row + 1) * m.nv]
+        normal = contact.frame[:3]
+        weights = np.full(3, np.nan)
+        for k, vertex in enumerate(element):
+            body = self.vertex_body[vertex]
+            if body > 0:
+                dof = m.body_dofadr[body]
+                weights[k] = abs(jacobian[dof:dof + 3] @ normal)
+        pinned = np.isnan(weights)
+        if pinned.any():
+            share = _barycentric(contact.pos, *self.data.flexvert_xpos[element])[pinned]
+            remainder = max(0.0, 1.0 - np.nansum(weights))
+            weights[pinned] = remainder * share / share.sum() if share.sum() > 0 else remainder / pinned.sum()
+        return weights
 
     def servo_force(self) -> np.ndarray:
         """(3,) N, force the translational servos apply to the indenter, mesh frame."""
@@ -545,14 +589,11 @@ class BubbleSimulation:
 
         reference = self.inflate(reference)
         m, d = self.model, self.data
-        actuators = [m.actuator(name).id for name in ("sx", "sy", "sz", "stwist")]
         targets = plan.servo_targets()
         phases = plan.phase_of_steps()
         records = {key: [] for key in PressResult.__dataclass_fields__}
         for step, target in enumerate(targets):
-            d.ctrl[actuators] = target
-            pressure = self._apply_pressure(None)
-            mujoco.mj_step(m, d)
+            self.step(target)
             if progress is not None:
                 progress(1)
             if (step + 1) % plan.frame_every:

@@ -149,7 +149,7 @@ def write_recording(directory: str | os.PathLike, colours: list, depths: list, r
                 writer.writerow([k, f"{result.t[k] - result.t[0]:.6f}", f"{result.pressure[k] / 100.0:.6f}",
                                  *["0.0"] * 6, *(f"{value:.9f}" for value in result.net_wrench[k])])
         ray_x, ray_y = camera.rays()
-        np.savez(staging / "camera.npz", ray_x=ray_x, ray_y=ray_y,
+        np.savez_compressed(staging / "camera.npz", ray_x=ray_x, ray_y=ray_y,
                  pinhole_fx_fy_cx_cy=np.array([camera.fx, camera.fy, camera.cx, camera.cy]))
         np.savez_compressed(
             staging / "ground_truth.npz", format_version=np.int64(FORMAT_VERSION),
