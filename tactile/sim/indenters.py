@@ -106,7 +106,7 @@ def random_indenter(family: str, rng: np.random.Generator) -> Indenter:
                  for ox in offsets for oy in offsets]
     elif family == "irregular":
         axes = rng.uniform(2e-3, 5e-3, size=3)
-        directions = rng.normal(size=(int(rng.integers(10, 20)), 3))
+        directions = rng.normal(size=(int(rng.integers(30, 60)), 3))
         directions /= np.linalg.norm(directions, axis=1, keepdims=True)
         vertices = directions * axes * rng.uniform(0.8, 1.0, size=(len(directions), 1))
         parts = [Part("mesh", (0, 0, 0), quat=_quat(Rotation.random(random_state=rng.integers(2**31))),

@@ -1,0 +1,181 @@
+"""Synthetic GelSight Mini datasets: MuJoCo presses rendered by the optical model.
+
+A dataset is a directory of ``.npy`` arrays plus ``meta.json`` (format version, the generating
+configuration and each sample's indenter family). Every file is written to a temporary name
+and renamed into place; ``meta.json`` goes last, so a directory without it is incomplete.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from tactile.gelsight.geometry import PadGeometry
+from tactile.gelsight.optics import OpticalConfig, Randomization, render, render_reference
+from tactile.sim.gelsight_pad import GelSightPadConfig
+from tactile.sim.gelsight_press import PressLoad, simulate_press
+from tactile.sim.indenters import FAMILY_SETS, random_indenter
+
+FORMAT_VERSION = 1
+ARRAYS = ("references", "images", "height_maps", "masks", "wrenches")
+
+
+@dataclass(frozen=True)
+class LoadRanges:
+    """How presses are drawn.
+
+    Attributes:
+        normal: (min, max) N, normal force.
+        shear_fraction: largest tangential force as a fraction of the normal force (below the
+            gel's friction coefficient of 1, so the indenter sticks).
+        twist_arm: m, largest twist as ``twist_arm * normal`` (below the gel's torsional
+            friction of 3 mm).
+        position_fraction: largest offset of the indenter from the pad centre, as a fraction
+            of the half width and half height.
+    """
+
+    normal: tuple = (0.3, 6.0)
+    shear_fraction: float = 0.5
+    twist_arm: float = 0.0018
+    position_fraction: float = 0.6
+
+    def sample(self, rng: np.random.Generator, geometry: PadGeometry) -> PressLoad:
+        """Draw one ``PressLoad``."""
+        normal = rng.uniform(*self.normal)
+        angle = rng.uniform(-np.pi, np.pi)
+        shear = rng.uniform(0, self.shear_fraction) * normal * np.array([np.cos(angle), np.sin(angle)])
+        half = np.asarray(geometry.size) / 2 * self.position_fraction
+        return PressLoad(normal=normal, shear=tuple(shear), twist=rng.uniform(-1, 1) * self.twist_arm * normal,
+                         position=tuple(rng.uniform(-half, half)), yaw=0.0)
+
+
+@dataclass(frozen=True)
+class DatasetConfig:
+    """What a generated dataset contains: sample count, seed, indenter family set
+    (``"train"`` or ``"held-out"``), load ranges and domain randomisation."""
+
+    samples: int
+    seed: int
+    indenters: str = "train"
+    loads: LoadRanges = field(default_factory=LoadRanges)
+    randomization: Randomization = field(default_factory=Randomization)
+
+    def __post_init__(self):
+        if isinstance(self.samples, bool) or not isinstance(self.samples, (int, np.integer)) or self.samples < 1:
+            raise ValueError(f"samples: expected a positive integer, got {self.samples!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise ValueError(f"seed: expected a non-negative integer, got {self.seed!r}")
+        if self.indenters not in FAMILY_SETS:
+            raise ValueError(f"indenters: expected one of {tuple(FAMILY_SETS)}, got {self.indenters!r}")
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """A loaded dataset (arrays are read-only memory maps).
+
+    Attributes:
+        references, images: (N, H, W, 3) uint8 RGB, untouched and pressed gel.
+        height_maps: (N, R, C) float32, m, simulated indentation.
+        masks: (N, R, C) bool, simulator contact mask.
+        wrenches: (N, 6) float64, N and N*m, load on the pad in the sensor frame.
+        families: indenter family of each sample.
+        meta: the contents of ``meta.json``.
+    """
+
+    references: np.ndarray
+    images: np.ndarray
+    height_maps: np.ndarray
+    masks: np.ndarray
+    wrenches: np.ndarray
+    families: tuple
+    meta: dict
+
+    def __len__(self) -> int:
+        return len(self.wrenches)
+
+
+def generate(config: DatasetConfig, pad: GelSightPadConfig | None = None, optics: OpticalConfig | None = None,
+             progress: bool = True) -> dict:
+    """Simulate and render ``config.samples`` presses.
+
+    Each sample has its own generator spawned from ``config.seed``, so sample ``i`` does not
+    depend on how many samples are made. Returns a dict of the arrays in ``ARRAYS`` and
+    ``families`` (list of str).
+    """
+    pad = pad or GelSightPadConfig()
+    optics = optics or OpticalConfig()
+    geometry = pad.geometry
+    families = FAMILY_SETS[config.indenters]
+    out = {
+        "references": np.empty((config.samples, *geometry.image_shape, 3), np.uint8),
+        "images": np.empty((config.samples, *geometry.image_shape, 3), np.uint8),
+        "height_maps": np.empty((config.samples, *geometry.grid_shape), np.float32),
+        "masks": np.empty((config.samples, *geometry.grid_shape), bool),
+        "wrenches": np.empty((config.samples, 6)),
+        "families": [],
+    }
+    seeds = np.random.SeedSequence(config.seed).spawn(config.samples)
+    for i in tqdm(range(config.samples), desc="presses", disable=not progress):
+        rng = np.random.default_rng(seeds[i])
+        family = families[int(rng.integers(len(families)))]
+        frame = simulate_press(random_indenter(family, rng), config.loads.sample(rng, geometry), rng, pad)
+        sample_optics = config.randomization.sample(optics, rng)
+        out["references"][i] = render_reference(geometry, sample_optics, rng)
+        out["images"][i] = render(frame.height_map, frame.wrench, geometry, sample_optics, rng)
+        out["height_maps"][i] = frame.height_map
+        out["masks"][i] = frame.mask
+        out["wrenches"][i] = frame.wrench
+        out["families"].append(family)
+    return out
+
+
+def _atomic_save(path: Path, array: np.ndarray) -> None:
+    temporary = path.with_name(f".{path.name}.tmp")
+    with open(temporary, "wb") as handle:
+        np.save(handle, array)
+    os.replace(temporary, path)
+
+
+def save(directory, arrays: dict, config: DatasetConfig, pad: GelSightPadConfig, optics: OpticalConfig,
+         command: str = "") -> Path:
+    """Write ``arrays`` (from ``generate``) to ``directory`` atomically, file by file, ``meta.json`` last."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    for name in ARRAYS:
+        _atomic_save(directory / f"{name}.npy", arrays[name])
+    meta = {"format_version": FORMAT_VERSION, "kind": "gelsight_dataset", "samples": len(arrays["wrenches"]),
+            "config": asdict(config), "pad": asdict(pad), "optics": asdict(optics),
+            "families": list(arrays["families"]), "command": command}
+    temporary = directory / ".meta.json.tmp"
+    temporary.write_text(json.dumps(meta, indent=1, default=float))
+    os.replace(temporary, directory / "meta.json")
+    return directory
+
+
+def load(directory) -> Dataset:
+    """Open a dataset written by ``save``; raises ``ValueError`` naming what is missing or corrupt."""
+    directory = Path(directory)
+    meta_path = directory / "meta.json"
+    if not meta_path.is_file():
+        raise ValueError(f"data: no meta.json in {str(directory)!r}; not a (complete) GelSight dataset")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except json.JSONDecodeError as error:
+        raise ValueError(f"data: corrupt meta.json in {str(directory)!r}: {error}") from error
+    if meta.get("kind") != "gelsight_dataset" or meta.get("format_version") != FORMAT_VERSION:
+        raise ValueError(f"data: expected a GelSight dataset of format {FORMAT_VERSION}, got kind "
+                         f"{meta.get('kind')!r} version {meta.get('format_version')!r}")
+    arrays = {}
+    for name in ARRAYS:
+        try:
+            arrays[name] = np.load(directory / f"{name}.npy", mmap_mode="r")
+        except (OSError, ValueError) as error:
+            raise ValueError(f"data: cannot read {name}.npy in {str(directory)!r}: {error}") from error
+        if len(arrays[name]) != meta["samples"]:
+            raise ValueError(f"data: {name}.npy holds {len(arrays[name])} samples, meta.json says {meta['samples']}")
+    return Dataset(families=tuple(meta["families"]), meta=meta, **arrays)
