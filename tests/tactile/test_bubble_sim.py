@@ -222,3 +222,43 @@ def test_reader_rejects_missing_and_corrupt_files(tmp_path):
     (tmp_path / "frames.csv").write_text("frame,t_s\n0,0\n")
     with pytest.raises(ValueError, match="frames.csv"):
         read_recording(tmp_path)
+
+
+def test_fem_estimate_with_the_true_parameters_agrees_with_the_simulator(config, reference, press):
+    """The linear FEM (independent code, small-strain) recovers the simulated net force.
+
+    Not exact: MuJoCo's membrane is geometrically nonlinear and pre-stressed by the
+    inflation, which the linear model around the inflated shape ignores; measured on this
+    press the normal force agrees to about 15 %, so the bound is 30 %.
+    """
+    from fem import BubbleModel
+
+    _, result = press
+    _, triangles, rim = config.mesh()
+    model = BubbleModel(reference.vertices, triangles, boundary=rim, stiffness=config.stiffness,
+                        poisson=config.poisson)
+    hold = np.flatnonzero(result.phase == 2)[-1]
+    estimate = model.estimate(result.vertices[hold] - reference.vertices,
+                              result.pressure[hold] - reference.pressure)
+    truth = result.net_wrench[hold, :3]
+    cosine = estimate.net_force @ truth / (np.linalg.norm(estimate.net_force) * np.linalg.norm(truth))
+    assert cosine > 0.98
+    assert np.linalg.norm(estimate.net_force) == pytest.approx(np.linalg.norm(truth), rel=0.3)
+
+
+def test_simulate_bubble_command_writes_a_recording(tmp_path, capsys):
+    import argparse
+
+    from tactile.sim.bubble_commands import add_simulate_bubble_arguments, run_simulate_bubble
+
+    parser = add_simulate_bubble_arguments(argparse.ArgumentParser())
+    assert parser.parse_args([]).out == "out/sim-bubble"
+    args = parser.parse_args(["--out", str(tmp_path), "--presses", "1", "--indenters", "sphere",
+                              "--width", "40", "--height", "30", "--frame-every", "100"])
+    assert run_simulate_bubble(args) == 0
+    assert "sim-sphere-0" in capsys.readouterr().out
+    recording = read_recording(tmp_path / "sim-sphere-0")
+    assert recording.n_frames == 8 and recording.color(0).shape == (30, 40, 3)
+    assert (tmp_path / "sim-bubble.json").is_file()
+    with pytest.raises(ValueError, match="presses"):
+        run_simulate_bubble(parser.parse_args(["--out", str(tmp_path), "--presses", "0"]))
