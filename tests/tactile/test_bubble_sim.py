@@ -262,3 +262,22 @@ def test_simulate_bubble_command_writes_a_recording(tmp_path, capsys):
     assert (tmp_path / "sim-bubble.json").is_file()
     with pytest.raises(ValueError, match="presses"):
         run_simulate_bubble(parser.parse_args(["--out", str(tmp_path), "--presses", "0"]))
+
+
+def test_shipped_recordings_are_consistent():
+    """Every shipped press reads back, starts and ends without contact, and balances at rest."""
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2] / "data" / "recordings"
+    directories = sorted(root.glob("sim-*"))
+    kinds = {d.name.rsplit("-", 1)[0] for d in directories}
+    assert kinds == {f"sim-{kind}" for kind in ("sphere", "cylinder", "box_edge", "plate", "irregular")}
+    for directory in directories:
+        recording, truth = read_recording(directory), read_ground_truth(directory)
+        assert recording.n_frames == len(truth.t_s)
+        np.testing.assert_array_equal(truth.net_wrench[[0, -1]], 0.0)
+        rest = (truth.phase == 2) & (truth.max_speed < 0.01) & (truth.n_contacts > 0)  # m/s
+        assert rest.any(), directory.name
+        force = truth.net_wrench[rest, :3]
+        np.testing.assert_allclose(force, truth.servo_force[rest], atol=0.02 * np.abs(force).max())
+        assert truth.penetration_m.max() < 0.1 * np.abs(truth.displacements).max()
