@@ -43,3 +43,79 @@ def run_simulate(args) -> Path:
           f"|T| max N*m: {np.round(forces[:, 3:].max(0), 4).tolist()}")
     print(f"  contact area fraction: median {np.median(contact):.4f}, max {contact.max():.4f}")
     return out
+
+
+def default_checkpoint_dir() -> Path:
+    """``data/gelsight`` of the source tree: the shipped checkpoint and adjustment."""
+    return Path(__file__).resolve().parents[2] / "data" / "gelsight"
+
+
+def add_train_arguments(parser) -> None:
+    """``tars train gelsight --data DIR [--out DIR] [--epochs E] [--seed S] ...``."""
+    parser.add_argument("--data", type=Path, required=True, help="dataset written by `tars simulate gelsight`")
+    parser.add_argument("--out", type=Path, default=default_checkpoint_dir(), help="output directory")
+    parser.add_argument("--epochs", type=int, default=20)
+    parser.add_argument("--batch-size", type=int, default=64)
+    parser.add_argument("--learning-rate", type=float, default=2e-3)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    parser.add_argument("--limit", type=int, default=None, help="use only the first N samples")
+
+
+def run_train(args) -> dict:
+    """Train the wrench CNN, fit the adjustment and baseline; print the validation summary."""
+    from dataclasses import replace
+
+    from tactile.gelsight import dataset, training
+
+    data = dataset.load(args.data)
+    if args.limit is not None:
+        if args.limit < 8:
+            raise ValueError(f"limit: expected at least 8 samples, got {args.limit}")
+        data = replace(data, **{name: getattr(data, name)[:args.limit] for name in dataset.ARRAYS},
+                       families=data.families[:args.limit])
+    config = training.TrainConfig(epochs=args.epochs, batch_size=args.batch_size, learning_rate=args.learning_rate,
+                                  seed=args.seed, threads=args.threads)
+    summary = training.train(data, config, args.out, command=_command_line())
+    print(f"trained {summary['parameters']} parameters on {len(data)} samples for {config.epochs} epochs; "
+          f"final validation loss {summary['history'][-1]['val_loss']:.4f}")
+    print("validation RMSE (adjusted) [Fx Fy Fz N, Tx Ty Tz N*m]:",
+          " ".join(f"{v:.4f}" for v in summary["validation_rmse"]))
+    print(f"wrote {summary['checkpoint']}, {summary['adjustment']}, {summary['curve']}")
+    return summary
+
+
+def add_evaluate_arguments(parser) -> None:
+    """``tars evaluate gelsight --data DIR [--checkpoint FILE] [--adjustment FILE]``."""
+    parser.add_argument("--data", type=Path, required=True, help="dataset written by `tars simulate gelsight`")
+    parser.add_argument("--checkpoint", type=Path, default=default_checkpoint_dir() / "wrench_cnn.pt")
+    parser.add_argument("--adjustment", type=Path, default=default_checkpoint_dir() / "adjustment.json")
+    parser.add_argument("--force-threshold", type=float, default=0.5,
+                        help="N; presses with a smaller normal force are left out of the IoU")
+
+
+def run_evaluate(args) -> dict:
+    """Score the checkpoint, adjustment and baseline on a dataset; print the table, write DIR/metrics.json."""
+    import json
+    import os
+
+    from calibration.gelsight_adjustment import load_adjustment
+    from tactile.gelsight import dataset, evaluation
+    from tactile.gelsight.network import load_checkpoint
+    from tactile.sim.gelsight_pad import GelSightPadConfig
+
+    data = dataset.load(args.data)
+    model, metadata = load_checkpoint(args.checkpoint)
+    adjustment = load_adjustment(args.adjustment)
+    metrics = evaluation.evaluate(model, adjustment, metadata["baseline_coefficients"], data,
+                                  GelSightPadConfig().geometry, force_threshold=args.force_threshold)
+    metrics.update({"format_version": 1, "data": str(args.data), "checkpoint": str(args.checkpoint),
+                    "adjustment": str(args.adjustment), "indenters": data.meta["config"]["indenters"],
+                    "seed": data.meta["config"]["seed"], "command": _command_line()})
+    print(evaluation.table(metrics))
+    path = Path(args.data) / "metrics.json"
+    temporary = path.with_name(".metrics.json.tmp")
+    temporary.write_text(json.dumps(metrics, indent=1))
+    os.replace(temporary, path)
+    print(f"wrote {path}")
+    return metrics

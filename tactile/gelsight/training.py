@@ -1,0 +1,161 @@
+"""Training the wrench CNN on a simulated dataset, then fitting the linear adjustment and the baseline.
+
+Reads top to bottom: seed everything, split off a validation set, standardise the labels, run
+AdamW with a cosine learning-rate schedule, fit the affine adjustment and the linear baseline
+on the validation predictions / training features, save checkpoint, adjustment and curve.
+"""
+
+from __future__ import annotations
+
+import random
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from calibration.gelsight_adjustment import fit_adjustment, save_adjustment
+from tactile.gelsight import baseline
+from tactile.gelsight.dataset import Dataset
+from tactile.gelsight.geometry import PadGeometry
+from tactile.gelsight.network import NetworkConfig, WrenchCNN, preprocess, save_checkpoint
+
+CHUNK = 256  # samples preprocessed at once (bounds the float32 memory of a full-resolution chunk)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Hyperparameters of a training run.
+
+    Attributes:
+        epochs: passes over the training split.
+        batch_size: samples per step.
+        learning_rate: peak AdamW learning rate (cosine decay to zero).
+        weight_decay: AdamW weight decay.
+        validation_fraction: share of the samples held out for validation and the adjustment fit.
+        seed: seeds numpy, Python's random and torch.
+        threads: torch CPU threads.
+        network: layer sizes.
+    """
+
+    epochs: int = 20
+    batch_size: int = 64
+    learning_rate: float = 2e-3
+    weight_decay: float = 1e-4
+    validation_fraction: float = 0.1
+    seed: int = 0
+    threads: int = 2
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+
+    def __post_init__(self):
+        for name in ("epochs", "batch_size", "threads"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"{name}: expected a positive integer, got {value!r}")
+        if not 0 < self.validation_fraction < 1:
+            raise ValueError(f"validation_fraction: expected a number in (0, 1), got {self.validation_fraction!r}")
+        if not self.learning_rate > 0:
+            raise ValueError(f"learning_rate: expected > 0, got {self.learning_rate!r}")
+
+
+def _inputs(data: Dataset, indices: np.ndarray) -> torch.Tensor:
+    """(len(indices), 3, H/2, W/2) float16 network inputs, built chunk by chunk."""
+    parts = [preprocess(data.images[chunk], data.references[chunk]).half()
+             for chunk in np.array_split(np.sort(indices), max(1, len(indices) // CHUNK))]
+    order = np.argsort(np.argsort(indices))  # back to the order of ``indices``
+    return torch.cat(parts)[torch.from_numpy(order)]
+
+
+def _predict(model: WrenchCNN, inputs: torch.Tensor, batch: int) -> np.ndarray:
+    model.eval()
+    with torch.no_grad():
+        out = [model(inputs[i:i + batch].float()) * model.label_std + model.label_mean
+               for i in range(0, len(inputs), batch)]
+    return torch.cat(out).double().numpy()
+
+
+def train(data: Dataset, config: TrainConfig, out_dir, command: str = "", progress: bool = True) -> dict:
+    """Train on ``data`` and write ``wrench_cnn.pt``, ``adjustment.json`` and ``training_curve.png``
+    to ``out_dir``. Returns the summary (validation metrics, paths)."""
+    out_dir = Path(out_dir)
+    random.seed(config.seed)
+    np.random.seed(config.seed)
+    torch.manual_seed(config.seed)
+    torch.set_num_threads(config.threads)
+    rng = np.random.default_rng(config.seed)
+
+    order = rng.permutation(len(data))
+    n_val = max(7, int(round(config.validation_fraction * len(data))))
+    if n_val >= len(data):
+        raise ValueError(f"data: expected more than {n_val} samples for a validation split, got {len(data)}")
+    val_idx, train_idx = order[:n_val], order[n_val:]
+    labels = torch.from_numpy(np.asarray(data.wrenches, dtype=np.float32))
+    x_train, x_val = _inputs(data, train_idx), _inputs(data, val_idx)
+    y_train, y_val = labels[train_idx], labels[val_idx]
+
+    model = WrenchCNN(config.network)
+    model.label_mean.copy_(y_train.mean(0))
+    model.label_std.copy_(y_train.std(0).clamp_min(1e-6))
+    optimizer = torch.optim.AdamW(model.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
+    steps_per_epoch = -(-len(train_idx) // config.batch_size)
+    schedule = torch.optim.lr_scheduler.OneCycleLR(optimizer, config.learning_rate,
+                                                   total_steps=config.epochs * steps_per_epoch, pct_start=0.1)
+    generator = torch.Generator().manual_seed(config.seed)
+    history = []
+    bar = tqdm(range(config.epochs), desc="epochs", disable=not progress)
+    for epoch in bar:
+        model.train()
+        total = 0.0
+        for batch in torch.randperm(len(train_idx), generator=generator).split(config.batch_size):
+            loss = model.loss(x_train[batch].float(), y_train[batch])
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            schedule.step()
+            total += loss.item() * len(batch)
+        val_pred = _predict(model, x_val, 256)
+        val_loss = float(np.mean(((val_pred - y_val.numpy()) / model.label_std.numpy()) ** 2))
+        history.append({"epoch": epoch + 1, "train_loss": total / len(train_idx), "val_loss": val_loss})
+        bar.set_postfix(train=f"{history[-1]['train_loss']:.4f}", val=f"{val_loss:.4f}")
+
+    val_pred = _predict(model, x_val, 256)
+    adjustment = fit_adjustment(val_pred, y_val.numpy().astype(np.float64))
+    geometry = PadGeometry(width_px=config.network.image_shape[1], height_px=config.network.image_shape[0])
+    train_features = np.concatenate([baseline.features(data.images[c], data.references[c], geometry)
+                                     for c in np.array_split(np.sort(train_idx), max(1, len(train_idx) // CHUNK))])
+    baseline_coefficients = baseline.fit(train_features, np.asarray(data.wrenches)[np.sort(train_idx)])
+    val_rmse = np.sqrt(np.mean((adjustment.apply(val_pred) - y_val.numpy()) ** 2, axis=0))
+    metadata = {"train_config": asdict(config), "command": command, "history": history,
+                "dataset": {k: data.meta[k] for k in ("samples", "config", "command")},
+                "validation_rmse": val_rmse.tolist(), "baseline_coefficients": baseline_coefficients.tolist(),
+                "validation_indices": np.sort(val_idx).tolist()}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    checkpoint = save_checkpoint(out_dir / "wrench_cnn.pt", model, metadata)
+    adjustment_path = save_adjustment(out_dir / "adjustment.json", adjustment,
+                                      {"fitted_on": "validation split of the training data", "samples": n_val,
+                                       "command": command})
+    curve = _plot_curve(history, out_dir / "training_curve.png")
+    return {"checkpoint": checkpoint, "adjustment": adjustment_path, "curve": curve, "history": history,
+            "validation_rmse": val_rmse, "parameters": sum(p.numel() for p in model.parameters())}
+
+
+def _plot_curve(history: list, path: Path) -> Path:
+    import matplotlib
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    figure, axis = plt.subplots(figsize=(5, 3.2))
+    epochs = [h["epoch"] for h in history]
+    axis.semilogy(epochs, [h["train_loss"] for h in history], label="train")
+    axis.semilogy(epochs, [h["val_loss"] for h in history], label="validation")
+    axis.set_xlabel("epoch")
+    axis.set_ylabel("MSE of standardised wrench")
+    axis.legend()
+    figure.tight_layout()
+    temporary = path.with_name(f".{path.stem}.tmp.png")
+    figure.savefig(temporary, dpi=100)
+    plt.close(figure)
+    path.unlink(missing_ok=True)
+    temporary.replace(path)
+    return path
