@@ -1,10 +1,14 @@
 """The wrench CNN: (image, reference) -> the 6-axis wrench on the pad; checkpoint files.
 
 Input: the colour difference ``image - reference`` averaged over 2 x 2 pixel blocks
-(3 x 120 x 160 for the Mini) plus two coordinate channels, so the network can tell where a
-contact is (the torques are moments of the contact load about the pad centre). Four strided
-convolutions and a two-layer head; outputs are standardised with the training labels' mean and
-standard deviation, which the checkpoint stores.
+(3 x 120 x 160 for the Mini). Strided convolutions with batch normalisation map it to a
+coarse grid of cells, and a 1 x 1 convolution gives every cell a force density ``f`` (3, N)
+and a local torque ``tau`` (3, N*m). The wrench is their sum, with the moments of the cell
+forces about the pad centre: ``F = sum f``, ``T = sum (r x f) + sum tau``, ``r`` the cell's
+(x, y, 0) in m. The head is thus translation-equivariant and a larger contact adds more
+force, which is what lets it carry over to shapes and places it was not trained on.
+Outputs are standardised with the training labels' mean and standard deviation, which the
+checkpoint stores.
 """
 
 from __future__ import annotations
@@ -19,16 +23,19 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from tactile.gelsight.geometry import METRES_PER_PIXEL
+
 FORMAT_VERSION = 1
 KIND = "gelsight_wrench_cnn"
 POOL = 2  # pixels averaged per input cell along each axis
 DIFFERENCE_SCALE = 1.0 / 32.0  # grey levels -> order-one inputs (contact differences reach ~100)
+STRIDED = 3  # the first three convolutions halve the resolution: cells of 16 pixels, about 1 mm
 
 
 @dataclass(frozen=True)
 class NetworkConfig:
-    """Layer sizes: convolution channels (each layer halves the resolution), head width, and the
-    (rows, columns) of the image it takes."""
+    """Layer sizes: convolution channels (the first ``STRIDED`` halve the resolution), width of
+    the per-cell head, and the (rows, columns) of the image it takes."""
 
     channels: tuple = (16, 32, 64, 64)
     hidden: int = 64
@@ -55,25 +62,37 @@ class WrenchCNN(nn.Module):
     def __init__(self, config: NetworkConfig):
         super().__init__()
         self.config = config
-        layers, previous = [], 3 + 2
+        layers, previous = [], 3
         for i, channels in enumerate(config.channels):
-            layers += [nn.Conv2d(previous, channels, 5 if i == 0 else 3, stride=2, padding=2 if i == 0 else 1),
-                       nn.ReLU()]
+            stride = 2 if i < STRIDED else 1
+            layers += [nn.Conv2d(previous, channels, 5 if i == 0 else 3, stride=stride, padding=2 if i == 0 else 1,
+                                 bias=False), nn.BatchNorm2d(channels), nn.ReLU()]
             previous = channels
-        self.features = nn.Sequential(*layers)
-        rows, columns = (s // POOL for s in config.image_shape)
-        for _ in config.channels:
-            rows, columns = (rows + 1) // 2, (columns + 1) // 2
-        self.head = nn.Sequential(nn.Flatten(), nn.Linear(previous * rows * columns, config.hidden), nn.ReLU(),
-                                  nn.Linear(config.hidden, 6))
+        self.features = nn.Sequential(*layers, nn.Conv2d(previous, config.hidden, 1), nn.ReLU(),
+                                      nn.Conv2d(config.hidden, 6, 1))
+        rows, columns = config.image_shape
+        pitch = METRES_PER_PIXEL * POOL * 2 ** min(STRIDED, len(config.channels))  # m per output cell
+        cells = (rows // POOL // 2 ** min(STRIDED, len(config.channels)),
+                 columns // POOL // 2 ** min(STRIDED, len(config.channels)))
+        y = (torch.arange(cells[0], dtype=torch.float32) + 0.5 - cells[0] / 2) * pitch
+        x = (torch.arange(cells[1], dtype=torch.float32) + 0.5 - cells[1] / 2) * pitch
+        self.register_buffer("cell_x", x.view(1, 1, -1).expand(1, cells[0], -1).clone())  # (1, h, w) m
+        self.register_buffer("cell_y", y.view(1, -1, 1).expand(1, -1, cells[1]).clone())
+        self.register_buffer("density_scale", torch.tensor([1e-2] * 3 + [1e-4] * 3))  # N, N*m per cell
         self.register_buffer("label_mean", torch.zeros(6))
         self.register_buffer("label_std", torch.ones(6))
 
+    def wrench(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, 3, H/2, W/2) -> (B, 6) wrench in N and N*m."""
+        cells = self.features(x) * self.density_scale.view(1, 6, 1, 1)  # (B, 6, h, w)
+        f, tau = cells[:, :3], cells[:, 3:]
+        force = f.sum(dim=(2, 3))  # (B, 3)
+        moment = torch.stack([(self.cell_y * f[:, 2]).sum(dim=(1, 2)), -(self.cell_x * f[:, 2]).sum(dim=(1, 2)),
+                              (self.cell_x * f[:, 1] - self.cell_y * f[:, 0]).sum(dim=(1, 2))], dim=1)
+        return torch.cat([force, moment + tau.sum(dim=(2, 3))], dim=1)
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        b, _, h, w = x.shape
-        ys = torch.linspace(-1, 1, h, dtype=x.dtype).view(1, 1, h, 1).expand(b, 1, h, w)
-        xs = torch.linspace(-1, 1, w, dtype=x.dtype).view(1, 1, 1, w).expand(b, 1, h, w)
-        return self.head(self.features(torch.cat([x, xs, ys], dim=1)))  # (B, 6)
+        return (self.wrench(x) - self.label_mean) / self.label_std  # (B, 6)
 
     def loss(self, x: torch.Tensor, wrenches: torch.Tensor) -> torch.Tensor:
         """Mean squared error of standardised wrenches; ``wrenches`` (B, 6) in N, N*m."""

@@ -1,0 +1,103 @@
+"""The simulated GelSight pad: its wrench against the applied load, its height map and points."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from tactile.gelsight.geometry import PadGeometry
+from tactile.sim.gelsight_pad import GelSightPad, GelSightPadConfig, attach_gelsight_pad, frame_from_height_map
+from tactile.sim.gelsight_press import PressLoad, simulate_press
+from tactile.sim.indenters import HELD_OUT_FAMILIES, TRAIN_FAMILIES, Part, random_indenter, Indenter
+
+SPHERE = Indenter("sphere", (Part("sphere", (4e-3, 0, 0), (0, 0, 4e-3)),))
+
+
+def test_flat_press_wrench_matches_applied_load():
+    # At rest the contact force balances the load the press applies; the slide joints carry
+    # no force along their axes, so the match is exact up to the residual dynamics (< 0.5%).
+    frame = simulate_press(SPHERE, PressLoad(normal=3.0), np.random.default_rng(0))
+    np.testing.assert_allclose(frame.wrench[:3], [0, 0, -3.0], atol=0.015)
+    np.testing.assert_allclose(frame.wrench[3:], 0, atol=1e-4)
+
+
+def test_offset_press_with_shear_and_twist_gives_the_moment_of_the_load():
+    position, shear, twist, normal = (3e-3, -2e-3), (0.8, -0.4), 4e-3, 4.0
+    frame = simulate_press(SPHERE, PressLoad(normal, shear, twist, position), np.random.default_rng(0))
+    force = np.array([shear[0], shear[1], -normal])
+    np.testing.assert_allclose(frame.wrench[:3], force, atol=0.02 * normal)
+    # The contact sits at the indenter's (x, y), somewhere between the gel surface and the
+    # deepest indentation h: T = r x F + twist, with the unknown depth moving Tx and Ty by
+    # at most h * |shear| (Tz does not depend on it).
+    r = np.array([position[0], position[1], 0.0])
+    expected = np.cross(r, force) + [0, 0, twist]
+    depth_bound = frame.height_map.max() * np.abs(shear).max()
+    np.testing.assert_allclose(frame.wrench[3:5], expected[:2], atol=depth_bound + 1e-5)
+    np.testing.assert_allclose(frame.wrench[5], expected[2], atol=0.02 * abs(expected[2]))
+
+
+@pytest.mark.parametrize("family", TRAIN_FAMILIES + HELD_OUT_FAMILIES)
+def test_every_family_indents_the_gel_under_its_centre(family):
+    rng = np.random.default_rng(3)
+    frame = simulate_press(random_indenter(family, rng), PressLoad(2.0, position=(2e-3, 1e-3)), rng)
+    assert frame.mask.sum() > 0
+    assert 0 < frame.height_map.max() < PadGeometry().gel_thickness
+    xy = PadGeometry().grid_xy()[frame.mask]
+    np.testing.assert_allclose(xy.mean(axis=0), [2e-3, 1e-3], atol=1.5e-3)
+
+
+def test_points_lie_inside_the_pad_and_are_deterministic():
+    config = GelSightPadConfig()
+    frames = [simulate_press(SPHERE, PressLoad(3.0), np.random.default_rng(7)) for _ in range(2)]
+    assert frames[0].points.shape == (config.num_points, 3)
+    assert config.geometry.contains(frames[0].points).all()
+    np.testing.assert_array_equal(frames[0].points, frames[1].points)
+    reading = frames[0].reading(timestamp=1.5)
+    assert reading.sensor == "gelsight_mini" and reading.in_contact and reading.timestamp == 1.5
+
+
+def test_deeper_press_indents_more():
+    depths = [simulate_press(SPHERE, PressLoad(f), np.random.default_rng(0)).height_map.max() for f in (0.5, 2, 6)]
+    assert depths[0] < depths[1] < depths[2]
+
+
+def test_pad_on_a_rotated_finger_reports_in_its_own_frame():
+    # Pad facing world +x (sensor z = world x); a ball pushed along -x presses it: in the
+    # sensor frame the force points into the gel, -z.
+    spec = mujoco.MjSpec()
+    spec.option.gravity = [0, 0, 0]
+    finger = spec.worldbody.add_body(name="finger", pos=[0.1, 0.2, 0.3])
+    quat = np.zeros(4)
+    mujoco.mju_axisAngle2Quat(quat, [0, 1, 0], np.pi / 2)
+    attach_gelsight_pad(finger, "left", pos=[0, 0, 0], quat=quat)
+    ball = spec.worldbody.add_body(name="ball", pos=[0.1 + 3e-3 + 1e-4, 0.2, 0.3])
+    ball.add_joint(type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[1, 0, 0], damping=2.0)
+    ball.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[3e-3, 0, 0], mass=0.02)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    pad = GelSightPad(model, "left")
+    for _ in range(200):
+        data.qfrc_applied[0] = -2.0
+        mujoco.mj_step(model, data)
+    mujoco.mj_forward(model, data)
+    reading = pad.read(data, np.random.default_rng(0))
+    np.testing.assert_allclose(reading.wrench[:3], [0, 0, -2.0], atol=0.02)
+    np.testing.assert_allclose(reading.pose[:3, 2], [1, 0, 0], atol=1e-9)
+    world = reading.points_world()
+    assert np.all(world[:, 0] < 0.1 + 1e-9) and np.all(np.abs(world[:, 1:] - [0.2, 0.3]).max(1) < 3e-3)
+
+
+def test_bad_inputs_name_the_argument():
+    config = GelSightPadConfig()
+    with pytest.raises(ValueError, match="height_map"):
+        frame_from_height_map(np.zeros((10, 10)), np.zeros(6), config, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="wrench"):
+        frame_from_height_map(np.zeros(config.geometry.grid_shape), np.zeros(5), config, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="camera_distance"):
+        GelSightPadConfig(camera_distance=0.001)
+    with pytest.raises(ValueError, match="ray_stride"):
+        PadGeometry(ray_stride=7)
+    with pytest.raises(ValueError, match="family"):
+        random_indenter("teapot", np.random.default_rng(0))
+    model = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
+    with pytest.raises(ValueError, match="name"):
+        GelSightPad(model, "missing")
