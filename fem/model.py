@@ -8,7 +8,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from fem import assembly, element, geometry, validation
+from fem import assembly, geometry, validation
 from fem.estimate import Estimate, direct_forces, pressure_load
 from fem.sparse_solver import DEFAULT_TOLERANCE, GroupSparseSolver
 
@@ -56,9 +56,7 @@ class BubbleModel:
         self.vertex_areas = _read_only(geometry.vertex_areas(n, triangles, self.triangle_areas))
         self.vertex_normals = _read_only(sign * geometry.vertex_normals(n, triangles, crosses))
         self.frames = _read_only(geometry.local_frames(vertices, triangles, sign * crosses))
-        self._strain = element.strain_displacement(vertices, triangles, self.frames, self.triangle_areas)
-        blocks = element.element_stiffness(self._strain, self.triangle_areas, self.stiffness, self.poisson)
-        self.K: sp.csr_matrix = assembly.assemble(blocks, triangles, n)
+        self.K: sp.csr_matrix = assembly.membrane_stiffness(vertices, triangles, self.stiffness, self.poisson)
 
     @classmethod
     def from_trimesh(cls, mesh, boundary=None, **parameters) -> "BubbleModel":

@@ -1,0 +1,111 @@
+"""Speed of the membrane FEM: assembly, direct estimate, group-sparse estimate, versus cvxpy.
+
+Run: ``.venv/bin/python bench/bench_fem.py`` (add ``--quick`` for fewer repeats).
+Prints medians on one core (BLAS limited to one thread), and the optimality of every
+sparse solve: the objective's excess over a tightly converged solve of the same frame.
+"""
+
+import argparse
+
+import common  # noqa: F401  (sets single-threaded BLAS before numpy loads)
+import numpy as np
+
+from fem import BubbleModel, elliptic_dome
+from fem.assembly import membrane_stiffness
+from fem.synthetic import moving_press
+
+SPARSITY = 3e-5  # m^2/N, lambda of the benchmark presses
+NOISE = 1e-4  # m, displacement noise (about a depth camera's at 5-10 cm)
+FRAMES = 30
+
+
+def bench_assembly(repeats):
+    for n in (390, 10_000):
+        vertices, triangles, _ = elliptic_dome(n)
+        t = common.median_seconds(lambda: membrane_stiffness(vertices, triangles, 800.0, 0.5), repeats)
+        print(f"assemble K, {n:>6} vertices: {t * 1e3:8.2f} ms")
+
+
+def bench_direct(repeats):
+    vertices, triangles, rim = elliptic_dome(2500)
+    model = BubbleModel(vertices, triangles, rim)
+    frame = moving_press(model, 3, NOISE, np.random.default_rng(0))[1]
+    t = common.median_seconds(lambda: model.estimate(frame.observed, frame.delta_p), 20 * repeats)
+    print(f"direct estimate, 2500 vertices: {t * 1e3:8.3f} ms")
+
+
+def bench_sparse_sequence(n_vertices, rng):
+    """Warm-started 30-frame press; returns (median s per frame, max objective excess, model, frames)."""
+    vertices, triangles, rim = elliptic_dome(n_vertices)
+    model = BubbleModel(vertices, triangles, rim)
+    frames = moving_press(model, FRAMES, NOISE, rng)
+    model.estimate(frames[0].observed, frames[0].delta_p, sparsity=SPARSITY)  # factorise once
+    previous, times, excess, iterations = None, [], [], []
+    for frame in frames:
+        start = common.time.perf_counter()
+        estimate = model.estimate(frame.observed, frame.delta_p, sparsity=SPARSITY, initial=previous)
+        times.append(common.time.perf_counter() - start)
+        iterations.append(estimate.solve.iterations)
+        best = model.estimate(frame.observed, frame.delta_p, sparsity=SPARSITY, tolerance=1e-9).solve.objective
+        excess.append(estimate.solve.objective / best - 1.0)
+        previous = estimate
+    print(f"sparse estimate, {n_vertices:>5} vertices, {FRAMES} warm-started frames: "
+          f"{np.median(times) * 1e3:7.2f} ms/frame median (max {np.max(times) * 1e3:.1f}), "
+          f"{np.median(iterations):.0f} iterations median, objective excess max {max(excess):.1e}")
+    return float(np.median(times)), model, frames
+
+
+def bench_cold(model, frames, repeats):
+    frame = frames[FRAMES // 2]
+    fresh = BubbleModel(model.vertices, model.triangles, model.rim)
+    start = common.time.perf_counter()
+    fresh.estimate(frame.observed, frame.delta_p, sparsity=SPARSITY)
+    first = common.time.perf_counter() - start
+    t = common.median_seconds(lambda: model.estimate(frame.observed, frame.delta_p, sparsity=SPARSITY), repeats)
+    print(f"sparse estimate, {model.n_vertices} vertices, cold start: {t * 1e3:.2f} ms "
+          f"(first call on a new model, factorisation included: {first * 1e3:.2f} ms)")
+    return t
+
+
+def bench_cvxpy(model, frames, our_time):
+    import cvxpy as cp
+
+    free = model.free_dofs
+    K = model.K[free][:, free]
+    u = cp.Variable(len(free))
+    observed = cp.Parameter(len(free))
+    load = cp.Parameter(len(free))
+    forces = cp.reshape(K @ u - load, (len(free) // 3, 3), order="C")
+    problem = cp.Problem(cp.Minimize(0.5 * cp.sum_squares(u - observed)
+                                     + SPARSITY * cp.sum(cp.norm(forces, 2, axis=1))))
+    for solver in ("CLARABEL", "SCS"):
+        times = []
+        for frame in frames[5:25:5]:
+            observed.value = frame.observed.ravel()[free]
+            load.value = (frame.delta_p * model.vertex_areas[:, None] * model.vertex_normals).ravel()[free]
+            start = common.time.perf_counter()
+            problem.solve(solver=solver)
+            times.append(common.time.perf_counter() - start)
+        t = float(np.median(times))
+        print(f"cvxpy + {solver:8s}, {model.n_vertices} vertices: {t * 1e3:8.1f} ms/frame "
+              f"-> ours is {t / our_time:6.0f}x faster")
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer repeats")
+    args = parser.parse_args()
+    repeats = 5 if args.quick else 21
+    print(common.machine_line())
+    print(f"sparse problems: dome press, noise {NOISE * 1e3:.2f} mm, lambda {SPARSITY:g} m^2/N, tolerance 1e-4")
+    bench_assembly(repeats)
+    bench_direct(repeats)
+    rng = np.random.default_rng(0)
+    small_time, small_model, small_frames = bench_sparse_sequence(400, rng)
+    bench_sparse_sequence(2500, rng)
+    bench_cold(small_model, small_frames, repeats)
+    bench_cvxpy(small_model, small_frames, small_time)
+
+
+if __name__ == "__main__":
+    main()
