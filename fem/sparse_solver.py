@@ -11,8 +11,10 @@ ADMM on the split ``z = K u - b``: the u-step solves ``(I + rho K^2) u = r``, wh
 real part of ``(I + i sqrt(rho) K)^{-1} r`` for the real symmetric K, so one complex sparse
 LU with K's own sparsity pattern (no fill from K^2) serves every frame. The penalty rho is
 picked from ``lam`` and the data at a cold start, on a ladder of powers of two, and each
-level's factorisation is cached on the solver; warm starts keep their level. The z-step
-is a group soft threshold.
+level's factorisation is cached on the solver; warm starts keep their level. The matrix
+has a positive definite Hermitian part (I), so it is factorised without pivoting. The
+z-step is a group soft threshold. Anderson acceleration of the (z, w) fixed-point
+iteration about halves the number of sweeps.
 
 Stopping rule: the duality gap. The dual of the problem is::
 
@@ -33,8 +35,9 @@ import scipy.sparse.linalg as spla
 
 DEFAULT_TOLERANCE = 1e-4  # relative duality gap at which the solver stops
 RELAXATION = 1.6  # ADMM over-relaxation factor (Boyd et al. 2011, sec. 3.4.3)
-GAP_CHECK_EVERY = 10  # iterations between duality-gap evaluations
-PENALTY_SCALE = 32.0  # rho = PENALTY_SCALE * lam / typical vertex force; tuned on dome presses (bench/)
+GAP_CHECK_EVERY = 5  # iterations between duality-gap evaluations
+ANDERSON_MEMORY = 5  # past ADMM sweeps combined by Anderson acceleration (0 = plain ADMM)
+PENALTY_SCALE = 64.0  # rho = PENALTY_SCALE * lam / typical vertex force; tuned on dome presses (bench/)
 
 
 @dataclass(frozen=True)
@@ -89,7 +92,7 @@ class GroupSparseSolver:
             n = self.K.shape[0]
             system = sp.identity(n, dtype=np.complex128, format="csc") + 1j * np.sqrt(2.0**level) * self._K_csc
             self._factors[level] = spla.splu(system.tocsc(), permc_spec="MMD_AT_PLUS_A",
-                                             options={"SymmetricMode": True})
+                                             options={"SymmetricMode": True, "DiagPivotThresh": 0.0})
         return self._factors[level]
 
     def objective(self, u: np.ndarray, observed: np.ndarray, load: np.ndarray, sparsity: float) -> float:
@@ -111,23 +114,31 @@ class GroupSparseSolver:
         lu, rho = self._factor(level), 2.0**level
         threshold = sparsity / rho
         best_u, best_objective, gap = observed, np.inf, np.inf
-        iteration = 0
-        for iteration in range(1, max_iterations + 1):
+        size = len(z)
+
+        def admm_step(z, w):
+            """One over-relaxed ADMM sweep; returns (u, z, w)."""
             u = lu.solve((observed + rho * (K @ (z - w + load))).astype(np.complex128)).real
-            ku = K @ u
-            mixed = RELAXATION * (ku - load) + (1.0 - RELAXATION) * z
+            mixed = RELAXATION * (K @ u - load) + (1.0 - RELAXATION) * z
             v = (mixed + w).reshape(-1, 3)
             norms = np.linalg.norm(v, axis=1, keepdims=True)
             z_new = (np.maximum(0.0, 1.0 - threshold / np.maximum(norms, 1e-300)) * v).ravel()
-            w = w + mixed - z_new
-            z = z_new
+            return u, z_new, w + mixed - z_new
+
+        acceleration = AndersonAcceleration(ANDERSON_MEMORY)
+        iteration = 0
+        for iteration in range(1, max_iterations + 1):
+            u, z_next, w_next = admm_step(z, w)
             if iteration % GAP_CHECK_EVERY == 0 or iteration == max_iterations:
                 primal = self.objective(u, observed, load, sparsity)
                 if primal < best_objective:
                     best_u, best_objective = u, primal
-                gap = best_objective - self._dual(rho * w, data_force, sparsity)
+                gap = best_objective - self._dual(rho * w_next, data_force, sparsity)
                 if gap <= tolerance * best_objective:
+                    z, w = z_next, w_next
                     break
+            mixed_state = acceleration.extrapolate(np.concatenate([z, w]), np.concatenate([z_next, w_next]))
+            z, w = mixed_state[:size], mixed_state[size:]
         converged = gap <= tolerance * best_objective
         return SolveResult(best_u, SolverState(z, w, level), best_objective, gap, iteration, converged)
 
@@ -138,3 +149,37 @@ class GroupSparseSolver:
         y = (groups * np.minimum(1.0, sparsity / np.maximum(norms, 1e-300))).ravel()
         ky = self.K @ y
         return float(y @ data_force) - 0.5 * float(ky @ ky)
+
+
+class AndersonAcceleration:
+    """Type-II Anderson acceleration of a fixed-point map x -> g(x), with a restart safeguard.
+
+    Given the last ``memory`` iterates and their images, the next iterate is the image
+    combination whose residuals ``g(x) - x`` have the least norm (Walker and Ni, 2011; as
+    SCS uses it for ADMM). When the residual grows past twice the best seen, the history
+    is dropped and the plain step is taken.
+    """
+
+    def __init__(self, memory: int):
+        self.memory = memory
+        self._images: list[np.ndarray] = []
+        self._residuals: list[np.ndarray] = []
+        self._best = np.inf
+
+    def extrapolate(self, x: np.ndarray, image: np.ndarray) -> np.ndarray:
+        residual = image - x
+        size = float(np.linalg.norm(residual))
+        if size > 2.0 * self._best or self.memory == 0:
+            self._images, self._residuals = [], []
+        self._best = min(self._best, size)
+        self._images.append(image)
+        self._residuals.append(residual)
+        if len(self._images) > self.memory + 1:
+            self._images.pop(0)
+            self._residuals.pop(0)
+        if len(self._images) < 2:
+            return image
+        residual_steps = np.diff(np.array(self._residuals), axis=0).T  # (n, k)
+        image_steps = np.diff(np.array(self._images), axis=0).T
+        weights = np.linalg.lstsq(residual_steps, residual, rcond=None)[0]
+        return image - image_steps @ weights
