@@ -1,0 +1,507 @@
+"""Calibration of a soft bubble: stiffness E*t, Poisson ratio and sparsity from F/T frames.
+
+The three membrane parameters are fitted by minimising a robust (Huber) error of the net
+contact force over at most ``max_frames`` frames with ground truth. Where the sensor
+description marks the wrist F/T mount as nominal (``calibrate_mount``), its rotation into
+the mesh frame and its force bias are fitted too (weighted Kabsch inside every evaluation)
+and reported apart from the three parameters.
+
+Search (bounded and deterministic): the sparsity is parametrised as ``lambda * E`` (m, the
+displacement scale below which forces are treated as noise). For every Poisson ratio of a
+grid the direct estimate (lambda = 0) is scanned over a log grid of stiffness; then for every
+non-zero sparsity of a grid the stiffness grid is scanned at the best Poisson ratio; the best
+point is refined by golden-section search on log stiffness and re-checked over the Poisson
+grid. Displacements are measured once per frame; only the FEM estimate is repeated.
+"""
+
+from __future__ import annotations
+
+import math
+import shlex
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from calibration.io import read_json, write_json_atomic
+
+FORMAT_VERSION = 1
+KIND = "bubble_calibration"
+GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+
+
+@dataclass(frozen=True)
+class CalibrationConfig:
+    """Settings of a bubble calibration (saved with it).
+
+    Attributes:
+        reference_frames: rows of each recording averaged as the contact-free reference.
+        stiffness_bounds: (low, high) N/m, bounds of E * t.
+        stiffness_steps: points of the log-spaced stiffness grid.
+        poisson_grid: Poisson ratios tried, each in [0, 0.5].
+        sparsity_scales_m: values of ``lambda * E`` tried, m (0 = the direct estimate).
+        refine_steps: golden-section steps on log stiffness around the best grid point.
+        huber_n: N, Huber threshold of the net-force error (vector norm per frame).
+        min_frames: fewest frames accepted. max_frames: most frames accepted.
+        min_contact_frames: fewest frames with contact accepted.
+        contact_displacement_m: a frame is in contact when a vertex moves more than this.
+    """
+
+    reference_frames: tuple[int, ...] = (0,)
+    stiffness_bounds: tuple[float, float] = (200.0, 20000.0)
+    stiffness_steps: int = 6
+    poisson_grid: tuple[float, ...] = (0.3, 0.4, 0.5)
+    sparsity_scales_m: tuple[float, ...] = (0.0, 3.0e-4, 1.0e-3, 3.0e-3)
+    refine_steps: int = 5
+    huber_n: float = 0.3
+    min_frames: int = 5
+    max_frames: int = 20
+    min_contact_frames: int = 3
+    contact_displacement_m: float = 5.0e-4
+
+    def __post_init__(self):
+        low, high = self.stiffness_bounds
+        if not 0 < low < high:
+            raise ValueError(f"stiffness_bounds: expected 0 < low < high N/m, got {self.stiffness_bounds}")
+        if any(not 0.0 <= nu <= 0.5 for nu in self.poisson_grid) or not self.poisson_grid:
+            raise ValueError(f"poisson_grid: expected values in [0, 0.5], got {self.poisson_grid}")
+        if any(s < 0 for s in self.sparsity_scales_m) or not self.sparsity_scales_m:
+            raise ValueError(f"sparsity_scales_m: expected values >= 0 m, got {self.sparsity_scales_m}")
+        if self.stiffness_steps < 2 or self.huber_n <= 0 or not 1 <= self.min_frames <= self.max_frames:
+            raise ValueError(f"calibration config: stiffness_steps >= 2, huber_n > 0 N, "
+                             f"1 <= min_frames <= max_frames; got {self}")
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "CalibrationConfig":
+        return cls(**{key: tuple(value) if isinstance(value, list) else value for key, value in data.items()})
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """A fitted bubble calibration.
+
+    Attributes:
+        sensor: name of the sensor description it belongs to.
+        stiffness: E * t, N/m. poisson: dimensionless. sparsity: lambda, m^2/N.
+        mount: the F/T mount used for ground truth (fitted when ``mount_fitted``), or None.
+        mount_fitted: whether rotation and bias were calibrated here.
+        config: the `CalibrationConfig`. front_end: the front end's settings (dict).
+        data: the recordings and frame rows it was fitted on.
+        report: fit report (per-axis errors on fitting and other frames, timings, mesh fit).
+        command: the command line that produced it.
+    """
+
+    sensor: str
+    stiffness: float
+    poisson: float
+    sparsity: float
+    mount: object
+    mount_fitted: bool
+    config: CalibrationConfig
+    front_end: dict
+    data: list
+    report: dict = field(default_factory=dict)
+    command: str = ""
+
+    def to_dict(self) -> dict:
+        return {"format_version": FORMAT_VERSION, "kind": KIND, "sensor": self.sensor,
+                "parameters": {"stiffness_n_per_m": self.stiffness, "poisson": self.poisson,
+                               "sparsity_m2_per_n": self.sparsity},
+                "force_torque_mount": None if self.mount is None else {**self.mount.to_dict(),
+                                                                       "fitted": self.mount_fitted},
+                "config": asdict(self.config), "front_end": self.front_end, "data": self.data,
+                "report": self.report, "command": self.command}
+
+    def save(self, path) -> Path:
+        """Write the calibration JSON atomically."""
+        return write_json_atomic(path, self.to_dict())
+
+    @classmethod
+    def load(cls, path) -> "Calibration":
+        """Read a calibration JSON; raises ValueError naming the file when it is not one."""
+        from tactile.bubble.description import ForceTorqueMount
+
+        data = read_json(path, "bubble calibration")
+        if data.get("kind") != KIND or data.get("format_version") != FORMAT_VERSION:
+            raise ValueError(f"{path}: not a bubble calibration of format version {FORMAT_VERSION} "
+                             f"(kind {data.get('kind')!r}, version {data.get('format_version')!r})")
+        try:
+            parameters = data["parameters"]
+            mount_data = data.get("force_torque_mount")
+            mount = None
+            if mount_data is not None:
+                mount = ForceTorqueMount(
+                    columns=tuple(mount_data["columns"]),
+                    rotation=np.array(mount_data["sensor_from_ft_rotation"], dtype=float),
+                    force_bias=np.array(mount_data["force_bias_n"], dtype=float),
+                    torque_bias=np.array(mount_data["torque_bias_nm"], dtype=float), calibrate=False)
+            calibration = cls(sensor=str(data["sensor"]), stiffness=float(parameters["stiffness_n_per_m"]),
+                              poisson=float(parameters["poisson"]),
+                              sparsity=float(parameters["sparsity_m2_per_n"]), mount=mount,
+                              mount_fitted=bool(mount_data and mount_data.get("fitted")),
+                              config=CalibrationConfig.from_dict(data["config"]), front_end=data["front_end"],
+                              data=data["data"], report=data.get("report", {}), command=data.get("command", ""))
+        except (KeyError, TypeError, ValueError) as error:
+            raise ValueError(f"{path}: malformed bubble calibration ({error!r})") from error
+        if not (calibration.stiffness > 0 and 0 <= calibration.poisson <= 0.5 and calibration.sparsity >= 0):
+            raise ValueError(f"{path}: parameters out of range: {parameters}")
+        return calibration
+
+    def sensor_description(self, description):
+        """The description with this calibration's F/T mount (unchanged when it has none)."""
+        return description if self.mount is None else description.with_force_torque(self.mount)
+
+    def front_end_config(self):
+        from tactile.bubble.sensor import FrontEndConfig
+
+        return FrontEndConfig.from_dict(self.front_end)
+
+
+def fit_mount(estimated: np.ndarray, raw: np.ndarray, huber: float, iterations: int = 30):
+    """Rotation R and bias b with ``estimated ~ R (raw - b)``, robustly (Huber IRLS on Kabsch).
+
+    Args:
+        estimated: (n, 3) N, estimated net forces, mesh frame.
+        raw: (n, 3) N, raw F/T forces.
+        huber: N, Huber threshold.
+    Returns:
+        ``(R (3, 3), b (3,) N, residual norms (n,) N)``.
+    """
+    weights = np.ones(len(raw))
+    for _ in range(iterations):
+        w = weights / weights.sum()
+        mean_e, mean_r = w @ estimated, w @ raw
+        cross = ((raw - mean_r) * w[:, None]).T @ (estimated - mean_e)  # (3, 3)
+        u, _, vt = np.linalg.svd(cross)
+        flip = np.diag([1.0, 1.0, np.sign(np.linalg.det(vt.T @ u.T))])
+        rotation = vt.T @ flip @ u.T
+        bias = mean_r - rotation.T @ mean_e
+        residual = np.linalg.norm(estimated - (raw - bias) @ rotation.T, axis=1)
+        updated = np.minimum(1.0, huber / np.maximum(residual, 1e-12))
+        if np.allclose(updated, weights, atol=1e-6):
+            break
+        weights = updated
+    return rotation, bias, residual
+
+
+def huber_loss(residual: np.ndarray, delta: float) -> float:
+    """Mean Huber loss, N^2, of residual norms (n,) N."""
+    small = residual <= delta
+    return float(np.mean(np.where(small, 0.5 * residual**2, delta * (residual - 0.5 * delta))))
+
+
+def error_table(estimated, truth, rows=None, normals=None) -> dict:
+    """Errors of net forces against ground truth over some rows.
+
+    Args:
+        estimated, truth: (F, 3) N. rows: indices used (default all).
+        normals: optional (F, 3) unit contact normals (pointing out of the bubble), to split
+            each force into its normal part and its shear (tangential) part.
+    Returns:
+        dict with ``n``, per-axis ``rmse_n`` (3,), ``corr`` (3,), ``vector_rmse_n``,
+        ``magnitude_corr``, ``peak_n`` (largest truth magnitude); with normals also
+        ``normal_rmse_n``, ``shear_rmse_n``, ``peak_normal_n``, ``peak_shear_n``.
+    """
+    estimated, truth = np.asarray(estimated, dtype=float), np.asarray(truth, dtype=float)
+    rows = np.arange(len(truth)) if rows is None else np.asarray(rows, dtype=np.int64)
+    e, t = estimated[rows], truth[rows]
+    error = e - t
+
+    def corr(a, b):
+        return float(np.corrcoef(a, b)[0, 1]) if len(a) > 2 and np.std(a) > 0 and np.std(b) > 0 else float("nan")
+
+    table = {"n": int(len(rows)), "rmse_n": np.sqrt(np.mean(error**2, axis=0)).tolist(),
+             "corr": [corr(e[:, k], t[:, k]) for k in range(3)],
+             "vector_rmse_n": float(np.sqrt(np.mean(np.sum(error**2, axis=1)))),
+             "magnitude_corr": corr(np.linalg.norm(e, axis=1), np.linalg.norm(t, axis=1)),
+             "peak_n": float(np.max(np.linalg.norm(t, axis=1))) if len(t) else 0.0}
+    if normals is not None:
+        n = np.asarray(normals, dtype=float)[rows]
+        normal_e, normal_t = np.einsum("ij,ij->i", e, n), np.einsum("ij,ij->i", t, n)
+        shear_e, shear_t = e - normal_e[:, None] * n, t - normal_t[:, None] * n
+        table.update(normal_rmse_n=float(np.sqrt(np.mean((normal_e - normal_t) ** 2))),
+                     shear_rmse_n=float(np.sqrt(np.mean(np.sum((shear_e - shear_t) ** 2, axis=1)))),
+                     peak_normal_n=float(np.max(np.abs(normal_t))) if len(t) else 0.0,
+                     peak_shear_n=float(np.max(np.linalg.norm(shear_t, axis=1))) if len(t) else 0.0)
+    return table
+
+
+@dataclass
+class _Source:
+    """One recording's measured calibration frames."""
+
+    recording: object
+    sensor: object
+    rows: np.ndarray
+    observations: list
+    delta_p: np.ndarray
+    raw_forces: np.ndarray
+
+
+def _measure(recording, description, rows, reference_frames, front_end, progress) -> _Source:
+    """Flow + lifting of a recording up to its last calibration row (sequential, as a stream)."""
+    from tactile.bubble.sensor import BubbleSensor
+
+    sensor = BubbleSensor.from_recording(recording, description, reference_frames, config=front_end)
+    wanted = set(int(r) for r in rows)
+    observations = {}
+    for row in range(max(wanted) + 1):
+        frame = recording.frames[row]
+        observation = sensor.observe(recording.color(frame), recording.depth(frame, description.depth_unit_m))
+        if row in wanted:
+            observations[row] = observation
+        if progress is not None:
+            progress.update(1)
+    pressure = description.pressure_pa(recording.column(description.pressure_column))
+    raw = np.column_stack([recording.column(c) for c in description.force_torque.columns[:3]])
+    rows = np.asarray(sorted(wanted), dtype=np.int64)
+    return _Source(recording, sensor, rows, [observations[r] for r in rows],
+                   pressure[rows] - sensor.reference_pressure_pa, raw[rows])
+
+
+class _Objective:
+    """Net forces and robust loss of the calibration frames for given parameters (cached)."""
+
+    def __init__(self, sources: list, mount, fit_mount_too: bool, huber: float):
+        self.sources, self.mount, self.fit_mount_too, self.huber = sources, mount, fit_mount_too, huber
+        self.raw = np.concatenate([s.raw_forces for s in sources])
+        self._models, self._fills, self._warm, self._cache = {}, {}, {}, {}
+        self.evaluations = 0
+
+    def _model(self, k: int, stiffness: float, poisson: float):
+        from tactile.bubble.lifting import ZeroForceFill
+
+        key = (k, stiffness, poisson)
+        if key not in self._models:
+            self._models[key] = self.sources[k].sensor.model.with_parameters(stiffness=stiffness, poisson=poisson)
+        if (k, poisson) not in self._fills:
+            model = self._models[key]
+            self._fills[(k, poisson)] = ZeroForceFill(model.K, model.rim)
+        return self._models[key], self._fills[(k, poisson)]
+
+    def net_forces(self, stiffness: float, poisson: float, scale_m: float) -> np.ndarray:
+        """(n, 3) N, net forces of all calibration frames."""
+        forces = []
+        for k, source in enumerate(self.sources):
+            model, fill = self._model(k, stiffness, poisson)
+            for j, observation in enumerate(source.observations):
+                warm_key = (k, j, stiffness, poisson)
+                initial = self._warm.get(warm_key) if scale_m > 0 else None
+                estimate = model.estimate(fill(observation), float(source.delta_p[j]),
+                                          sparsity=scale_m / stiffness, initial=initial)
+                if scale_m > 0:
+                    self._warm[warm_key] = estimate
+                forces.append(estimate.net_force)
+        return np.array(forces)
+
+    def __call__(self, stiffness: float, poisson: float, scale_m: float) -> float:
+        key = (round(stiffness, 9), poisson, scale_m)
+        if key not in self._cache:
+            self.evaluations += 1
+            estimated = self.net_forces(stiffness, poisson, scale_m)
+            if self.fit_mount_too:
+                rotation, bias, residual = fit_mount(estimated, self.raw, self.huber)
+            else:
+                rotation, bias = self.mount.rotation, self.mount.force_bias
+                residual = np.linalg.norm(estimated - (self.raw - bias) @ rotation.T, axis=1)
+            self._cache[key] = (huber_loss(residual, self.huber), rotation, bias, estimated)
+        return self._cache[key][0]
+
+    def details(self, stiffness: float, poisson: float, scale_m: float):
+        self(stiffness, poisson, scale_m)
+        return self._cache[(round(stiffness, 9), poisson, scale_m)]
+
+
+def _golden_log(function, low: float, high: float, steps: int) -> float:
+    """Golden-section search of ``function(x)`` over log x in [low, high]; returns the best x seen."""
+    a, b = math.log(low), math.log(high)
+    c, d = b - GOLDEN * (b - a), a + GOLDEN * (b - a)
+    fc, fd = function(math.exp(c)), function(math.exp(d))
+    best = (fc, c) if fc <= fd else (fd, d)
+    for _ in range(steps):
+        if fc <= fd:
+            b, d, fd = d, c, fc
+            c = b - GOLDEN * (b - a)
+            fc = function(math.exp(c))
+        else:
+            a, c, fc = c, d, fd
+            d = a + GOLDEN * (b - a)
+            fd = function(math.exp(d))
+        best = min(best, (fc, c), (fd, d))
+    return math.exp(best[1])
+
+
+def calibrate(sources, description, config: CalibrationConfig = CalibrationConfig(), front_end=None,
+              progress: bool = False, command: str = "") -> Calibration:
+    """Fit stiffness, Poisson ratio and sparsity (and the F/T mount where nominal).
+
+    Args:
+        sources: list of ``(recording, rows)``: opened `tactile.bubble.Recording` objects and the
+            frames.csv rows of each used for fitting (at most ``config.max_frames`` in all).
+        description: the `tactile.bubble.SensorDescription` (must have a force_torque section).
+        config: the search's settings. front_end: a `tactile.bubble.FrontEndConfig` (default one).
+        progress: show tqdm progress bars. command: the command line, stored with the result.
+    Returns:
+        the `Calibration`, whose report holds the fitting-frame errors and the fit time.
+    Raises:
+        ValueError: too few or too many frames, too few frames with contact, no ground truth.
+    """
+    from tactile.bubble.sensor import FrontEndConfig
+
+    front_end = FrontEndConfig() if front_end is None else front_end
+    if description.force_torque is None:
+        raise ValueError(f"{description.source}: has no force_torque section; calibration needs F/T ground truth")
+    sources = [(recording, np.unique(np.asarray(rows, dtype=np.int64))) for recording, rows in sources]
+    total = sum(len(rows) for _, rows in sources)
+    if total < config.min_frames:
+        raise ValueError(f"frames: {total} calibration frames given, at least {config.min_frames} are needed")
+    if total > config.max_frames:
+        raise ValueError(f"frames: {total} calibration frames given, at most {config.max_frames} are allowed")
+    for recording, rows in sources:
+        if rows.min() < 0 or rows.max() >= recording.n_frames:
+            raise ValueError(f"frames: rows {rows.tolist()} outside the {recording.n_frames} frames of "
+                             f"{recording.directory}")
+    start = time.perf_counter()
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=sum(int(rows.max()) + 1 for _, rows in sources), desc="measuring", unit="frame")
+    measured = [_measure(recording, description, rows, config.reference_frames, front_end, bar)
+                for recording, rows in sources]
+    if bar is not None:
+        bar.close()
+    moving = np.concatenate([[np.abs(o.displacements).max() for o in s.observations] for s in measured])
+    n_contact = int(np.sum(moving > config.contact_displacement_m))
+    if n_contact < config.min_contact_frames:
+        raise ValueError(f"frames: only {n_contact} of {total} calibration frames show contact (a vertex moving "
+                         f"more than {config.contact_displacement_m * 1e3:.2g} mm); at least "
+                         f"{config.min_contact_frames} are needed")
+    mount = description.force_torque
+    objective = _Objective(measured, mount, mount.calibrate, config.huber_n)
+    low, high = config.stiffness_bounds
+    grid = np.exp(np.linspace(math.log(low), math.log(high), config.stiffness_steps))
+    candidates = []
+    direct_scales = [s for s in config.sparsity_scales_m if s == 0.0]
+    sparse_scales = [s for s in config.sparsity_scales_m if s > 0.0]
+    for poisson in config.poisson_grid:
+        for scale in direct_scales:
+            candidates += [(objective(e, poisson, scale), e, poisson, scale) for e in grid]
+    best_poisson = min(candidates)[2] if candidates else config.poisson_grid[-1]
+    scales = tqdm_iter(sparse_scales, progress, "sparsity grid")
+    for scale in scales:
+        candidates += [(objective(e, best_poisson, scale), e, best_poisson, scale) for e in grid]
+    _, stiffness, poisson, scale = min(candidates)
+    index = int(np.argmin(np.abs(np.log(grid) - math.log(stiffness))))
+    lower, upper = grid[max(index - 1, 0)], grid[min(index + 1, len(grid) - 1)]
+    stiffness = _golden_log(lambda e: objective(e, poisson, scale), lower, upper, config.refine_steps)
+    poisson = min(config.poisson_grid, key=lambda nu: objective(stiffness, nu, scale))
+    loss, rotation, bias, estimated = objective.details(stiffness, poisson, scale)
+    fit_seconds = time.perf_counter() - start
+    from tactile.bubble.description import ForceTorqueMount
+
+    fitted = ForceTorqueMount(columns=mount.columns, rotation=rotation, force_bias=bias,
+                              torque_bias=mount.torque_bias, calibrate=False)
+    truth = fitted.forces_in_sensor(objective.raw)
+    report = {"fit_seconds": fit_seconds, "evaluations": objective.evaluations, "huber_loss_n2": loss,
+              "contact_frames": n_contact, "fitting_frames": error_table(estimated, truth),
+              "mesh_fit": [s.sensor.mesh_fit.to_dict() for s in measured],
+              "sparsity_scale_m": scale}
+    if mount.calibrate:
+        angle = math.degrees(math.acos(np.clip((np.trace(rotation @ mount.rotation.T) - 1) / 2, -1, 1)))
+        report["mount_rotation_from_nominal_deg"] = angle
+    data = [{"recording": _portable(recording.directory), "rows": rows.tolist(),
+             "frames": recording.frames[rows].tolist()} for recording, rows in sources]
+    return Calibration(sensor=description.name, stiffness=float(stiffness), poisson=float(poisson),
+                       sparsity=float(scale / stiffness), mount=fitted if mount.calibrate else mount,
+                       mount_fitted=mount.calibrate, config=config, front_end=front_end.to_dict(), data=data,
+                       report=report, command=command or shlex.join(sys.argv))
+
+
+def tqdm_iter(items, progress: bool, description: str):
+    if not progress:
+        return items
+    from tqdm import tqdm
+
+    return tqdm(items, desc=description)
+
+
+def _portable(directory: Path) -> str:
+    """The recording's path relative to the working directory when inside it, else its name."""
+    try:
+        return str(Path(directory).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return Path(directory).name
+
+
+@dataclass(frozen=True)
+class EstimateTable:
+    """Per-frame estimates of one recording (F frames, M vertices), mesh frame.
+
+    Attributes:
+        frames: (F,) int. t_s: (F,) s. wrench: (F, 6) N, N*m. contact_area: (F,) m^2.
+        normal_pressure: (F, M) Pa. contact_normal: (F, 3) unit, pressure-weighted normal of the
+            contact (mesh z where there is none). truth: (F, 3) N ground-truth force, or None.
+        vertices: (M, 3) m reference mesh. triangles: (T, 3).
+    """
+
+    frames: np.ndarray
+    t_s: np.ndarray
+    wrench: np.ndarray
+    contact_area: np.ndarray
+    normal_pressure: np.ndarray
+    contact_normal: np.ndarray
+    truth: np.ndarray | None
+    vertices: np.ndarray
+    triangles: np.ndarray
+
+    def errors(self, rows=None) -> dict:
+        """`error_table` of the net force against the truth (requires ground truth)."""
+        if self.truth is None:
+            raise ValueError("the recording has no ground truth")
+        return error_table(self.wrench[:, :3], self.truth, rows, normals=self.contact_normal)
+
+
+def estimate_recording(recording, description, calibration: Calibration, progress: bool = True) -> EstimateTable:
+    """Run the calibrated front end over every frame of a recording, in order.
+
+    Args:
+        recording: an opened `tactile.bubble.Recording` (any number of frames).
+        description: the `SensorDescription` (its F/T mount is replaced by the calibration's).
+        calibration: the `Calibration`.
+        progress: show a tqdm progress bar.
+    """
+    from tactile.bubble.sensor import BubbleSensor
+
+    description = calibration.sensor_description(description)
+    sensor = BubbleSensor.from_recording(recording, description, calibration.config.reference_frames,
+                                         stiffness=calibration.stiffness, poisson=calibration.poisson,
+                                         sparsity=calibration.sparsity, config=calibration.front_end_config())
+    pressures = description.pressure_pa(recording.column(description.pressure_column))
+    n = recording.n_frames
+    wrench, area = np.zeros((n, 6)), np.zeros(n)
+    pressure = np.zeros((n, sensor.model.n_vertices))
+    normals = np.tile([0.0, 0.0, 1.0], (n, 1))
+    rows = range(n)
+    if progress:
+        from tqdm import tqdm
+
+        rows = tqdm(rows, desc=f"estimating {recording.directory.name}", unit="frame")
+    for row in rows:
+        frame = recording.frames[row]
+        estimate = sensor.estimate(recording.color(frame), recording.depth(frame, description.depth_unit_m),
+                                   float(pressures[row]))
+        wrench[row], area[row], pressure[row] = estimate.wrench, estimate.contact_area, estimate.normal_pressure
+        weights = np.clip(estimate.normal_pressure, 0.0, None) * sensor.model.vertex_areas * sensor.model.interior
+        if weights.sum() > 0:
+            normal = weights @ sensor.model.vertex_normals
+            normals[row] = normal / np.linalg.norm(normal)
+    truth = None
+    mount = description.force_torque
+    if mount is not None and recording.has_columns(mount.columns[:3]):
+        truth = mount.forces_in_sensor(np.column_stack([recording.column(c) for c in mount.columns[:3]]))
+    return EstimateTable(frames=recording.frames.copy(), t_s=recording.times.copy(), wrench=wrench,
+                         contact_area=area, normal_pressure=pressure, contact_normal=normals, truth=truth,
+                         vertices=np.asarray(sensor.model.vertices), triangles=np.asarray(sensor.model.triangles))
