@@ -1,8 +1,8 @@
 """Speed of the membrane FEM: assembly, direct estimate, group-sparse estimate, versus cvxpy.
 
 Run: ``.venv/bin/python bench/bench_fem.py`` (add ``--quick`` for fewer repeats).
-Prints medians on one core (BLAS limited to one thread), and the optimality of every
-sparse solve: the objective's excess over a tightly converged solve of the same frame.
+Prints medians on one core (BLAS limited to one thread), and the optimality of the sparse
+solves: their certified duality gap and, on three frames, the excess over a tight solve.
 """
 
 import argparse
@@ -35,23 +35,33 @@ def bench_direct(repeats):
 
 
 def bench_sparse_sequence(n_vertices, rng):
-    """Warm-started 30-frame press; returns (median s per frame, max objective excess, model, frames)."""
+    """Warm-started 30-frame press; returns (median s per frame, model, frames).
+
+    Optimality: every solve stops at a duality gap <= 1e-4 of its objective, which bounds its
+    excess over the optimum; three frames are also checked against a solve to gap 1e-8.
+    """
     vertices, triangles, rim = elliptic_dome(n_vertices)
     model = BubbleModel(vertices, triangles, rim)
     frames = moving_press(model, FRAMES, NOISE, rng)
     model.estimate(frames[0].observed, frames[0].delta_p, sparsity=SPARSITY)  # factorise once
-    previous, times, excess, iterations = None, [], [], []
+    previous, times, certified, iterations, estimates = None, [], [], [], []
     for frame in frames:
         start = common.time.perf_counter()
         estimate = model.estimate(frame.observed, frame.delta_p, sparsity=SPARSITY, initial=previous)
         times.append(common.time.perf_counter() - start)
         iterations.append(estimate.solve.iterations)
-        best = model.estimate(frame.observed, frame.delta_p, sparsity=SPARSITY, tolerance=1e-9).solve.objective
-        excess.append(estimate.solve.objective / best - 1.0)
+        certified.append(estimate.solve.gap / estimate.solve.objective)
+        estimates.append(estimate)
         previous = estimate
+    checked = []
+    for k in (0, FRAMES // 2, FRAMES - 1):
+        best = model.estimate(frames[k].observed, frames[k].delta_p, sparsity=SPARSITY, tolerance=1e-8,
+                              initial=estimates[k]).solve.objective
+        checked.append(estimates[k].solve.objective / best - 1.0)
     print(f"sparse estimate, {n_vertices:>5} vertices, {FRAMES} warm-started frames: "
           f"{np.median(times) * 1e3:7.2f} ms/frame median (max {np.max(times) * 1e3:.1f}), "
-          f"{np.median(iterations):.0f} iterations median, objective excess max {max(excess):.1e}")
+          f"{np.median(iterations):.0f} iterations median; relative duality gap max {max(certified):.1e}, "
+          f"excess over a 1e-8 solve on 3 frames max {max(checked):.1e}")
     return float(np.median(times)), model, frames
 
 

@@ -7,11 +7,12 @@ Problem, over the free (non-rim) dofs with the rim held at zero displacement::
 with ``K`` the free-free block of the stiffness (N/m), ``U`` the observed displacements (m),
 ``b = dp a n`` the pressure load (N) and ``f_i`` the 3-vector force at free vertex i.
 
-ADMM on the split ``z = K u - b``: the u-step solves ``(I + rho K^2) u = r``, which is the
-real part of ``(I + i sqrt(rho) K)^{-1} r`` for the real symmetric K, so one complex sparse
-LU with K's own sparsity pattern (no fill from K^2) serves every frame. The penalty rho is
+ADMM on the split ``z = K u - b``: the u-step solves ``(I + rho K^2) u = U + rho K q``,
+which is the real part of ``(I + i sqrt(rho) K)^{-1} (U + i sqrt(rho) q)`` for the real
+symmetric K, so one complex sparse LU with K's own sparsity pattern (no fill from K^2)
+serves every frame. The penalty rho is
 picked from ``lam`` and the data at a cold start, on a ladder of powers of two, and each
-level's factorisation is cached on the solver; warm starts keep their level. The matrix
+level's factorisation is cached on the solver; warm starts tune the level from frame to frame (see `GroupSparseSolver.solve`). The matrix
 has a positive definite Hermitian part (I), so it is factorised without pivoting. The
 z-step is a group soft threshold. Anderson acceleration of the (z, w) fixed-point
 iteration about halves the number of sweeps.
@@ -43,11 +44,15 @@ PENALTY_SCALE = 64.0  # rho = PENALTY_SCALE * lam / typical vertex force; tuned 
 @dataclass(frozen=True)
 class SolverState:
     """ADMM iterates kept for a warm start: split variable z (N), scaled multiplier w (N),
-    and the penalty level (``rho = 2**level``) they belong to."""
+    the penalty level (``rho = 2**level``) they belong to, and the penalty search: the
+    direction of the last level step and the sweep counts of this and the previous frame."""
 
     z: np.ndarray
     w: np.ndarray
     level: int
+    direction: int
+    iterations: int
+    previous_iterations: float
 
 
 @dataclass(frozen=True)
@@ -106,19 +111,27 @@ class GroupSparseSolver:
         """Minimise the objective for observed free displacements ``U`` (n,) m and load ``b`` (n,) N."""
         K = self.K
         data_force = K @ observed - load  # K U - b, N
+        direction, previous_iterations = 1, np.inf
         if state is None:
             level = self.penalty_level(data_force, sparsity)
             z, w = data_force.copy(), np.zeros_like(data_force)
         else:
-            level, z, w = state.level, state.z.copy(), state.w.copy()
+            # Warm starts tune the penalty across frames by hill climbing: keep stepping the
+            # level in one direction while the sweep count falls, turn back when it rises.
+            # Rescaling w keeps the multiplier rho * w.
+            direction = state.direction if state.iterations <= state.previous_iterations else -state.direction
+            level, previous_iterations = state.level + direction, state.iterations
+            z, w = state.z.copy(), state.w * 2.0 ** (state.level - level)
         lu, rho = self._factor(level), 2.0**level
+        root_rho = np.sqrt(rho)
         threshold = sparsity / rho
         best_u, best_objective, gap = observed, np.inf, np.inf
         size = len(z)
 
         def admm_step(z, w):
             """One over-relaxed ADMM sweep; returns (u, z, w)."""
-            u = lu.solve((observed + rho * (K @ (z - w + load))).astype(np.complex128)).real
+            # Re[(I + i s K)^-1 (U + i s q)] = (I + rho K^2)^-1 (U + rho K q), s = sqrt(rho)
+            u = lu.solve(observed + 1j * root_rho * (z - w + load)).real
             mixed = RELAXATION * (K @ u - load) + (1.0 - RELAXATION) * z
             v = (mixed + w).reshape(-1, 3)
             norms = np.linalg.norm(v, axis=1, keepdims=True)
@@ -140,7 +153,7 @@ class GroupSparseSolver:
             mixed_state = acceleration.extrapolate(np.concatenate([z, w]), np.concatenate([z_next, w_next]))
             z, w = mixed_state[:size], mixed_state[size:]
         converged = gap <= tolerance * best_objective
-        return SolveResult(best_u, SolverState(z, w, level), best_objective, gap, iteration, converged)
+        return SolveResult(best_u, SolverState(z, w, level, direction, iteration, previous_iterations), best_objective, gap, iteration, converged)
 
     def _dual(self, y: np.ndarray, data_force: np.ndarray, sparsity: float) -> float:
         """Dual objective, m^2, at the multiplier ``y`` (m^2/N) projected onto the balls |y_i| <= lam."""
