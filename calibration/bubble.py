@@ -17,8 +17,6 @@ grid. Displacements are measured once per frame; only the FEM estimate is repeat
 from __future__ import annotations
 
 import math
-import shlex
-import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -53,7 +51,7 @@ class CalibrationConfig:
     stiffness_bounds: tuple[float, float] = (200.0, 20000.0)
     stiffness_steps: int = 6
     poisson_grid: tuple[float, ...] = (0.3, 0.4, 0.5)
-    sparsity_scales_m: tuple[float, ...] = (0.0, 3.0e-4, 1.0e-3, 3.0e-3)
+    sparsity_scales_m: tuple[float, ...] = (0.0, 1.0e-3, 3.0e-3, 1.0e-2)
     refine_steps: int = 5
     huber_n: float = 0.3
     min_frames: int = 5
@@ -229,18 +227,26 @@ def error_table(estimated, truth, rows=None, normals=None) -> dict:
 
 
 @dataclass
-class _Source:
-    """One recording's measured calibration frames."""
+class MeasuredFrames:
+    """The calibration frames of one recording, measured once.
 
-    recording: object
-    sensor: object
-    rows: np.ndarray
+    Attributes:
+        model: the `fem.BubbleModel` on the recording's reference mesh (its parameters are
+            replaced during the search).
+        observations: list of n `tactile.bubble.Observation` (raw displacements, m).
+        delta_p: (n,) Pa, pressure change from the reference.
+        raw_forces: (n, 3) N, the raw F/T forces (before the mount's rotation and bias).
+        mesh_fit: the `DomeFit` of the reference mesh, or None.
+    """
+
+    model: object
     observations: list
     delta_p: np.ndarray
     raw_forces: np.ndarray
+    mesh_fit: object = None
 
 
-def _measure(recording, description, rows, reference_frames, front_end, progress) -> _Source:
+def _measure(recording, description, rows, reference_frames, front_end, progress) -> MeasuredFrames:
     """Flow + lifting of a recording up to its last calibration row (sequential, as a stream)."""
     from tactile.bubble.sensor import BubbleSensor
 
@@ -257,8 +263,8 @@ def _measure(recording, description, rows, reference_frames, front_end, progress
     pressure = description.pressure_pa(recording.column(description.pressure_column))
     raw = np.column_stack([recording.column(c) for c in description.force_torque.columns[:3]])
     rows = np.asarray(sorted(wanted), dtype=np.int64)
-    return _Source(recording, sensor, rows, [observations[r] for r in rows],
-                   pressure[rows] - sensor.reference_pressure_pa, raw[rows])
+    return MeasuredFrames(sensor.model, [observations[r] for r in rows],
+                          pressure[rows] - sensor.reference_pressure_pa, raw[rows], sensor.mesh_fit)
 
 
 class _Objective:
@@ -275,21 +281,24 @@ class _Objective:
 
         key = (k, stiffness, poisson)
         if key not in self._models:
-            self._models[key] = self.sources[k].sensor.model.with_parameters(stiffness=stiffness, poisson=poisson)
-        if (k, poisson) not in self._fills:
+            self._models[key] = self.sources[k].model.with_parameters(stiffness=stiffness, poisson=poisson)
+        if key not in self._fills:
             model = self._models[key]
-            self._fills[(k, poisson)] = ZeroForceFill(model.K, model.rim)
-        return self._models[key], self._fills[(k, poisson)]
+            self._fills[key] = ZeroForceFill(model.K, model.rim)
+        return self._models[key], self._fills[key]
 
     def net_forces(self, stiffness: float, poisson: float, scale_m: float) -> np.ndarray:
         """(n, 3) N, net forces of all calibration frames."""
+        from tactile.bubble.sensor import pressure_load
+
         forces = []
         for k, source in enumerate(self.sources):
             model, fill = self._model(k, stiffness, poisson)
             for j, observation in enumerate(source.observations):
                 warm_key = (k, j, stiffness, poisson)
                 initial = self._warm.get(warm_key) if scale_m > 0 else None
-                estimate = model.estimate(fill(observation), float(source.delta_p[j]),
+                delta_p = float(source.delta_p[j])
+                estimate = model.estimate(fill(observation, pressure_load(model, delta_p)), delta_p,
                                           sparsity=scale_m / stiffness, initial=initial)
                 if scale_m > 0:
                     self._warm[warm_key] = estimate
@@ -333,6 +342,46 @@ def _golden_log(function, low: float, high: float, steps: int) -> float:
     return math.exp(best[1])
 
 
+def fit_parameters(measured: list, mount, config: CalibrationConfig, progress: bool = False):
+    """The search of the module docstring over measured frames.
+
+    Args:
+        measured: `MeasuredFrames` of one or more recordings.
+        mount: the nominal `ForceTorqueMount`; fitted too when ``mount.calibrate``.
+        config: the search's settings.
+    Returns:
+        ``(stiffness N/m, poisson, sparsity scale lambda*E m, loss N^2, rotation (3, 3), bias (3,) N,
+        estimated net forces (n, 3) N, contact frame count, evaluations)``.
+    Raises:
+        ValueError: when fewer than ``config.min_contact_frames`` frames show contact.
+    """
+    total = sum(len(m.observations) for m in measured)
+    moving = np.concatenate([[np.abs(o.displacements).max() for o in m.observations] for m in measured])
+    n_contact = int(np.sum(moving > config.contact_displacement_m))
+    if n_contact < config.min_contact_frames:
+        raise ValueError(f"frames: only {n_contact} of {total} calibration frames show contact (a vertex moving "
+                         f"more than {config.contact_displacement_m * 1e3:.2g} mm); at least "
+                         f"{config.min_contact_frames} are needed")
+    objective = _Objective(measured, mount, mount.calibrate, config.huber_n)
+    low, high = config.stiffness_bounds
+    grid = np.exp(np.linspace(math.log(low), math.log(high), config.stiffness_steps))
+    candidates = []
+    sparse_scales = [s for s in config.sparsity_scales_m if s > 0.0]
+    if 0.0 in config.sparsity_scales_m:
+        for poisson in config.poisson_grid:
+            candidates += [(objective(e, poisson, 0.0), e, poisson, 0.0) for e in grid]
+    best_poisson = min(candidates)[2] if candidates else config.poisson_grid[-1]
+    for scale in tqdm_iter(sparse_scales, progress, "sparsity grid"):
+        candidates += [(objective(e, best_poisson, scale), e, best_poisson, scale) for e in grid]
+    _, stiffness, poisson, scale = min(candidates)
+    index = int(np.argmin(np.abs(np.log(grid) - math.log(stiffness))))
+    lower, upper = grid[max(index - 1, 0)], grid[min(index + 1, len(grid) - 1)]
+    stiffness = _golden_log(lambda e: objective(e, poisson, scale), lower, upper, config.refine_steps)
+    poisson = min(config.poisson_grid, key=lambda nu: objective(stiffness, nu, scale))
+    loss, rotation, bias, estimated = objective.details(stiffness, poisson, scale)
+    return stiffness, poisson, scale, loss, rotation, bias, estimated, n_contact, objective.evaluations
+
+
 def calibrate(sources, description, config: CalibrationConfig = CalibrationConfig(), front_end=None,
               progress: bool = False, command: str = "") -> Calibration:
     """Fit stiffness, Poisson ratio and sparsity (and the F/T mount where nominal).
@@ -373,41 +422,18 @@ def calibrate(sources, description, config: CalibrationConfig = CalibrationConfi
                 for recording, rows in sources]
     if bar is not None:
         bar.close()
-    moving = np.concatenate([[np.abs(o.displacements).max() for o in s.observations] for s in measured])
-    n_contact = int(np.sum(moving > config.contact_displacement_m))
-    if n_contact < config.min_contact_frames:
-        raise ValueError(f"frames: only {n_contact} of {total} calibration frames show contact (a vertex moving "
-                         f"more than {config.contact_displacement_m * 1e3:.2g} mm); at least "
-                         f"{config.min_contact_frames} are needed")
-    mount = description.force_torque
-    objective = _Objective(measured, mount, mount.calibrate, config.huber_n)
-    low, high = config.stiffness_bounds
-    grid = np.exp(np.linspace(math.log(low), math.log(high), config.stiffness_steps))
-    candidates = []
-    direct_scales = [s for s in config.sparsity_scales_m if s == 0.0]
-    sparse_scales = [s for s in config.sparsity_scales_m if s > 0.0]
-    for poisson in config.poisson_grid:
-        for scale in direct_scales:
-            candidates += [(objective(e, poisson, scale), e, poisson, scale) for e in grid]
-    best_poisson = min(candidates)[2] if candidates else config.poisson_grid[-1]
-    scales = tqdm_iter(sparse_scales, progress, "sparsity grid")
-    for scale in scales:
-        candidates += [(objective(e, best_poisson, scale), e, best_poisson, scale) for e in grid]
-    _, stiffness, poisson, scale = min(candidates)
-    index = int(np.argmin(np.abs(np.log(grid) - math.log(stiffness))))
-    lower, upper = grid[max(index - 1, 0)], grid[min(index + 1, len(grid) - 1)]
-    stiffness = _golden_log(lambda e: objective(e, poisson, scale), lower, upper, config.refine_steps)
-    poisson = min(config.poisson_grid, key=lambda nu: objective(stiffness, nu, scale))
-    loss, rotation, bias, estimated = objective.details(stiffness, poisson, scale)
+    fit = fit_parameters(measured, description.force_torque, config, progress)
+    stiffness, poisson, scale, loss, rotation, bias, estimated, n_contact, evaluations = fit
     fit_seconds = time.perf_counter() - start
     from tactile.bubble.description import ForceTorqueMount
 
+    mount = description.force_torque
     fitted = ForceTorqueMount(columns=mount.columns, rotation=rotation, force_bias=bias,
                               torque_bias=mount.torque_bias, calibrate=False)
-    truth = fitted.forces_in_sensor(objective.raw)
-    report = {"fit_seconds": fit_seconds, "evaluations": objective.evaluations, "huber_loss_n2": loss,
+    truth = (fitted if mount.calibrate else mount).forces_in_sensor(np.concatenate([m.raw_forces for m in measured]))
+    report = {"fit_seconds": fit_seconds, "evaluations": evaluations, "huber_loss_n2": loss,
               "contact_frames": n_contact, "fitting_frames": error_table(estimated, truth),
-              "mesh_fit": [s.sensor.mesh_fit.to_dict() for s in measured],
+              "mesh_fit": [m.mesh_fit.to_dict() for m in measured],
               "sparsity_scale_m": scale}
     if mount.calibrate:
         angle = math.degrees(math.acos(np.clip((np.trace(rotation @ mount.rotation.T) - 1) / 2, -1, 1)))
@@ -417,10 +443,11 @@ def calibrate(sources, description, config: CalibrationConfig = CalibrationConfi
     return Calibration(sensor=description.name, stiffness=float(stiffness), poisson=float(poisson),
                        sparsity=float(scale / stiffness), mount=fitted if mount.calibrate else mount,
                        mount_fitted=mount.calibrate, config=config, front_end=front_end.to_dict(), data=data,
-                       report=report, command=command or shlex.join(sys.argv))
+                       report=report, command=command or "calibration.bubble.calibrate (Python call)")
 
 
 def tqdm_iter(items, progress: bool, description: str):
+    """``items``, wrapped in a tqdm progress bar when ``progress``."""
     if not progress:
         return items
     from tqdm import tqdm

@@ -171,7 +171,10 @@ class VertexTracker:
 
 
 class ZeroForceFill:
-    """Fills unobserved vertices so that they carry no force: ``K_HH u_H = -K_HO u_O``.
+    """Fills unobserved vertices so that they carry no contact force.
+
+    Solves ``K_HH u_H = b_H - K_HO u_O`` with ``b = dp a n`` the air-pressure load, i.e. the
+    hidden vertices are in equilibrium under the air pressure alone.
 
     The rim is held at zero. Factorisations are cached per unobserved set, which changes
     little from frame to frame.
@@ -188,8 +191,13 @@ class ZeroForceFill:
         self.rim[np.asarray(rim)] = True
         self._cache: OrderedDict[bytes, tuple] = OrderedDict()
 
-    def __call__(self, observation: Observation) -> np.ndarray:
-        """(M, 3) m: the observation's displacements with the unobserved vertices filled."""
+    def __call__(self, observation: Observation, load: np.ndarray | None = None) -> np.ndarray:
+        """(M, 3) m: the observation's displacements with the unobserved vertices filled.
+
+        Args:
+            observation: the raw displacements.
+            load: (M, 3) N, the air-pressure load ``dp a n`` (None: no pressure change).
+        """
         hidden = ~observation.observed & ~self.rim
         filled = observation.displacements.copy()
         filled[self.rim] = 0.0
@@ -209,5 +217,8 @@ class ZeroForceFill:
             self._cache.move_to_end(key)
         hidden_dofs, known_dofs, lu, coupling = entry
         flat = filled.ravel()
-        flat[hidden_dofs] = lu.solve(-(coupling @ flat[known_dofs]))
+        rhs = -(coupling @ flat[known_dofs])
+        if load is not None:
+            rhs += np.asarray(load, dtype=np.float64).ravel()[hidden_dofs]
+        flat[hidden_dofs] = lu.solve(rhs)
         return flat.reshape(-1, 3)

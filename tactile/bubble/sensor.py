@@ -181,9 +181,10 @@ class BubbleSensor:
         pixel_flow = self.pixel_flow(color)
         return self.tracker.observe(pixel_flow, check_depth(depth, self.image_shape))
 
-    def displacements(self, observation: Observation) -> np.ndarray:
-        """(M, 3) m: an observation with unobserved vertices filled (zero force) and the rim fixed."""
-        return self.fill(observation)
+    def displacements(self, observation: Observation, delta_p: float = 0.0) -> np.ndarray:
+        """(M, 3) m: an observation with unobserved vertices filled (no contact force under the
+        pressure change ``delta_p``, Pa) and the rim fixed."""
+        return self.fill(observation, pressure_load(self.model, delta_p))
 
     def delta_p(self, pressure_pa: float) -> float:
         """Pa: the pressure change from the reference, after checking the absolute pressure's range."""
@@ -197,7 +198,7 @@ class BubbleSensor:
             color: (H, W, 3) uint8 BGR. depth: (H, W) float64 m (0 = none). pressure_pa: Pa absolute.
         """
         delta_p = self.delta_p(pressure_pa)
-        displacements = self.displacements(self.observe(color, depth))
+        displacements = self.displacements(self.observe(color, depth), delta_p)
         initial = self.last_estimate if self.last_estimate is not None and self.last_estimate.model is self.model else None
         estimate = self.model.estimate(displacements, delta_p, sparsity=self.sparsity, initial=initial)
         self.last_estimate = estimate
@@ -208,6 +209,11 @@ class BubbleSensor:
         the net wrench on the membrane and the normal pressure at those vertices (Pa)."""
         estimate = self.estimate(color, depth, pressure_pa)
         return reading_from_estimate(estimate, timestamp)
+
+
+def pressure_load(model: BubbleModel, delta_p: float) -> np.ndarray:
+    """(M, 3) N: the air-pressure load ``dp a n`` on the model's vertices for ``delta_p`` Pa."""
+    return delta_p * model.vertex_areas[:, None] * model.vertex_normals
 
 
 def reading_from_estimate(estimate: Estimate, timestamp: float = 0.0) -> TactileReading:

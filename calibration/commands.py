@@ -1,0 +1,198 @@
+"""``tars calibrate`` and ``tars estimate`` for soft-bubble sensors (argparse handlers)."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import os
+import shlex
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+ESTIMATE_COLUMNS = ("frame", "t_s", "fx_n", "fy_n", "fz_n", "tx_nm", "ty_nm", "tz_nm", "contact_area_m2")
+TRUTH_COLUMNS = ("gt_fx_n", "gt_fy_n", "gt_fz_n")
+PRESSURE_MAPS = 3  # pressure-map pictures written by `tars estimate` (frames with most force)
+
+
+def parse_rows(spec: str, n_frames: int | None = None) -> list[int]:
+    """Rows from a spec like ``"40:60:4,62,64"`` (Python slices and integers, comma separated)."""
+    rows = []
+    for part in spec.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        try:
+            if ":" in part:
+                bounds = [int(x) if x else None for x in part.split(":")]
+                stop = bounds[1] if bounds[1] is not None else n_frames
+                if stop is None:
+                    raise ValueError("open-ended slice")
+                rows += list(range(bounds[0] or 0, stop, bounds[2] if len(bounds) > 2 and bounds[2] else 1))
+            else:
+                rows.append(int(part))
+        except ValueError as error:
+            raise ValueError(f"--frames: cannot read {part!r} in {spec!r} (expected integers and a:b:c slices)") \
+                from error
+    return rows
+
+
+def default_rows(n_frames: int, count: int, reference_frames) -> list[int]:
+    """``count`` rows evenly spread over a recording, skipping the reference frames."""
+    candidates = [k for k in range(n_frames) if k not in set(reference_frames)]
+    picks = np.linspace(0, len(candidates) - 1, min(count, len(candidates))).round().astype(int)
+    return sorted({candidates[k] for k in picks})
+
+
+def add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``tars calibrate``."""
+    parser.add_argument("recordings", nargs="+", type=Path, help="recording directories (punyo-press layout)")
+    parser.add_argument("--sensor", required=True, type=Path, help="sensor description JSON")
+    parser.add_argument("--out", required=True, type=Path, help="calibration JSON to write")
+    parser.add_argument("--frames", action="append", default=None,
+                        help="rows used for fitting, e.g. '40:60:4,62' (once for all recordings, or once per "
+                             "recording); default: evenly spread, 20 frames in all")
+    parser.add_argument("--reference-frames", default="0",
+                        help="contact-free rows averaged as the reference, e.g. '0:5' (default '0')")
+    parser.add_argument("--max-frames", type=int, default=20, help="most fitting frames allowed (default 20)")
+
+
+def run_calibrate(args: argparse.Namespace) -> int:
+    """Fit a bubble calibration, write it, print the fit report."""
+    from calibration.bubble import CalibrationConfig, calibrate, estimate_recording
+    from tactile.bubble import load_sensor, open_recording
+
+    description = load_sensor(args.sensor)
+    recordings = [open_recording(path) for path in args.recordings]
+    for recording in recordings:
+        recording.check_fits(description)
+    reference = tuple(parse_rows(args.reference_frames))
+    config = CalibrationConfig(reference_frames=reference, max_frames=args.max_frames)
+    if args.frames is None:
+        share = max(args.max_frames // len(recordings), 1)
+        rows = [default_rows(r.n_frames, share, reference) for r in recordings]
+    elif len(args.frames) == 1:
+        rows = [parse_rows(args.frames[0], r.n_frames) for r in recordings]
+    elif len(args.frames) == len(recordings):
+        rows = [parse_rows(spec, r.n_frames) for spec, r in zip(args.frames, recordings)]
+    else:
+        raise ValueError(f"--frames: given {len(args.frames)} times for {len(recordings)} recordings "
+                         "(give it once, or once per recording)")
+    calibration = calibrate(list(zip(recordings, rows)), description, config, progress=True,
+                            command="tars " + shlex.join(sys.argv[1:]))
+    others = []
+    for recording, used in zip(recordings, rows):
+        table = estimate_recording(recording, description, calibration, progress=True)
+        rest = [k for k in range(recording.n_frames) if k not in set(used) | set(reference)]
+        if rest:
+            others.append((table.wrench[rest, :3], table.truth[rest]))
+    report = dict(calibration.report)
+    if others:
+        from calibration.bubble import error_table
+
+        report["other_frames"] = error_table(np.concatenate([o[0] for o in others]),
+                                             np.concatenate([o[1] for o in others]))
+    from dataclasses import replace
+
+    calibration = replace(calibration, report=report)
+    calibration.save(args.out)
+    print(format_calibration(calibration))
+    print(f"wrote {args.out}")
+    return 0
+
+
+def format_calibration(calibration) -> str:
+    """A terminal summary of a calibration and its fit report."""
+    lines = [f"sensor {calibration.sensor}: stiffness E*t = {calibration.stiffness:.1f} N/m, "
+             f"poisson = {calibration.poisson:.2f}, sparsity = {calibration.sparsity:.3g} m^2/N",
+             f"fit: {calibration.report['fit_seconds']:.1f} s, {calibration.report['evaluations']} evaluations"]
+    if calibration.mount_fitted:
+        lines.append("F/T mount (fitted, apart from the three parameters): rotation "
+                     f"{np.round(calibration.mount.rotation, 3).tolist()}, bias "
+                     f"{np.round(calibration.mount.force_bias, 3).tolist()} N, "
+                     f"{calibration.report['mount_rotation_from_nominal_deg']:.1f} deg from the nominal rotation")
+    for name in ("fitting_frames", "other_frames"):
+        table = calibration.report.get(name)
+        if table:
+            lines.append(f"{name:>14}: n = {table['n']:3d}  RMSE x/y/z = "
+                         + " / ".join(f"{v:.3f}" for v in table["rmse_n"])
+                         + f" N  |e| RMSE = {table['vector_rmse_n']:.3f} N  corr x/y/z = "
+                         + " / ".join(f"{v:.3f}" for v in table["corr"])
+                         + f"  |F| corr = {table['magnitude_corr']:.3f}")
+    return "\n".join(lines)
+
+
+def add_estimate_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``tars estimate``."""
+    parser.add_argument("recording", type=Path, help="recording directory (punyo-press layout)")
+    parser.add_argument("--sensor", required=True, type=Path, help="sensor description JSON")
+    parser.add_argument("--calibration", required=True, type=Path, help="calibration JSON")
+    parser.add_argument("--out", required=True, type=Path, help="output directory")
+
+
+def estimates_csv(table) -> str:
+    """The estimates.csv text of an `EstimateTable` (mesh frame, SI units)."""
+    stream = io.StringIO()
+    writer = csv.writer(stream, lineterminator="\n")
+    writer.writerow(ESTIMATE_COLUMNS + (TRUTH_COLUMNS if table.truth is not None else ()))
+    for k in range(len(table.frames)):
+        row = [int(table.frames[k]), f"{table.t_s[k]:.6f}", *(f"{v:.6f}" for v in table.wrench[k]),
+               f"{table.contact_area[k]:.8f}"]
+        if table.truth is not None:
+            row += [f"{v:.6f}" for v in table.truth[k]]
+        writer.writerow(row)
+    return stream.getvalue()
+
+
+def _write_text_atomic(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(handle, "w") as stream:
+            stream.write(text)
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+
+
+def write_estimates(table, out: Path, title: str = "") -> list[Path]:
+    """Write estimates.csv, force_vs_time.png and the pressure maps of the frames with most force."""
+    from calibration.plots import force_vs_time, pressure_map
+
+    out = Path(out)
+    written = [out / "estimates.csv"]
+    _write_text_atomic(written[0], estimates_csv(table))
+    written.append(force_vs_time(table, out / "force_vs_time.png", title))
+    strongest = np.argsort(-np.linalg.norm(table.wrench[:, :3], axis=1))[:PRESSURE_MAPS]
+    for row in strongest:
+        written.append(pressure_map(table, int(row), out / f"pressure_{int(table.frames[row]):03d}.png"))
+    return written
+
+
+def run_estimate(args: argparse.Namespace) -> int:
+    """Estimate every frame of a recording and write the CSV and pictures."""
+    from calibration.bubble import Calibration, estimate_recording
+    from tactile.bubble import load_sensor, open_recording
+
+    description = load_sensor(args.sensor)
+    calibration = Calibration.load(args.calibration)
+    if calibration.sensor != description.name:
+        raise ValueError(f"{args.calibration}: calibration of sensor {calibration.sensor!r}, but "
+                         f"{args.sensor} describes {description.name!r}")
+    recording = open_recording(args.recording)
+    table = estimate_recording(recording, description, calibration, progress=True)
+    written = write_estimates(table, args.out, title=f"{recording.directory.name}: net contact force")
+    peak = int(np.argmax(np.linalg.norm(table.wrench[:, :3], axis=1)))
+    print(f"{len(table.frames)} frames; peak |F| = {np.linalg.norm(table.wrench[peak, :3]):.3f} N at frame "
+          f"{int(table.frames[peak])}")
+    if table.truth is not None:
+        errors = table.errors()
+        print("against ground truth: RMSE x/y/z = " + " / ".join(f"{v:.3f}" for v in errors["rmse_n"])
+              + f" N, |F| corr = {errors['magnitude_corr']:.3f}")
+    for path in written:
+        print(f"wrote {path}")
+    return 0

@@ -1,0 +1,125 @@
+"""Bubble calibration on frames synthesised with the FEM forward model (known parameters)."""
+
+import json
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from calibration.bubble import (Calibration, CalibrationConfig, MeasuredFrames, error_table, fit_mount,
+                                fit_parameters)
+from fem import BubbleModel, elliptic_dome
+from fem.synthetic import gaussian_press_forces
+from tactile.bubble.description import ForceTorqueMount
+from tactile.bubble.lifting import Observation
+
+TRUE_STIFFNESS, TRUE_POISSON = 1500.0, 0.4
+TRUE_ROTATION = Rotation.from_rotvec([0.3, -1.1, 0.5]).as_matrix()
+TRUE_BIAS = np.array([-0.4, 0.6, -0.5])  # N
+
+
+def synthetic_frames(n_frames=12, hidden_share=0.3, seed=0):
+    """Presses at several places with shear, observed exactly except for some unloaded vertices.
+
+    Hidden vertices lie far from the press (like those out of the camera's view), so the
+    zero-force fill reconstructs them exactly.
+    """
+    rng = np.random.default_rng(seed)
+    vertices, triangles, rim = elliptic_dome(n_vertices=200, rim_z=0.054, centre=(0.04025, 0.0), height=0.03)
+    model = BubbleModel(vertices, triangles, rim, stiffness=TRUE_STIFFNESS, poisson=TRUE_POISSON)
+    top = vertices[np.argmax(vertices[:, 2])]
+    observations, delta_p, nets = [], [], []
+    for k in range(n_frames):
+        load = 0.0 if k < 2 else rng.uniform(0.4, 1.0)  # two contact-free frames
+        centre = top + np.array([rng.uniform(-0.02, 0.02), rng.uniform(-0.01, 0.01), 0.0])
+        shear = (rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3), 0.0)
+        forces = gaussian_press_forces(model, centre, 5000.0 * load, 0.008, shear=shear)
+        dp = 300.0 * load
+        displacements = model.displacements_under(forces, dp)
+        far = np.linalg.norm(vertices - centre, axis=1) > 0.04
+        observed = model.interior & ~(far & (rng.random(len(vertices)) < hidden_share))
+        observations.append(Observation(np.where(observed[:, None], displacements, 0.0), observed))
+        delta_p.append(dp)
+        nets.append(forces[model.interior].sum(axis=0))
+    nets = np.array(nets)
+    raw = nets @ TRUE_ROTATION + TRUE_BIAS  # F/T readings: nets = R (raw - b)
+    start = model.with_parameters(stiffness=800.0, poisson=0.5)
+    return MeasuredFrames(start, observations, np.array(delta_p), raw), nets
+
+
+def nominal_mount(calibrate):
+    return ForceTorqueMount(columns=tuple(f"c{k}" for k in range(6)), rotation=np.eye(3),
+                            force_bias=np.zeros(3), torque_bias=np.zeros(3), calibrate=calibrate)
+
+
+def test_recovers_known_parameters_and_mount():
+    measured, nets = synthetic_frames()
+    config = CalibrationConfig(poisson_grid=(0.3, 0.4, 0.5), sparsity_scales_m=(0.0,), stiffness_steps=6,
+                               refine_steps=12)
+    stiffness, poisson, scale, loss, rotation, bias, estimated, n_contact, _ = fit_parameters(
+        [measured], nominal_mount(True), config)
+    # Exact displacements: the direct estimate at the true parameters reproduces the forces, so
+    # the search must land on them; the golden search's bracket after 12 steps is ~0.3 % wide.
+    assert stiffness == pytest.approx(TRUE_STIFFNESS, rel=0.01)
+    assert poisson == TRUE_POISSON and scale == 0.0
+    angle = np.degrees(Rotation.from_matrix(rotation @ TRUE_ROTATION.T).magnitude())
+    assert angle < 0.5
+    np.testing.assert_allclose(bias, TRUE_BIAS, atol=0.02)
+    np.testing.assert_allclose(estimated, nets, atol=0.05)
+    assert n_contact == 10
+
+
+def test_known_mount_is_used_not_fitted():
+    measured, _ = synthetic_frames()
+    mount = ForceTorqueMount(columns=tuple(f"c{k}" for k in range(6)), rotation=TRUE_ROTATION,
+                             force_bias=TRUE_BIAS, torque_bias=np.zeros(3), calibrate=False)
+    config = CalibrationConfig(poisson_grid=(0.4,), sparsity_scales_m=(0.0,), refine_steps=12)
+    stiffness, _, _, _, rotation, bias, _, _, _ = fit_parameters([measured], mount, config)
+    assert stiffness == pytest.approx(TRUE_STIFFNESS, rel=0.01)
+    np.testing.assert_array_equal(rotation, TRUE_ROTATION)
+
+
+def test_refuses_contact_free_frames():
+    measured, _ = synthetic_frames(n_frames=6)
+    free = MeasuredFrames(measured.model, measured.observations[:2] * 3, measured.delta_p[[0, 1] * 3],
+                          measured.raw_forces[[0, 1] * 3])
+    with pytest.raises(ValueError, match="show contact"):
+        fit_parameters([free], nominal_mount(True), CalibrationConfig())
+
+
+def test_fit_mount_is_robust_to_an_outlier():
+    rng = np.random.default_rng(1)
+    estimated = rng.normal(size=(20, 3))
+    raw = estimated @ TRUE_ROTATION + TRUE_BIAS
+    raw[3] += [5.0, -5.0, 5.0]  # one corrupted F/T sample
+    rotation, bias, residual = fit_mount(estimated, raw, huber=0.1)
+    assert np.degrees(Rotation.from_matrix(rotation @ TRUE_ROTATION.T).magnitude()) < 1.0
+    assert residual[3] > 5.0 and np.median(residual) < 0.05
+
+
+def test_error_table_per_axis():
+    truth = np.array([[1.0, 0.0, 0.0], [2.0, 0.0, 0.0], [3.0, 0.0, 1.0]])
+    table = error_table(truth + [0.1, 0.0, 0.0], truth, normals=np.tile([1.0, 0.0, 0.0], (3, 1)))
+    np.testing.assert_allclose(table["rmse_n"], [0.1, 0.0, 0.0], atol=1e-12)
+    assert table["normal_rmse_n"] == pytest.approx(0.1) and table["shear_rmse_n"] == pytest.approx(0.0)
+    assert table["magnitude_corr"] > 0.99
+
+
+def test_calibration_json_round_trip_and_rejects_corrupt(tmp_path):
+    calibration = Calibration(sensor="s", stiffness=1000.0, poisson=0.45, sparsity=1e-6,
+                              mount=nominal_mount(False), mount_fitted=True, config=CalibrationConfig(),
+                              front_end={}, data=[{"recording": "r", "rows": [1, 2]}], report={"fit_seconds": 1.0},
+                              command="tars calibrate r")
+    path = calibration.save(tmp_path / "c.json")
+    assert [p.name for p in tmp_path.iterdir()] == ["c.json"]  # no temporary file left behind
+    loaded = Calibration.load(path)
+    assert (loaded.stiffness, loaded.poisson, loaded.sparsity, loaded.mount_fitted) == (1000.0, 0.45, 1e-6, True)
+    assert loaded.config == calibration.config
+    data = json.loads(path.read_text())
+    assert data["format_version"] == 1 and data["command"] == "tars calibrate r"
+    (tmp_path / "bad.json").write_text("{not json")
+    with pytest.raises(ValueError, match="bad.json"):
+        Calibration.load(tmp_path / "bad.json")
+    (tmp_path / "other.json").write_text(json.dumps({"format_version": 1, "kind": "gelsight_adjustment"}))
+    with pytest.raises(ValueError, match="not a bubble calibration"):
+        Calibration.load(tmp_path / "other.json")
