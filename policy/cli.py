@@ -1,0 +1,65 @@
+"""The ``tars`` command line: one console script, one subcommand per job.
+
+Each subcommand's arguments and work live beside the code they drive; this module only
+wires them together and imports each lazily, so ``tars --help`` stays fast and a missing
+optional extra only affects the commands that need it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# (command words, module, add-arguments function, run function, help)
+COMMANDS = [
+    (("demo",), "tactile.demo", "add_demo_arguments", "run_demo",
+     "the main job on shipped data: calibrate, estimate, compare with ground truth"),
+    (("simulate", "bubble"), "tactile.sim.bubble_commands", "add_simulate_bubble_arguments",
+     "run_simulate_bubble", "simulate soft-bubble presses in MuJoCo and write recordings"),
+    (("simulate", "gelsight"), "tactile.gelsight.commands", "add_simulate_arguments", "run_simulate",
+     "generate a GelSight Mini dataset from simulated presses"),
+    (("calibrate",), "calibration.commands", "add_calibrate_arguments", "run_calibrate",
+     "fit a soft bubble's stiffness, Poisson ratio and sparsity to F/T ground truth"),
+    (("estimate",), "calibration.commands", "add_estimate_arguments", "run_estimate",
+     "estimate forces for every frame of a soft-bubble recording"),
+    (("train", "gelsight"), "tactile.gelsight.commands", "add_train_arguments", "run_train",
+     "train the GelSight wrench CNN"),
+    (("evaluate", "gelsight"), "tactile.gelsight.commands", "add_evaluate_arguments", "run_evaluate",
+     "evaluate the GelSight pipeline on a dataset"),
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="tars", description="TARS tactile: tactile force estimation "
+                                     "and visuo-tactile manipulation.")
+    top = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    groups: dict[str, argparse._SubParsersAction] = {}
+    for words, module, add_name, run_name, help_text in COMMANDS:
+        if len(words) == 1:
+            sub = top.add_parser(words[0], help=help_text, description=help_text)
+        else:
+            if words[0] not in groups:
+                targets = "/".join(w[1] for w, *_ in COMMANDS if w[0] == words[0] and len(w) > 1)
+                group = top.add_parser(words[0], help=f"{words[0]} a sensor ({targets})")
+                groups[words[0]] = group.add_subparsers(dest="target", metavar="TARGET", required=True)
+            sub = groups[words[0]].add_parser(words[1], help=help_text, description=help_text)
+        sub.set_defaults(_module=module, _run=run_name)
+        getattr(importlib.import_module(module), add_name)(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    run = getattr(importlib.import_module(args._module), args._run)
+    try:
+        result = run(args)
+    except (ValueError, FileNotFoundError) as error:
+        print(f"tars {args.command}: error: {error}", file=sys.stderr)
+        return 2
+    return int(result or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,33 @@
+"""The ``tars`` command line: help lists the commands, the demo runs and recovers the force."""
+
+import subprocess
+import sys
+
+import numpy as np
+
+from policy.cli import build_parser
+from tactile.demo import run_model_check
+
+
+def test_help_lists_every_command():
+    result = subprocess.run([sys.executable, "-m", "policy.cli", "--help"], capture_output=True, text=True,
+                            check=True)
+    for command in ("demo", "simulate", "calibrate", "estimate", "train", "evaluate"):
+        assert command in result.stdout
+
+
+def test_model_check_recovers_the_net_force(tmp_path):
+    forces = run_model_check(tmp_path, np.random.default_rng(0))
+    # The group-sparse estimate from noisy displacements is within 10% of the true net force.
+    assert np.linalg.norm(forces["sparse"] - forces["true"]) < 0.1 * np.linalg.norm(forces["true"])
+    assert (tmp_path / "model_check_pressure.png").stat().st_size > 10_000
+
+
+def test_unknown_command_is_refused():
+    parser = build_parser()
+    try:
+        parser.parse_args(["fly"])
+    except SystemExit as exit_:
+        assert exit_.code == 2
+    else:
+        raise AssertionError("an unknown command was accepted")
