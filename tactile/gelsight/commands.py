@@ -54,7 +54,7 @@ def add_train_arguments(parser) -> None:
     """``tars train gelsight --data DIR [--out DIR] [--epochs E] [--seed S] ...``."""
     parser.add_argument("--data", type=Path, required=True, help="dataset written by `tars simulate gelsight`")
     parser.add_argument("--out", type=Path, default=default_checkpoint_dir(), help="output directory")
-    parser.add_argument("--epochs", type=int, default=20)
+    parser.add_argument("--epochs", type=int, default=24)
     parser.add_argument("--batch-size", type=int, default=64)
     parser.add_argument("--learning-rate", type=float, default=2e-3)
     parser.add_argument("--seed", type=int, default=0)

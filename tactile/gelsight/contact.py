@@ -3,7 +3,8 @@
 Steps: remove the dark markers from both images by a grey-level closing (so marker motion
 from shear and dilation is not taken for contact), take the per-pixel colour difference,
 blur it, threshold it, clean it with morphological opening and closing, and fill the outer
-contours of the regions large enough to be a contact. Works on any (240, 320, 3) uint8 RGB
+contours of the regions large enough to be a contact, and shrink each region by the few
+pixels the elastomer spreads the deformation past the contact edge. Works on any (240, 320, 3) uint8 RGB
 pair, rendered or real.
 """
 
@@ -30,7 +31,10 @@ class ContactConfig:
             peak difference a pixel must reach (trims the halo the elastomer spreads around a
             contact, which widens with the indentation depth).
         morphology_kernel: pixels, side of the opening / closing element.
-        erode: pixels the detected region is shrunk by (the elastomer's shading reaches past the contact).
+        erode: pixels the detected region is shrunk by at most (the elastomer's shading reaches
+            a few pixels past the contact edge) ...
+        erode_fraction: ... and at most this fraction of each region's inscribed radius, so
+            small contacts shrink less instead of vanishing.
         min_area: pixels, smallest region kept.
     """
 
@@ -39,7 +43,8 @@ class ContactConfig:
     threshold: float = 10.0
     relative_threshold: float = 0.3
     morphology_kernel: int = 5
-    erode: int = 3
+    erode: float = 6.0
+    erode_fraction: float = 0.3
     min_area: int = 20
 
     def __post_init__(self):
@@ -47,8 +52,9 @@ class ContactConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ValueError(f"{name}: expected a positive integer number of pixels, got {value!r}")
-        if isinstance(self.erode, bool) or not isinstance(self.erode, (int, np.integer)) or self.erode < 0:
-            raise ValueError(f"erode: expected a non-negative integer number of pixels, got {self.erode!r}")
+        for name in ("erode", "erode_fraction"):
+            if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise ValueError(f"{name}: expected a non-negative number, got {getattr(self, name)!r}")
         for name in ("blur_sigma", "threshold", "relative_threshold"):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ValueError(f"{name}: expected a positive number, got {getattr(self, name)!r}")
@@ -93,9 +99,12 @@ def contact_mask(image, reference, geometry: PadGeometry | None = None,
     filled = np.zeros_like(binary)
     kept = [c for c in contours if cv2.contourArea(c) >= config.min_area]
     cv2.drawContours(filled, kept, -1, 1, thickness=cv2.FILLED)
-    if config.erode:
-        filled = cv2.erode(filled, _square(2 * config.erode + 1))
-    return filled.astype(bool)
+    inside = cv2.distanceTransform(filled, cv2.DIST_L2, 5)  # (H, W) px to the region's edge
+    count, labels = cv2.connectedComponents(filled)
+    radius = np.zeros(count, dtype=np.float32)
+    np.maximum.at(radius, labels.ravel(), inside.ravel())
+    shrink = np.minimum(np.float32(config.erode), np.float32(config.erode_fraction) * radius[labels])
+    return (filled > 0) & (inside > shrink)
 
 
 def mask_points(mask: np.ndarray, geometry: PadGeometry, count: int, rng: np.random.Generator) -> np.ndarray:

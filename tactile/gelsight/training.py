@@ -39,7 +39,7 @@ class TrainConfig:
         network: layer sizes.
     """
 
-    epochs: int = 20
+    epochs: int = 24
     batch_size: int = 64
     learning_rate: float = 2e-3
     weight_decay: float = 1e-4

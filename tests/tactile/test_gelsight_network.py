@@ -57,7 +57,8 @@ def test_shipped_checkpoint_reproduces_its_reference_output():
     np.testing.assert_allclose(wrenches, stored["simulator_wrench"], rtol=1e-3, atol=1e-5)
     model, metadata = load_checkpoint(DEFAULT_CHECKPOINT)
     tolerance = 0.01 * model.label_std.numpy()
-    np.testing.assert_allclose(model.predict(images, references), stored["cnn_output"], rtol=0, atol=tolerance)
+    deviation = np.abs(model.predict(images, references) - np.asarray(stored["cnn_output"]))
+    assert np.all(deviation <= tolerance), deviation / tolerance
     assert "tars train gelsight" in metadata["command"]
 
 

@@ -1,0 +1,75 @@
+"""GelSight Mini speed figures, on one CPU core: optical rendering, the CNN, the pad simulation.
+
+Targets (issue 4): rendering one image and running the CNN on one image each under 10 ms
+median; the pad simulation (height map by ray casting, mask, points, wrench) under 1 ms per
+sensor per step. Run: ``python bench/bench_gelsight.py``.
+"""
+
+import time
+
+import cv2
+import mujoco
+import numpy as np
+import torch
+
+from tactile.gelsight.contact import contact_mask
+from tactile.gelsight.network import load_checkpoint
+from tactile.gelsight.optics import OpticalConfig, render, render_reference
+from tactile.gelsight.pipeline import DEFAULT_CHECKPOINT
+from tactile.sim.gelsight_pad import GelSightPad, GelSightPadConfig
+from tactile.sim.gelsight_press import PAD, PressConfig, PressLoad, build_press_model, simulate_press
+from tactile.sim.indenters import random_indenter
+
+REPEATS = 200
+
+
+def median_ms(function, repeats=REPEATS) -> float:
+    """Median wall time of ``function()`` in ms, after a few warm-up calls."""
+    for _ in range(5):
+        function()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        function()
+        times.append(time.perf_counter() - start)
+    return 1e3 * float(np.median(times))
+
+
+def main() -> None:
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
+    rng = np.random.default_rng(0)
+    pad_config = GelSightPadConfig()
+    geometry = pad_config.geometry
+    indenter = random_indenter("sphere", rng)
+    load = PressLoad(3.0, (0.5, 0.2), 2e-3, (2e-3, -1e-3))
+    frame = simulate_press(indenter, load, rng)
+    optics = OpticalConfig()
+    image = render(frame.height_map, frame.wrench, geometry, optics, rng)
+    reference = render_reference(geometry, optics, rng)
+
+    model = build_press_model(indenter, pad_config, PressConfig())
+    data = mujoco.MjData(model)
+    data.qpos[model.joint("slide_z").qposadr[0]] = -0.6e-3
+    mujoco.mj_forward(model, data)
+    pad = GelSightPad(model, PAD, pad_config)
+    cnn, _ = load_checkpoint(DEFAULT_CHECKPOINT)
+
+    rows = [
+        ("render one 320x240 image", median_ms(lambda: render(frame.height_map, frame.wrench, geometry, optics, rng)),
+         10.0),
+        ("CNN wrench, one image (incl. preprocessing)", median_ms(lambda: cnn.predict(image[None], reference[None])),
+         10.0),
+        (f"pad simulation per step ({geometry.grid_shape[0] * geometry.grid_shape[1]} rays, wrench, points)",
+         median_ms(lambda: pad.frame(data, rng)), 1.0),
+        ("contact mask from images (OpenCV)", median_ms(lambda: contact_mask(image, reference, geometry)), None),
+        ("mj_step of the press scene (for scale)", median_ms(lambda: mujoco.mj_step(model, data)), None),
+    ]
+    print(f"GelSight Mini benchmarks, one CPU core, median of {REPEATS} runs")
+    for name, ms, target in rows:
+        verdict = "" if target is None else (f"target < {target:g} ms: " + ("met" if ms < target else "MISSED"))
+        print(f"  {name:<62}{ms:8.3f} ms   {verdict}")
+
+
+if __name__ == "__main__":
+    main()

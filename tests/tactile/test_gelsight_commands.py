@@ -1,0 +1,44 @@
+"""The `tars simulate|train|evaluate gelsight` commands end to end, at toy sizes."""
+
+import argparse
+import json
+
+import pytest
+
+from tactile.gelsight import commands
+
+
+def parse(add, argv):
+    parser = argparse.ArgumentParser()
+    add(parser)
+    return parser.parse_args([str(a) for a in argv])
+
+
+def test_simulate_train_evaluate(tmp_path, capsys):
+    data = commands.run_simulate(parse(commands.add_simulate_arguments,
+                                       ["--samples", 14, "--seed", 3, "--out", tmp_path / "data"]))
+    held_out = commands.run_simulate(parse(commands.add_simulate_arguments,
+                                           ["--samples", 4, "--seed", 4, "--indenters", "held-out",
+                                            "--out", tmp_path / "held"]))
+    summary = commands.run_train(parse(commands.add_train_arguments,
+                                       ["--data", data, "--out", tmp_path / "model", "--epochs", 1,
+                                        "--threads", 1]))
+    assert summary["checkpoint"].is_file() and summary["adjustment"].is_file() and summary["curve"].is_file()
+    metrics = commands.run_evaluate(parse(commands.add_evaluate_arguments,
+                                          ["--data", held_out, "--checkpoint", summary["checkpoint"],
+                                           "--adjustment", summary["adjustment"]]))
+    stored = json.loads((held_out / "metrics.json").read_text())
+    assert stored["indenters"] == "held-out" and stored["samples"] == 4
+    for axis in ("Fx", "Fy", "Fz", "Tx", "Ty", "Tz"):
+        assert set(stored["cnn"][axis]) >= {"rmse", "mae", "range"}
+        assert stored["cnn"][axis]["rmse"] >= stored["cnn"][axis]["mae"] >= 0
+    assert 0 <= stored["iou"] <= 1 and stored == json.loads(json.dumps(metrics))
+    out = capsys.readouterr().out
+    assert "wrote 14 presses" in out and "contact IoU" in out and "Fz" in out
+
+
+def test_train_rejects_a_tiny_limit(tmp_path):
+    data = commands.run_simulate(parse(commands.add_simulate_arguments,
+                                       ["--samples", 2, "--seed", 0, "--out", tmp_path / "d"]))
+    with pytest.raises(ValueError, match="limit"):
+        commands.run_train(parse(commands.add_train_arguments, ["--data", data, "--limit", 3]))
