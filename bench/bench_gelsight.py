@@ -53,6 +53,8 @@ def main() -> None:
     data.qpos[model.joint("slide_z").qposadr[0]] = -0.6e-3
     mujoco.mj_forward(model, data)
     pad = GelSightPad(model, PAD, pad_config)
+    in_contact = pad.frame(data, rng).mask.sum()
+    assert in_contact > 0, "the benchmark state must have the indenter pressed into the gel"
     cnn, _ = load_checkpoint(DEFAULT_CHECKPOINT)
 
     rows = [
@@ -65,7 +67,8 @@ def main() -> None:
         ("contact mask from images (OpenCV)", median_ms(lambda: contact_mask(image, reference, geometry)), None),
         ("mj_step of the press scene (for scale)", median_ms(lambda: mujoco.mj_step(model, data)), None),
     ]
-    print(f"GelSight Mini benchmarks, one CPU core, median of {REPEATS} runs")
+    print(f"GelSight Mini benchmarks, one CPU core, median of {REPEATS} runs "
+          f"(pad state: {in_contact} height-map cells in contact)")
     for name, ms, target in rows:
         verdict = "" if target is None else (f"target < {target:g} ms: " + ("met" if ms < target else "MISSED"))
         print(f"  {name:<62}{ms:8.3f} ms   {verdict}")
