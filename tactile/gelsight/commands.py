@@ -1,7 +1,8 @@
 """The ``tars simulate|train|evaluate gelsight`` commands: argument parsers and runners.
 
 ``policy.cli`` dispatches to these; each takes an ``argparse.Namespace`` from the matching
-``add_*_arguments`` parser, shows progress and prints a summary.
+``add_*_arguments`` parser, shows progress, writes its files, prints a summary and returns
+None (exit status 0); errors are raised as ``ValueError``.
 """
 
 from __future__ import annotations
@@ -24,8 +25,8 @@ def add_simulate_arguments(parser) -> None:
     parser.add_argument("--out", type=Path, required=True, help="output directory")
 
 
-def run_simulate(args) -> Path:
-    """Generate and save a dataset; returns its directory."""
+def run_simulate(args) -> None:
+    """Generate and save a dataset in ``args.out``."""
     import numpy as np
 
     from tactile.gelsight import dataset
@@ -42,7 +43,6 @@ def run_simulate(args) -> Path:
     print(f"  |F| max N: {np.round(forces[:, :3].max(0), 3).tolist()}   "
           f"|T| max N*m: {np.round(forces[:, 3:].max(0), 4).tolist()}")
     print(f"  contact area fraction: median {np.median(contact):.4f}, max {contact.max():.4f}")
-    return out
 
 
 def default_checkpoint_dir() -> Path:
@@ -62,8 +62,8 @@ def add_train_arguments(parser) -> None:
     parser.add_argument("--limit", type=int, default=None, help="use only the first N samples")
 
 
-def run_train(args) -> dict:
-    """Train the wrench CNN, fit the adjustment and baseline; print the validation summary."""
+def run_train(args) -> None:
+    """Train the wrench CNN, fit the adjustment and baseline into ``args.out``; print the validation summary."""
     from dataclasses import replace
 
     from tactile.gelsight import dataset, training
@@ -82,7 +82,6 @@ def run_train(args) -> dict:
     print("validation RMSE (adjusted) [Fx Fy Fz N, Tx Ty Tz N*m]:",
           " ".join(f"{v:.4f}" for v in summary["validation_rmse"]))
     print(f"wrote {summary['checkpoint']}, {summary['adjustment']}, {summary['curve']}")
-    return summary
 
 
 def add_evaluate_arguments(parser) -> None:
@@ -94,7 +93,7 @@ def add_evaluate_arguments(parser) -> None:
                         help="N; presses with a smaller normal force are left out of the IoU")
 
 
-def run_evaluate(args) -> dict:
+def run_evaluate(args) -> None:
     """Score the checkpoint, adjustment and baseline on a dataset; print the table, write DIR/metrics.json."""
     import json
     import os
@@ -118,4 +117,3 @@ def run_evaluate(args) -> dict:
     temporary.write_text(json.dumps(metrics, indent=1))
     os.replace(temporary, path)
     print(f"wrote {path}")
-    return metrics

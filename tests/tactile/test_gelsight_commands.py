@@ -15,30 +15,28 @@ def parse(add, argv):
 
 
 def test_simulate_train_evaluate(tmp_path, capsys):
-    data = commands.run_simulate(parse(commands.add_simulate_arguments,
-                                       ["--samples", 14, "--seed", 3, "--out", tmp_path / "data"]))
-    held_out = commands.run_simulate(parse(commands.add_simulate_arguments,
-                                           ["--samples", 4, "--seed", 4, "--indenters", "held-out",
-                                            "--out", tmp_path / "held"]))
-    summary = commands.run_train(parse(commands.add_train_arguments,
-                                       ["--data", data, "--out", tmp_path / "model", "--epochs", 1,
-                                        "--threads", 1]))
-    assert summary["checkpoint"].is_file() and summary["adjustment"].is_file() and summary["curve"].is_file()
-    metrics = commands.run_evaluate(parse(commands.add_evaluate_arguments,
-                                          ["--data", held_out, "--checkpoint", summary["checkpoint"],
-                                           "--adjustment", summary["adjustment"]]))
+    data, held_out, model = tmp_path / "data", tmp_path / "held", tmp_path / "model"
+    commands.run_simulate(parse(commands.add_simulate_arguments, ["--samples", 14, "--seed", 3, "--out", data]))
+    commands.run_simulate(parse(commands.add_simulate_arguments,
+                                ["--samples", 4, "--seed", 4, "--indenters", "held-out", "--out", held_out]))
+    commands.run_train(parse(commands.add_train_arguments,
+                             ["--data", data, "--out", model, "--epochs", 1, "--threads", 1]))
+    for name in ("wrench_cnn.pt", "adjustment.json", "training_curve.png"):
+        assert (model / name).is_file()
+    commands.run_evaluate(parse(commands.add_evaluate_arguments,
+                                ["--data", held_out, "--checkpoint", model / "wrench_cnn.pt",
+                                 "--adjustment", model / "adjustment.json"]))
     stored = json.loads((held_out / "metrics.json").read_text())
     assert stored["indenters"] == "held-out" and stored["samples"] == 4
     for axis in ("Fx", "Fy", "Fz", "Tx", "Ty", "Tz"):
         assert set(stored["cnn"][axis]) >= {"rmse", "mae", "range"}
         assert stored["cnn"][axis]["rmse"] >= stored["cnn"][axis]["mae"] >= 0
-    assert 0 <= stored["iou"] <= 1 and stored == json.loads(json.dumps(metrics))
+    assert 0 <= stored["iou"] <= 1
     out = capsys.readouterr().out
     assert "wrote 14 presses" in out and "contact IoU" in out and "Fz" in out
 
 
 def test_train_rejects_a_tiny_limit(tmp_path):
-    data = commands.run_simulate(parse(commands.add_simulate_arguments,
-                                       ["--samples", 2, "--seed", 0, "--out", tmp_path / "d"]))
+    commands.run_simulate(parse(commands.add_simulate_arguments, ["--samples", 2, "--seed", 0, "--out", tmp_path / "d"]))
     with pytest.raises(ValueError, match="limit"):
-        commands.run_train(parse(commands.add_train_arguments, ["--data", data, "--limit", 3]))
+        commands.run_train(parse(commands.add_train_arguments, ["--data", tmp_path / "d", "--limit", 3]))
