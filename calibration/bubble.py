@@ -44,7 +44,9 @@ class CalibrationConfig:
         huber_n: N, Huber threshold of the net-force error (vector norm per frame).
         min_frames: fewest frames accepted. max_frames: most frames accepted.
         min_contact_frames: fewest frames with contact accepted.
-        contact_displacement_m: a frame is in contact when a vertex moves more than this.
+        contact_displacement_m: a frame is in contact when at least ``contact_vertices``
+            vertices move more than this (a single outlier does not make a contact).
+        contact_vertices: see ``contact_displacement_m``.
     """
 
     reference_frames: tuple[int, ...] = (0,)
@@ -57,7 +59,8 @@ class CalibrationConfig:
     min_frames: int = 5
     max_frames: int = 20
     min_contact_frames: int = 3
-    contact_displacement_m: float = 5.0e-4
+    contact_displacement_m: float = 1.0e-3
+    contact_vertices: int = 3
 
     def __post_init__(self):
         low, high = self.stiffness_bounds
@@ -356,11 +359,12 @@ def fit_parameters(measured: list, mount, config: CalibrationConfig, progress: b
         ValueError: when fewer than ``config.min_contact_frames`` frames show contact.
     """
     total = sum(len(m.observations) for m in measured)
-    moving = np.concatenate([[np.abs(o.displacements).max() for o in m.observations] for m in measured])
-    n_contact = int(np.sum(moving > config.contact_displacement_m))
+    moving = np.concatenate([[np.sum(np.linalg.norm(o.displacements, axis=1) > config.contact_displacement_m)
+                              for o in m.observations] for m in measured])
+    n_contact = int(np.sum(moving >= config.contact_vertices))
     if n_contact < config.min_contact_frames:
-        raise ValueError(f"frames: only {n_contact} of {total} calibration frames show contact (a vertex moving "
-                         f"more than {config.contact_displacement_m * 1e3:.2g} mm); at least "
+        raise ValueError(f"frames: only {n_contact} of {total} calibration frames show contact ({config.contact_vertices} "
+                         f"vertices moving more than {config.contact_displacement_m * 1e3:.2g} mm); at least "
                          f"{config.min_contact_frames} are needed")
     objective = _Objective(measured, mount, mount.calibrate, config.huber_n)
     low, high = config.stiffness_bounds

@@ -58,6 +58,9 @@ def add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--reference-frames", default="0",
                         help="contact-free rows averaged as the reference, e.g. '0:5' (default '0')")
     parser.add_argument("--max-frames", type=int, default=20, help="most fitting frames allowed (default 20)")
+    parser.add_argument("--flow-scale", type=float, default=0.5,
+                        help="image scale of the optical flow (default 0.5: 640x480 -> 320x240; use 1 for "
+                             "small images)")
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
@@ -81,7 +84,10 @@ def run_calibrate(args: argparse.Namespace) -> int:
     else:
         raise ValueError(f"--frames: given {len(args.frames)} times for {len(recordings)} recordings "
                          "(give it once, or once per recording)")
-    calibration = calibrate(list(zip(recordings, rows)), description, config, progress=True,
+    from tactile.bubble import FlowConfig, FrontEndConfig
+
+    front_end = FrontEndConfig(flow=FlowConfig(scale=args.flow_scale))
+    calibration = calibrate(list(zip(recordings, rows)), description, config, front_end=front_end, progress=True,
                             command="tars " + shlex.join(sys.argv[1:]))
     others = []
     for recording, used in zip(recordings, rows):

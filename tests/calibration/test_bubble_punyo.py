@@ -1,0 +1,107 @@
+"""The bubble pipeline on the real punyo-press recording (set TARS_PUNYO_PRESS to its folder).
+
+Error bounds are the figures measured with the shipped files, plus a margin: see the comments.
+"""
+
+import csv
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("cv2")
+
+from calibration.bubble import Calibration, CalibrationConfig, calibrate, estimate_recording  # noqa: E402
+from tactile.bubble import BubbleSensor, load_sensor, open_recording  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
+DATASET = os.environ.get("TARS_PUNYO_PRESS")
+pytestmark = pytest.mark.skipif(not DATASET or not Path(DATASET, "frames.csv").is_file(),
+                                reason="TARS_PUNYO_PRESS does not point at the punyo-press dataset")
+PRESS = range(63, 100)  # frames of the press in the public part of the recording
+
+
+@pytest.fixture(scope="module")
+def recording():
+    return open_recording(DATASET)
+
+
+@pytest.fixture(scope="module")
+def description():
+    return load_sensor(ROOT / "data" / "sensors" / "punyo-press.json")
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    return Calibration.load(ROOT / "data" / "calibrations" / "punyo-press.json")
+
+
+def held_out_press(calibration):
+    used = {row for source in calibration.data for row in source["rows"]}
+    return [k for k in PRESS if k not in used]
+
+
+def test_reference_mesh_fits_the_reference_depth(recording, description):
+    sensor = BubbleSensor.from_recording(recording, description, reference_frames=range(5))
+    reference = np.load(Path(DATASET) / "mesh_equalized.npz")["points"]
+    # The dataset's own mesh is only used as a check: its top is 30.7 mm above the rim plane.
+    top = reference[:, 2].max() - description.rim_z
+    assert abs(sensor.mesh_fit.height - top) < 1.5e-3
+    assert sensor.mesh_fit.median_residual < 0.5e-3  # measured 0.30 mm
+    assert sensor.tracker.visible.sum() > 0.8 * sensor.model.interior.sum()  # measured 288 of 320
+
+
+def test_shipped_calibration_beats_the_reference(recording, description, shipped):
+    table = estimate_recording(recording, description, shipped, progress=False)
+    assert len(table.frames) == recording.n_frames
+    errors = table.errors(held_out_press(shipped))
+    # The reference implementation: 0.44 N RMSE of the force vector over the press, |F|
+    # correlation 0.99. Measured here on the held-out press frames: 0.26 N, see the README.
+    assert errors["vector_rmse_n"] < 0.32, errors
+    assert max(errors["rmse_n"]) < 0.22, errors
+    assert errors["magnitude_corr"] > 0.97, errors
+    assert shipped.mount_fitted and shipped.report["mount_rotation_from_nominal_deg"] > 30
+
+
+def test_quick_calibration_from_eight_frames(recording, description):
+    rows = [52, 58, 64, 68, 72, 80, 88, 96]
+    config = CalibrationConfig(reference_frames=(0, 1, 2, 3, 4), stiffness_bounds=(1000.0, 9000.0),
+                               stiffness_steps=3, poisson_grid=(0.3,), sparsity_scales_m=(3.0e-3,),
+                               refine_steps=2)
+    calibration = calibrate([(recording, rows)], description, config)
+    assert 1000.0 < calibration.stiffness < 8000.0  # the shipped fit: ~3000 N/m
+    table = estimate_recording(recording, description, calibration, progress=False)
+    errors = table.errors([k for k in PRESS if k not in rows])
+    assert errors["vector_rmse_n"] < 0.40, errors  # measured 0.29 N
+
+
+def test_refuses_contact_free_frames(recording, description):
+    with pytest.raises(ValueError, match="show contact"):
+        calibrate([(recording, list(range(5, 25)))], description, CalibrationConfig(reference_frames=(0,)))
+
+
+def test_longer_take_works_with_the_shipped_files(tmp_path, recording, description, shipped):
+    """A recording with frames beyond 99 (here: the last ten repeated) runs unchanged."""
+    extra = 10
+    directory = tmp_path / "longer"
+    (directory / "frames").mkdir(parents=True)
+    (directory / "camera.npz").symlink_to(Path(DATASET, "camera.npz").resolve())
+    source_rows = list(range(recording.n_frames)) + list(range(recording.n_frames - extra, recording.n_frames))
+    with open(Path(DATASET) / "frames.csv", newline="") as stream:
+        header, *rows = list(csv.reader(stream))
+    with open(directory / "frames.csv", "w", newline="") as stream:
+        writer = csv.writer(stream)
+        writer.writerow(header)
+        for frame, source in enumerate(source_rows):
+            row = list(rows[source])
+            row[0], row[1] = str(frame), f"{frame / 30.0:.6f}"
+            writer.writerow(row)
+            for kind in ("color", "depth"):
+                (directory / "frames" / f"{kind}_{frame:03d}.png").symlink_to(
+                    Path(DATASET, "frames", f"{kind}_{source:03d}.png").resolve())
+    longer = open_recording(directory)
+    table = estimate_recording(longer, description, shipped, progress=False)
+    assert len(table.frames) == recording.n_frames + extra
+    tail = table.errors(range(recording.n_frames, recording.n_frames + extra))
+    assert tail["vector_rmse_n"] < 0.4, tail

@@ -1,0 +1,245 @@
+"""The soft-bubble front end: flow + lifting on synthetic images, fill, simulator recordings, bad input."""
+
+import csv
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.interpolate import LinearNDInterpolator
+from scipy.spatial import ConvexHull, Delaunay
+
+cv2 = pytest.importorskip("cv2")
+
+from fem import BubbleModel, elliptic_dome  # noqa: E402
+from tactile.bubble import (BubbleSensor, RecordingError, SensorDescription, SensorDescriptionError,  # noqa: E402
+                            load_sensor, open_recording)
+from tactile.bubble.flow import DenseFlow, FlowConfig  # noqa: E402
+from tactile.bubble.lifting import LiftConfig, Observation, VertexTracker, ZeroForceFill  # noqa: E402
+from tactile.bubble.sensor import pressure_load  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
+SIM_SENSOR = ROOT / "data" / "sensors" / "sim-bubble.json"
+SIM_RECORDING = ROOT / "data" / "recordings" / "sim-sphere-0"
+W, H, F = 160, 120, 200.0  # px, px, px focal length of the synthetic camera
+Z0 = 0.08  # m, depth of the synthetic plane
+
+
+def texture(rng, shape=(H, W)):
+    """A blurred random pattern with enough contrast for the flow, (H, W, 3) uint8."""
+    noise = cv2.GaussianBlur(rng.random(shape).astype(np.float32), (0, 0), 1.5)
+    gray = cv2.normalize(noise, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+    return cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR)
+
+
+def camera_rays():
+    u, v = np.meshgrid(np.arange(W, dtype=float), np.arange(H, dtype=float))
+    return (u - (W - 1) / 2) / F, (v - (H - 1) / 2) / F
+
+
+def plane_tracker(depth, config=LiftConfig()):
+    """Vertices on the plane z = Z0 seen by the camera (mesh frame = camera frame)."""
+    xs, ys = np.meshgrid(np.linspace(-0.025, 0.025, 9), np.linspace(-0.017, 0.017, 7))
+    vertices = np.column_stack([xs.ravel(), ys.ravel(), np.full(xs.size, Z0)])
+    triangles = Delaunay(vertices[:, :2]).simplices
+    rim = ConvexHull(vertices[:, :2]).vertices
+    ray_x, ray_y = camera_rays()
+    pinhole = np.array([F, F, (W - 1) / 2, (H - 1) / 2])
+    return VertexTracker(vertices, triangles, rim, depth, ray_x, ray_y, pinhole, np.eye(4), config), rim
+
+
+@pytest.mark.parametrize("holes", [False, True])
+def test_recovers_a_known_in_plane_displacement(holes):
+    rng = np.random.default_rng(0)
+    reference = texture(rng)
+    shift = np.array([3.0, -2.0])  # px: the membrane slides by shift * Z0 / F in the plane
+    moved = cv2.warpAffine(reference, np.array([[1, 0, shift[0]], [0, 1, shift[1]]]), (W, H),
+                           flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+    depth = np.full((H, W), Z0)
+    current = depth.copy()
+    if holes:
+        # 25 % of 4x4 blocks without depth, and speckle 3 cm off the surface: the window
+        # median must ignore both.
+        blocks = rng.random((H // 4, W // 4)) < 0.25
+        current[np.kron(blocks, np.ones((4, 4), dtype=bool))] = 0.0
+        speckle = rng.random((H, W)) < 0.05
+        current[speckle] = Z0 + 0.03
+    tracker, rim = plane_tracker(depth)
+    flow = DenseFlow(reference, FlowConfig(scale=1.0, preset="medium"))
+    observation = tracker.observe(flow.sample(flow(moved), tracker.pixels), current)
+    expected = np.array([shift[0] * Z0 / F, shift[1] * Z0 / F, 0.0])  # (1.2, -0.8, 0) mm
+    seen = observation.observed
+    assert seen.sum() >= 0.8 * (len(tracker.pixels) - len(rim))
+    error = np.linalg.norm(observation.displacements[seen] - expected, axis=1)
+    # DIS is accurate to ~0.1 px on a clean pattern: 0.1 px * Z0 / F = 0.04 mm.
+    assert np.median(error) < 0.05e-3 and error.max() < 0.15e-3
+
+
+def test_outlier_vertex_is_rejected():
+    rng = np.random.default_rng(1)
+    reference = texture(rng)
+    depth = np.full((H, W), Z0)
+    tracker, _ = plane_tracker(depth)
+    pixel_flow = np.zeros((len(tracker.pixels), 2))
+    victim = int(np.flatnonzero(tracker.visible)[10])
+    pixel_flow[victim] = [25.0, 0.0]  # a wild flow vector: 10 mm sideways
+    observation = tracker.observe(pixel_flow, depth)
+    assert not observation.observed[victim]
+    assert observation.observed.sum() == tracker.visible.sum() - 1
+    assert reference.shape == (H, W, 3)
+
+
+def test_zero_force_fill_leaves_hidden_vertices_unloaded():
+    rng = np.random.default_rng(2)
+    vertices, triangles, rim = elliptic_dome(n_vertices=150, rim_z=0.054, centre=(0.04, 0.0), height=0.03)
+    model = BubbleModel(vertices, triangles, rim, stiffness=900.0, poisson=0.45)
+    forces = np.zeros_like(vertices)
+    forces[model.interior] = rng.normal(0.0, 0.02, (model.interior.sum(), 3))
+    delta_p = 250.0
+    truth = model.displacements_under(forces, delta_p)
+    hidden = model.interior & (rng.random(len(vertices)) < 0.3)
+    observed = Observation(np.where(hidden[:, None], 0.0, truth), model.interior & ~hidden)
+    filled = ZeroForceFill(model.K, model.rim)(observed, pressure_load(model, delta_p))
+    estimate = model.estimate(filled, delta_p)
+    np.testing.assert_allclose(estimate.forces[hidden], 0.0, atol=1e-10)
+    np.testing.assert_allclose(filled[~hidden], truth[~hidden], atol=1e-15)
+
+
+@pytest.mark.skipif(not (SIM_RECORDING / "ground_truth.npz").is_file() or not SIM_SENSOR.is_file(),
+                    reason="the shipped simulated recordings (data/recordings/sim-*) are not in this checkout")
+def test_front_end_recovers_simulated_displacements():
+    from tactile.sim.bubble_recording import read_ground_truth
+
+    description = load_sensor(SIM_SENSOR)
+    recording = open_recording(SIM_RECORDING)
+    truth = read_ground_truth(SIM_RECORDING)
+    from tactile.bubble import FrontEndConfig
+
+    sensor = BubbleSensor.from_recording(recording, description, reference_frames=(0,),
+                                         config=FrontEndConfig(flow=FlowConfig(scale=1.0)))
+    # The ground truth's displacements interpolated at the fitted mesh's vertices.
+    reference = truth.reference_vertices
+    peak = int(np.argmax(np.abs(truth.displacements).max(axis=(1, 2))))
+    observation = None
+    for row in range(peak + 1):
+        frame = recording.frames[row]
+        observation = sensor.observe(recording.color(frame), recording.depth(frame, description.depth_unit_m))
+    interpolate = LinearNDInterpolator(reference[:, :2], truth.displacements[peak])
+    expected = interpolate(sensor.model.vertices[:, :2])
+    seen = observation.observed & np.all(np.isfinite(expected), axis=1)
+    error = np.linalg.norm(observation.displacements[seen] - expected[seen], axis=1)
+    scale = np.linalg.norm(expected[seen], axis=1).max()
+    assert seen.sum() > 0.5 * sensor.model.interior.sum()
+    assert scale > 1e-3  # the press moves the membrane by millimetres
+    # Measured on sim-sphere-0 at 160x120 px: RMS error 0.34 mm at a 5.9 mm peak (6 %); the
+    # bound leaves room for the interpolation of the simulator's mesh onto the fitted one.
+    assert np.sqrt(np.mean(error**2)) < 0.10 * scale, (np.sqrt(np.mean(error**2)), scale)
+
+
+# Bad input: a tiny synthetic recording in the punyo-press layout.
+
+def description_dict(width=W, height=H):
+    return {"format_version": 1, "name": "tiny", "sensor": "bubble",
+            "camera": {"width": width, "height": height, "pinhole_fx_fy_cx_cy": [F, F, (W - 1) / 2, (H - 1) / 2],
+                       "camera_from_mesh": np.eye(4).tolist(), "depth_unit_m": 1e-4},
+            "rim": {"plane_z_m": 0.05, "centre_xy_m": [0.0, 0.0], "semi_axes_m": [0.02, 0.015]},
+            "mesh": {"n_vertices": 100, "height": 0.02, "bulge": 0.75},
+            "pressure": {"column": "pressure_hpa", "to_pa": 100.0, "absolute": True}}
+
+
+def write_tiny_recording(directory: Path, n_frames=3, pressure_hpa=1013.0):
+    rng = np.random.default_rng(3)
+    (directory / "frames").mkdir(parents=True)
+    ray_x, ray_y = camera_rays()
+    np.savez(directory / "camera.npz", ray_x=ray_x, ray_y=ray_y)
+    with open(directory / "frames.csv", "w", newline="") as stream:
+        writer = csv.writer(stream)
+        writer.writerow(["frame", "t_s", "pressure_hpa"])
+        for k in range(n_frames):
+            writer.writerow([k, k / 30, pressure_hpa])
+            cv2.imwrite(str(directory / "frames" / f"color_{k:03d}.png"), texture(rng))
+            cv2.imwrite(str(directory / "frames" / f"depth_{k:03d}.png"), np.full((H, W), 600, np.uint16))
+    return directory
+
+
+def test_missing_frame_is_named(tmp_path):
+    directory = write_tiny_recording(tmp_path / "rec")
+    (directory / "frames" / "color_001.png").unlink()
+    with pytest.raises(RecordingError, match="color_001.png"):
+        open_recording(directory)
+
+
+def test_corrupt_and_mismatched_frames_are_named(tmp_path):
+    directory = write_tiny_recording(tmp_path / "rec")
+    (directory / "frames" / "color_002.png").write_bytes(b"not a png")
+    cv2.imwrite(str(directory / "frames" / "depth_001.png"), np.zeros((60, 80), np.uint16))
+    recording = open_recording(directory)
+    with pytest.raises(RecordingError, match="color_002.png: corrupt"):
+        recording.color(2)
+    with pytest.raises(RecordingError, match="depth_001.png: expected 160x120"):
+        recording.depth(1, 1e-4)
+
+
+def test_pressure_in_the_wrong_unit_is_rejected(tmp_path):
+    recording = open_recording(write_tiny_recording(tmp_path / "rec", pressure_hpa=101300.0))  # Pa, not hPa
+    description = SensorDescription.from_dict(description_dict(), source="tiny.json")
+    with pytest.raises(SensorDescriptionError, match="frames.csv column 'pressure_hpa'.*wrong unit"):
+        recording.check_fits(description)
+
+
+def test_description_that_does_not_fit_is_rejected(tmp_path):
+    recording = open_recording(write_tiny_recording(tmp_path / "rec"))
+    wrong_size = SensorDescription.from_dict(description_dict(width=640, height=480), source="big.json")
+    with pytest.raises(SensorDescriptionError, match="big.json: describes 640x480"):
+        recording.check_fits(wrong_size)
+    far_rim = description_dict()
+    far_rim["rim"]["centre_xy_m"] = [1.0, 1.0]  # the rim nowhere near what the camera sees
+    with pytest.raises(SensorDescriptionError, match="does not fit"):
+        BubbleSensor.from_recording(recording, SensorDescription.from_dict(far_rim, source="far.json"))
+    broken = tmp_path / "broken.json"
+    broken.write_text(json.dumps({"format_version": 1, "camera": {}}))
+    with pytest.raises(SensorDescriptionError, match="broken.json: missing or malformed"):
+        load_sensor(broken)
+
+
+def test_nan_depth_and_bad_images_are_rejected_by_the_sensor(tmp_path):
+    rng = np.random.default_rng(4)
+    description = SensorDescription.from_dict(description_dict(), source="tiny.json")
+    ray_x, ray_y = camera_rays()
+    # A flat membrane 6 cm away cannot be the described dome, but one at the dome's height fits.
+    depth = np.full((H, W), 0.07)
+    sensor = BubbleSensor.from_reference(description, [texture(rng)], [depth], [101300.0], ray_x, ray_y)
+    bad = depth.copy()
+    bad[5, 5] = np.nan
+    with pytest.raises(ValueError, match="depth: contains NaN"):
+        sensor.read(texture(rng), bad, 101300.0)
+    with pytest.raises(ValueError, match="color: expected a 160x120"):
+        sensor.read(texture(rng)[:60], depth, 101300.0)
+    with pytest.raises(ValueError, match="pressure_pa.*wrong unit"):
+        sensor.read(texture(rng), depth, 1013.0)  # hPa given where Pa is expected
+    reading = sensor.read(texture(rng), depth, 101300.0, timestamp=0.5)
+    assert reading.sensor == "bubble" and reading.timestamp == 0.5 and reading.wrench.shape == (6,)
+
+
+def test_estimate_command_writes_nothing_on_a_corrupt_frame(tmp_path):
+    from calibration.bubble import Calibration, CalibrationConfig
+    from calibration.commands import add_estimate_arguments, run_estimate
+    import argparse
+
+    directory = write_tiny_recording(tmp_path / "rec")
+    (directory / "frames" / "depth_002.png").write_bytes(b"garbage")
+    sensor_path = tmp_path / "tiny.json"
+    sensor_path.write_text(json.dumps(description_dict()))
+    calibration_path = Calibration(sensor="tiny", stiffness=800.0, poisson=0.5, sparsity=0.0, mount=None,
+                                   mount_fitted=False, config=CalibrationConfig(), front_end={}, data=[]
+                                   ).save(tmp_path / "cal.json")
+    parser = argparse.ArgumentParser()
+    add_estimate_arguments(parser)
+    out = tmp_path / "out"
+    args = parser.parse_args([str(directory), "--sensor", str(sensor_path), "--calibration",
+                              str(calibration_path), "--out", str(out)])
+    with pytest.raises(RecordingError, match="depth_002.png"):
+        run_estimate(args)
+    assert not out.exists()
+    shutil.rmtree(directory)
