@@ -1,7 +1,8 @@
 """Speed of the soft-bubble front end, stage by stage, on the real 640x480 punyo-press frames.
 
 Run: ``TARS_PUNYO_PRESS=../shared/datasets/punyo-press .venv/bin/python bench/bench_bubble_frontend.py``
-(add ``--frames 20`` for a quicker run). One core: BLAS and OpenCV limited to one thread. The
+(add ``--frames 20`` for a quicker run; ``--accuracy`` also prints the shipped calibration's errors
+against the wrist F/T on the frames it was not fitted on). One core: BLAS and OpenCV limited to one thread. The
 frames are decoded beforehand (PNG decoding is the recording's cost, not the sensor's), then
 streamed through the sensor in order with the shipped calibration (data/calibrations/
 punyo-press.json): flow, lifting (flow sampling + depth lifting + outlier tests), zero-force
@@ -23,6 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=60, help="frames streamed (from row 40 on; default 60)")
+    parser.add_argument("--accuracy", action="store_true", help="also print the held-out force errors")
     args = parser.parse_args()
     dataset = os.environ.get("TARS_PUNYO_PRESS")
     if not dataset or not Path(dataset, "frames.csv").is_file():
@@ -73,7 +75,28 @@ def main() -> int:
         print(f"  {name:<13} median {np.median(seconds) * 1e3:7.2f} ms   p90 {np.percentile(seconds, 90) * 1e3:7.2f} ms")
     print(f"  {'total':<13} median {np.median(total) * 1e3:7.2f} ms   p90 {np.percentile(total, 90) * 1e3:7.2f} ms"
           f"   -> {1.0 / np.median(total):.1f} frames/s (median)")
+    if args.accuracy:
+        print_accuracy(recording, description, calibration)
     return 0
+
+
+def print_accuracy(recording, description, calibration) -> None:
+    """Per-axis RMSE and correlation on the frames the calibration was not fitted on."""
+    from calibration.bubble import error_table, estimate_recording
+
+    table = estimate_recording(recording, description, calibration, progress=False)
+    used = {row for source in calibration.data for row in source["rows"]}
+    used |= set(calibration.config.reference_frames)
+    rotation = calibration.mount.rotation  # sensor_from_ft: F/T axes of a mesh-frame row vector v are v @ R
+    estimated, truth = table.wrench[:, :3], table.truth
+    for label, rows in (("held-out press frames 63-99", [k for k in range(63, recording.n_frames) if k not in used]),
+                        ("all held-out frames", [k for k in range(recording.n_frames) if k not in used])):
+        for axes, e, t in (("mesh x/y/z", estimated, truth), ("F/T x/y/z", estimated @ rotation, truth @ rotation)):
+            errors = error_table(e, t, rows)
+            print(f"  {label} (n={errors['n']}), {axes}: RMSE " + " / ".join(f"{v:.3f}" for v in errors["rmse_n"])
+                  + " N, corr " + " / ".join(f"{v:.3f}" for v in errors["corr"])
+                  + f"; |e| RMSE {errors['vector_rmse_n']:.3f} N, |F| corr {errors['magnitude_corr']:.3f}"
+                  + f", peak |F| {errors['peak_n']:.2f} N")
 
 
 if __name__ == "__main__":
