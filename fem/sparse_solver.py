@@ -38,7 +38,7 @@ DEFAULT_TOLERANCE = 1e-4  # relative duality gap at which the solver stops
 RELAXATION = 1.6  # ADMM over-relaxation factor (Boyd et al. 2011, sec. 3.4.3)
 GAP_CHECK_EVERY = 5  # iterations between duality-gap evaluations
 ANDERSON_MEMORY = 5  # past ADMM sweeps combined by Anderson acceleration (0 = plain ADMM)
-PENALTY_SCALE = 64.0  # rho = PENALTY_SCALE * lam / typical vertex force; tuned on dome presses (bench/)
+PENALTY_SCALE = 64.0  # rho = PENALTY_SCALE * lam / large vertex force; tuned on dome presses (bench/)
 
 
 @dataclass(frozen=True)
@@ -83,11 +83,12 @@ class GroupSparseSolver:
         """Pick the ADMM penalty for a cold start, as an integer level: ``rho = 2**level``, m^2/N^2.
 
         The z-step soft-thresholds vertex forces by ``lam / rho``; convergence is fastest when
-        that threshold is comparable to the typical vertex force of the data, so
-        ``rho ~ lam / median_i |(K U - b)_i|``, rounded to a power of two so that
-        factorisations are shared between frames.
+        that threshold is comparable to the larger vertex forces of the data, so
+        ``rho ~ lam / (90th percentile of |(K U - b)_i|)``, rounded to a power of two so that
+        factorisations are shared between frames. (The median would collapse on clean data,
+        where most vertices carry no force.)
         """
-        typical = float(np.median(np.linalg.norm(data_force.reshape(-1, 3), axis=1)))
+        typical = float(np.percentile(np.linalg.norm(data_force.reshape(-1, 3), axis=1), 90))
         typical = max(typical, 1e-12)
         return int(np.round(np.log2(PENALTY_SCALE * sparsity / typical)))
 
