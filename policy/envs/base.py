@@ -1,0 +1,262 @@
+"""The common TARS manipulation environment: robot, sensors, control loop and observations.
+
+A task subclass adds its bodies (``_build_task``), places them at reset (``_reset_task``) and
+says what is grasped, how far the task has progressed and when it has succeeded. Everything
+is reached by name in the compiled model.
+
+Timing: physics at ``ControlConfig.timestep`` (2 ms), ``substeps`` (10) physics steps per
+action, so actions come at 50 Hz. Episodes end (``terminated``) on success; the time limit
+is gymnasium's ``TimeLimit`` set at registration.
+
+Observation (a dict; ``obs_mode="state"`` keeps only the first two keys):
+
+- ``state`` (46,) float64, privileged, laid out by ``STATE_LAYOUT``: arm joints (rad, rad/s),
+  finger openings (m), TCP position (m) and quaternion, the two pad centres (m), object
+  (or handle) position, quaternion, linear and angular velocity (m/s, rad/s), goal (m),
+  drawer or door joint (m or rad, 0 for free objects), normal force on each pad (N).
+- ``proprio`` (21,) float64, the first 21 entries of ``state`` (``PROPRIO_KEYS``).
+- ``cloud`` (N, 3) float64 m, world frame; ``cloud_features`` (N, 2) float32 one-hot
+  [visual, tactile]; ``cloud_mask`` (N,) int8, 0 on empty tactile slots
+  (see ``policy.envs.cloud``).
+- ``tactile_points`` (2, K, 3) float64 m, each pad's contact points in its sensor frame,
+  ``tactile_mask`` (2, K) int8 (K = ``GelSightPadConfig.num_points``, 64), and
+  ``tactile_wrench`` (2, 6) N, N*m, left pad first.
+
+``info`` carries ``is_success`` and, in full mode, ``tactile``: the two ``TactileReading``s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+from policy.envs.cloud import CloudConfig, DepthCamera, visuo_tactile_cloud
+from policy.envs.control import ACTION_DIM, ControlConfig, EndEffectorController, validate_action
+from policy.envs.fixtures import add_table
+from policy.envs.robot import FINGERS, JOINTS, PADS, TCP, RobotConfig, add_robot
+from tactile.sim.gelsight_pad import GelSightPad
+
+STATE_LAYOUT = (
+    ("joint_pos", 6), ("joint_vel", 6), ("gripper", 2), ("tcp_pos", 3), ("tcp_quat", 4),
+    ("pad_pos", 6), ("object_pos", 3), ("object_quat", 4), ("object_vel", 6), ("goal", 3),
+    ("articulation", 1), ("pad_force", 2),
+)
+PROPRIO_KEYS = ("joint_pos", "joint_vel", "gripper", "tcp_pos", "tcp_quat")
+CONTACT_FORCE = 0.05  # N, normal force above which a pad counts as touching
+HOME_POS = (0.45, 0.0, 0.25)  # m, TCP at reset
+HOME_QUAT = (0.0, 1.0, 0.0, 0.0)  # tool z pointing down, tool x along world x
+HOME_SEED = (np.pi, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0)  # rad, IK seed of the home pose
+SETTLE_TIME = 0.2  # s of physics after placing the objects, before the first observation
+SUCCESS_BONUS = 5.0
+
+
+def state_slices() -> dict[str, slice]:
+    """Name -> slice of the privileged ``state`` vector."""
+    slices, start = {}, 0
+    for name, size in STATE_LAYOUT:
+        slices[name] = slice(start, start + size)
+        start += size
+    return slices
+
+
+STATE = state_slices()
+STATE_DIM = sum(size for _, size in STATE_LAYOUT)
+PROPRIO_DIM = sum(size for name, size in STATE_LAYOUT if name in PROPRIO_KEYS)
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where a task's object or fixture is put at reset: centre (2,) m, uniform +-``xy`` m
+    in x and y and +-``yaw`` rad about z."""
+
+    centre: tuple = (0.5, 0.0)
+    xy: float = 0.15
+    yaw: float = np.pi / 4
+
+    def sample(self, rng: np.random.Generator) -> tuple[np.ndarray, float]:
+        """((2,) m position, yaw rad)."""
+        return np.asarray(self.centre) + rng.uniform(-self.xy, self.xy, size=2), float(rng.uniform(-self.yaw, self.yaw))
+
+
+class TarsEnv(gym.Env):
+    """Base class of the four tasks (not registered itself)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, obs_mode: str = "full", cloud: CloudConfig | None = None,
+                 control: ControlConfig | None = None, robot: RobotConfig | None = None,
+                 render_mode: str | None = None):
+        if obs_mode not in ("full", "state"):
+            raise ValueError(f"obs_mode: expected 'full' or 'state', got {obs_mode!r}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode: expected None or 'rgb_array', got {render_mode!r}")
+        self.obs_mode = obs_mode
+        self.render_mode = render_mode
+        self.cloud_config = cloud or CloudConfig()
+        self.control_config = control or ControlConfig()
+        self.robot_config = robot or RobotConfig()
+        spec = mujoco.MjSpec()
+        spec.compiler.degree = False
+        spec.option.timestep = self.control_config.timestep
+        spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+        spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+        spec.option.impratio = 10.0
+        add_table(spec)
+        add_robot(spec, self.robot_config)
+        self._build_task(spec)
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self.controller = EndEffectorController(self.model, self.control_config)
+        self.pads = tuple(GelSightPad(self.model, name, self.robot_config.pad) for name in PADS)
+        self.camera = DepthCamera(self.model, self.cloud_config) if obs_mode == "full" else None
+        self._arm_qpos = np.array([self.model.joint(n).qposadr[0] for n in JOINTS])
+        self._arm_dof = np.array([self.model.joint(n).dofadr[0] for n in JOINTS])
+        self._finger_qpos = np.array([self.model.joint(n).qposadr[0] for n in FINGERS])
+        self._arm_act = np.array([self.model.actuator(n).id for n in JOINTS])
+        self._finger_act = np.array([self.model.actuator(n).id for n in FINGERS])
+        self._tcp = self.model.site(TCP).id
+        self._pad_sites = [self.model.site(f"{n}_frame").id for n in PADS]
+        self.home_q = self.controller.solve(HOME_SEED, np.array(HOME_POS), np.array(HOME_QUAT), 300)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_DIM,), dtype=np.float32)
+        self.observation_space = self._make_observation_space()
+        self._steps = 0
+        self._readings = None
+
+    def _make_observation_space(self) -> gym.spaces.Dict:
+        inf = np.inf
+        spaces = {"state": gym.spaces.Box(-inf, inf, (STATE_DIM,), dtype=np.float64),
+                  "proprio": gym.spaces.Box(-inf, inf, (PROPRIO_DIM,), dtype=np.float64)}
+        if self.obs_mode == "full":
+            n, k = self.cloud_config.num_points, self.robot_config.pad.num_points
+            spaces.update({
+                "cloud": gym.spaces.Box(-inf, inf, (n, 3), dtype=np.float64),
+                "cloud_features": gym.spaces.Box(0.0, 1.0, (n, 2), dtype=np.float32),
+                "cloud_mask": gym.spaces.MultiBinary(n),
+                "tactile_points": gym.spaces.Box(-inf, inf, (2, k, 3), dtype=np.float64),
+                "tactile_mask": gym.spaces.MultiBinary((2, k)),
+                "tactile_wrench": gym.spaces.Box(-inf, inf, (2, 6), dtype=np.float64),
+            })
+        return gym.spaces.Dict(spaces)
+
+    # --- task hooks -------------------------------------------------------------------------
+
+    def _build_task(self, spec: mujoco.MjSpec) -> None:
+        """Add the task's bodies to ``spec``."""
+        raise NotImplementedError
+
+    def _reset_task(self, rng: np.random.Generator) -> None:
+        """Place the task's bodies (qpos or static body poses) before ``mj_forward``."""
+        raise NotImplementedError
+
+    def _object_pose(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The grasped thing: position (3,) m, quaternion (4,), velocity (6,) m/s and rad/s."""
+        raise NotImplementedError
+
+    def _goal(self) -> np.ndarray:
+        """(3,) m, the task's goal position (the object's start for tasks without one)."""
+        raise NotImplementedError
+
+    def _articulation(self) -> float:
+        """Drawer (m) or door (rad) joint value; 0 for free objects."""
+        return 0.0
+
+    def _progress(self) -> float:
+        """Task progress in [0, 1] (lift height, distance to goal, opening)."""
+        raise NotImplementedError
+
+    def _success(self, both_contact: bool) -> bool:
+        raise NotImplementedError
+
+    # --- physics and observation -------------------------------------------------------------
+
+    def pad_forces(self) -> np.ndarray:
+        """(2,) N, normal force the contacts press into each pad (left, right)."""
+        return np.array([max(0.0, -pad.wrench(self.data)[2]) for pad in self.pads])
+
+    def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Measured TCP ((3,) m, (3, 3) rotation) in the world."""
+        return self.data.site_xpos[self._tcp].copy(), self.data.site_xmat[self._tcp].reshape(3, 3).copy()
+
+    def _state(self, pad_force: np.ndarray) -> np.ndarray:
+        data = self.data
+        tcp_quat = np.empty(4)
+        mujoco.mju_mat2Quat(tcp_quat, data.site_xmat[self._tcp])
+        obj_pos, obj_quat, obj_vel = self._object_pose()
+        parts = [data.qpos[self._arm_qpos], data.qvel[self._arm_dof], data.qpos[self._finger_qpos],
+                 data.site_xpos[self._tcp], tcp_quat, data.site_xpos[self._pad_sites].ravel(),
+                 obj_pos, obj_quat, obj_vel, self._goal(), [self._articulation()], pad_force]
+        return np.concatenate(parts).astype(np.float64)
+
+    def _observation(self, pad_force: np.ndarray) -> dict:
+        state = self._state(pad_force)
+        obs = {"state": state, "proprio": state[:PROPRIO_DIM].copy()}
+        if self.obs_mode == "full":
+            rng = self.np_random
+            self._readings = tuple(pad.read(self.data, rng) for pad in self.pads)
+            k = self.robot_config.pad.num_points
+            points = np.zeros((2, k, 3))
+            mask = np.zeros((2, k), dtype=np.int8)
+            for i, reading in enumerate(self._readings):
+                points[i, :len(reading.points)] = reading.points
+                mask[i, :len(reading.points)] = 1
+            visual, _ = self.camera.points(self.data)
+            cloud, features, cloud_mask, _ = visuo_tactile_cloud(visual, self._readings, self.cloud_config, rng)
+            obs.update({"cloud": cloud, "cloud_features": features, "cloud_mask": cloud_mask.astype(np.int8),
+                        "tactile_points": points, "tactile_mask": mask,
+                        "tactile_wrench": np.stack([r.wrench for r in self._readings])})
+        return obs
+
+    def _info(self, success: bool) -> dict:
+        info = {"is_success": bool(success)}
+        if self.obs_mode == "full":
+            info["tactile"] = self._readings
+        return info
+
+    def _reward(self, pad_force: np.ndarray, success: bool) -> float:
+        contact = pad_force > CONTACT_FORCE
+        grasp_pos = self._object_pose()[0]
+        reach = 1.0 - np.tanh(10.0 * np.linalg.norm(grasp_pos - self.data.site_xpos[self._tcp]))
+        progress = 2.0 * self._progress() * float(contact.all())
+        return float(reach + 0.5 * contact.sum() + progress + SUCCESS_BONUS * success)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        model, data = self.model, self.data
+        mujoco.mj_resetData(model, data)
+        data.qpos[self._arm_qpos] = self.home_q
+        data.ctrl[self._arm_act] = self.home_q
+        opening = self.robot_config.finger_range[1]
+        data.qpos[self._finger_qpos] = opening
+        data.ctrl[self._finger_act] = opening
+        self._reset_task(self.np_random)
+        mujoco.mj_forward(model, data)
+        self.controller.reset(self.home_q, HOME_POS, HOME_QUAT)
+        mujoco.mj_step(model, data, nstep=int(round(SETTLE_TIME / model.opt.timestep)))
+        self._after_settle()
+        self._steps = 0
+        pad_force = self.pad_forces()
+        return self._observation(pad_force), self._info(False)
+
+    def _after_settle(self) -> None:
+        """Record what the task measures progress from (called once the scene has settled)."""
+
+    def step(self, action):
+        action = validate_action(action)
+        self.data.ctrl[self._arm_act] = self.controller.step(action)
+        low, high = self.robot_config.finger_range
+        self.data.ctrl[self._finger_act] = high + (low - high) * (action[6] + 1.0) / 2.0
+        mujoco.mj_step(self.model, self.data, nstep=self.control_config.substeps)
+        self._steps += 1
+        pad_force = self.pad_forces()
+        success = self._success(bool(np.all(pad_force > CONTACT_FORCE)))
+        obs = self._observation(pad_force)
+        return obs, self._reward(pad_force, success), success, False, self._info(success)
+
+    def render(self):
+        """(H, W, 3) uint8 ray-cast picture of the scene (``render_mode="rgb_array"``)."""
+        from policy.envs.render import render_scene
+
+        return render_scene(self.model, self.data)

@@ -1,0 +1,195 @@
+"""The four TARS tasks: Lift, Pick and Place, Pull Drawer, Open Door.
+
+Success criteria (TARS): Lift, the object at least ``LIFT_HEIGHT`` above its resting height
+while held by both pads; Pick and Place, the object within ``PLACE_TOLERANCE`` of a goal on
+the raised table; Pull Drawer, the drawer opened by at least ``DRAWER_OPENING`` while both
+pads hold the handle; Open Door, the door opened by at least ``DOOR_OPENING`` while both pads
+hold the handle. Free objects are placed uniformly within +-0.15 m and +-0.785 rad yaw; the
+drawer cabinet and the door frame within +-0.05 m in x, +-0.1 m in y and +-0.3 rad yaw
+(their handles must stay within the arm's reach with the gripper pointing down).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from policy.envs.base import Placement, TarsEnv
+from policy.envs.fixtures import (DOOR, DOOR_JOINT, DRAWER, DRAWER_JOINT, GOAL_TABLE, HANDLE, add_door, add_drawer,
+                                  add_goal_table, yaw_quat)
+from policy.envs.objects import TRAIN_OBJECT, add_object, get_object
+
+LIFT_HEIGHT = 0.10  # m
+PLACE_TOLERANCE = 0.03  # m
+DRAWER_OPENING = 0.10  # m
+DOOR_OPENING = 0.2  # rad
+REST_CLEARANCE = 0.002  # m, gap between an object's lowest point and the table at placement
+OBJECT = "object"
+
+
+class ObjectTask(TarsEnv):
+    """A task with one free object from ``policy.envs.objects`` (``object_name``)."""
+
+    placement = Placement((0.5, 0.0))
+
+    def __init__(self, object_name: str = TRAIN_OBJECT, **kwargs):
+        self.shape = get_object(object_name)
+        super().__init__(**kwargs)
+        self._body = self.model.body(OBJECT).id
+        joint = self.model.joint(OBJECT)
+        self._qpos = joint.qposadr[0]
+        self._dof = joint.dofadr[0]
+        self._geoms = np.flatnonzero(self.model.geom_bodyid == self._body)
+        self.rest_pos = np.zeros(3)
+
+    def _build_task(self, spec: mujoco.MjSpec) -> None:
+        add_object(spec, self.shape, OBJECT)
+
+    def _bottom(self) -> float:
+        """m, lowest point of the object's geoms in the world at the current kinematics."""
+        data, model = self.data, self.model
+        lowest = np.inf
+        for g in self._geoms:
+            rotation = data.geom_xmat[g].reshape(3, 3)
+            centre, half = model.geom_aabb[g, :3], model.geom_aabb[g, 3:]
+            lowest = min(lowest, data.geom_xpos[g, 2] + rotation[2] @ centre - np.abs(rotation[2]) @ half)
+        return lowest
+
+    def _place_object(self, xy: np.ndarray, yaw: float, floor: float) -> None:
+        """Put the object at ``xy`` with ``yaw``, its lowest point ``REST_CLEARANCE`` above ``floor``."""
+        qpos = self.data.qpos
+        qpos[self._qpos:self._qpos + 3] = [xy[0], xy[1], 0.0]
+        qpos[self._qpos + 3:self._qpos + 7] = yaw_quat(yaw)
+        mujoco.mj_kinematics(self.model, self.data)
+        qpos[self._qpos + 2] = floor + REST_CLEARANCE - self._bottom()
+
+    def _reset_task(self, rng: np.random.Generator) -> None:
+        xy, yaw = self.placement.sample(rng)
+        self._place_object(xy, yaw, 0.0)
+
+    def _after_settle(self) -> None:
+        self.rest_pos = self.data.xpos[self._body].copy()
+
+    def _object_pose(self):
+        data = self.data
+        velocity = data.qvel[self._dof:self._dof + 6]
+        return data.xpos[self._body].copy(), data.xquat[self._body].copy(), velocity.copy()
+
+    def object_contacts(self) -> list[str]:
+        """Names of the geoms touching the object now."""
+        names = []
+        for contact in self.data.contact[:self.data.ncon]:
+            pair = (contact.geom1, contact.geom2)
+            if self.model.geom_bodyid[pair[0]] == self._body or self.model.geom_bodyid[pair[1]] == self._body:
+                other = pair[1] if self.model.geom_bodyid[pair[0]] == self._body else pair[0]
+                names.append(self.model.geom(other).name)
+        return names
+
+
+class LiftEnv(ObjectTask):
+    """``tars/Lift-v0``: lift the object ``LIFT_HEIGHT`` off the table."""
+
+    def _goal(self):
+        return self.rest_pos + [0.0, 0.0, LIFT_HEIGHT]
+
+    def _progress(self):
+        return float(np.clip((self.data.xpos[self._body, 2] - self.rest_pos[2]) / LIFT_HEIGHT, 0.0, 1.0))
+
+    def _success(self, both_contact):
+        return both_contact and self.data.xpos[self._body, 2] - self.rest_pos[2] >= LIFT_HEIGHT
+
+
+class PickPlaceEnv(ObjectTask):
+    """``tars/PickPlace-v0``: carry the object onto the raised table, within
+    ``PLACE_TOLERANCE`` of the goal (where its origin would be if it rested there)."""
+
+    placement = Placement((0.5, -0.13))
+    goal_placement = Placement((0.5, 0.3), xy=0.05, yaw=0.0)
+
+    def _build_task(self, spec):
+        super()._build_task(spec)
+        add_goal_table(spec)
+
+    def _reset_task(self, rng):
+        super()._reset_task(rng)
+        self._goal_xy, _ = self.goal_placement.sample(rng)
+
+    def _after_settle(self):
+        super()._after_settle()
+        height = self.model.body(GOAL_TABLE).pos[2]
+        self.goal = np.array([self._goal_xy[0], self._goal_xy[1], self.rest_pos[2] + height])
+        self._start_distance = float(np.linalg.norm(self.goal - self.rest_pos))
+
+    def _goal(self):
+        return self.goal
+
+    def _distance(self) -> float:
+        return float(np.linalg.norm(self.data.xpos[self._body] - self.goal))
+
+    def _progress(self):
+        return float(np.clip(1.0 - self._distance() / self._start_distance, 0.0, 1.0))
+
+    def _success(self, both_contact):
+        return self._distance() < PLACE_TOLERANCE
+
+
+class ArticulatedTask(TarsEnv):
+    """A task whose grasped thing is the handle of a fixture on a joint."""
+
+    placement = Placement((0.72, 0.0), xy=0.05, yaw=0.3)
+    fixture: str
+    moving_body: str
+    joint: str
+    threshold: float
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._fixture = self.model.body(self.fixture).id
+        self._moving = self.model.body(self.moving_body).id
+        self._handle = self.model.site(HANDLE).id
+        self._joint_qpos = self.model.joint(self.joint).qposadr[0]
+        self._home_pos = self.model.body_pos[self._fixture].copy()
+        self._velocity = np.zeros(6)
+
+    def _reset_task(self, rng):
+        xy, yaw = self.placement.sample(rng)
+        self.model.body_pos[self._fixture] = [xy[0], xy[1] + self._home_pos[1] - self.placement.centre[1] * 0, 0.0]
+        self.model.body_quat[self._fixture] = yaw_quat(yaw)
+
+    def _object_pose(self):
+        data = self.data
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, data.site_xmat[self._handle])
+        mujoco.mj_objectVelocity(self.model, data, mujoco.mjtObj.mjOBJ_SITE, self._handle, self._velocity, 0)
+        return data.site_xpos[self._handle].copy(), quat, np.concatenate([self._velocity[3:], self._velocity[:3]])
+
+    def _goal(self):
+        return np.zeros(3)
+
+    def _articulation(self):
+        return float(self.data.qpos[self._joint_qpos])
+
+    def _progress(self):
+        return float(np.clip(self._articulation() / self.threshold, 0.0, 1.0))
+
+    def _success(self, both_contact):
+        return both_contact and self._articulation() >= self.threshold
+
+
+class PullDrawerEnv(ArticulatedTask):
+    """``tars/PullDrawer-v0``: pull the drawer open by ``DRAWER_OPENING``."""
+
+    fixture, moving_body, joint, threshold = "cabinet", DRAWER, DRAWER_JOINT, DRAWER_OPENING
+
+    def _build_task(self, spec):
+        add_drawer(spec)
+
+
+class OpenDoorEnv(ArticulatedTask):
+    """``tars/OpenDoor-v0``: open the door by ``DOOR_OPENING`` with its handle."""
+
+    fixture, moving_body, joint, threshold = "door_frame", DOOR, DOOR_JOINT, DOOR_OPENING
+    placement = Placement((0.72, 0.15), xy=0.05, yaw=0.3)
+
+    def _build_task(self, spec):
+        add_door(spec)
