@@ -63,18 +63,19 @@ class CloudConfig:
         return cls(**{"num_points": 2048, "num_tactile": 32, "width": 64, "height": 48, **overrides})
 
 
-def camera_rays(config: CloudConfig) -> np.ndarray:
-    """(H * W, 3) float64: unit world-frame ray directions through the pixel centres, row-major
-    from the top-left pixel."""
-    forward = np.asarray(config.lookat, dtype=np.float64) - config.position
+def camera_rays(position, lookat, fovy: float, width: int, height: int) -> np.ndarray:
+    """(height * width, 3) float64: unit world-frame ray directions through the pixel centres of
+    a pinhole camera at ``position`` (3,) m looking at ``lookat`` (3,) m with vertical field of
+    view ``fovy`` rad, row-major from the top-left pixel (image up is world +z)."""
+    forward = np.asarray(lookat, dtype=np.float64) - np.asarray(position, dtype=np.float64)
     forward /= np.linalg.norm(forward)
     right = np.cross(forward, [0.0, 0.0, 1.0])
     right /= np.linalg.norm(right)
     up = np.cross(right, forward)
-    half_h = np.tan(config.fovy / 2)
-    half_w = half_h * config.width / config.height
-    u = (np.arange(config.width) + 0.5) / config.width * 2 - 1
-    v = 1 - (np.arange(config.height) + 0.5) / config.height * 2
+    half_h = np.tan(fovy / 2)
+    half_w = half_h * width / height
+    u = (np.arange(width) + 0.5) / width * 2 - 1
+    v = 1 - (np.arange(height) + 0.5) / height * 2
     uu, vv = np.meshgrid(u * half_w, v * half_h)
     rays = forward + uu[..., None] * right + vv[..., None] * up
     return (rays / np.linalg.norm(rays, axis=-1, keepdims=True)).reshape(-1, 3)
@@ -87,7 +88,7 @@ class DepthCamera:
         self.model = model
         self.config = config
         self.origin = np.asarray(config.position, dtype=np.float64)
-        self.rays = camera_rays(config)
+        self.rays = camera_rays(config.position, config.lookat, config.fovy, config.width, config.height)
         self._flat = self.rays.ravel().copy()
         self._geoms = np.empty(len(self.rays), dtype=np.int32)
         self._dist = np.empty(len(self.rays))
