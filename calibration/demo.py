@@ -1,26 +1,37 @@
 """``tars demo``: the main job on shipped data, no arguments needed.
 
-Part 1 checks the membrane model itself: a generated bubble, a simulated indentation
-(forces put on the membrane, displacements from a forward solve plus camera-like noise),
-and the direct and group-sparse estimates recovering the net force.
+1. Model check: a generated bubble, a simulated indentation (forces put on the membrane,
+   displacements from a forward solve plus camera-like noise) and the direct and
+   group-sparse estimates recovering the net force.
+2. Simulated soft bubble (the MuJoCo recordings in ``data/recordings``): calibrate on the
+   first press of each indenter, estimate every other press through the RGB-D front end,
+   and compare with the simulator's contact force, normal and shear apart; the same with
+   the simulator's own displacements (no camera) separates front-end from model error.
+3. Real press (when ``TARS_PUNYO_PRESS`` names the punyo-press dataset): the shipped
+   calibration on the frames it was not fitted on, against the wrist F/T sensor.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
 import numpy as np
 
 DEFAULT_OUT = Path("out/demo")
-NOISE = 1e-4  # m, displacement noise added to the forward solve (a depth camera's, roughly)
-SPARSITY = 3e-5  # m^2/N
+DATA = Path(__file__).resolve().parent.parent / "data"
+NOISE = 1e-4  # m, displacement noise added to the forward solve of the model check
+SPARSITY = 3e-5  # m^2/N, lambda of the model check
+INDENTERS = ("sphere", "cylinder", "box_edge", "plate", "irregular")
+CALIBRATION_ROWS = "4:20:4"  # frames of each calibration press (5 presses x 4 = 20 frames)
 
 
 def add_demo_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder (default: %(default)s)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the simulated noise")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the model check's noise")
+    parser.add_argument("--data", type=Path, default=DATA, help="shipped data folder (default: the project's)")
 
 
 def run_model_check(out: Path, rng: np.random.Generator) -> dict:
@@ -39,30 +50,145 @@ def run_model_check(out: Path, rng: np.random.Generator) -> dict:
     observed = displacements + rng.normal(0.0, NOISE, displacements.shape)
     observed[model.rim] = 0.0
     true_force = forces.sum(axis=0)
-    rows = [("true (forward solve)", true_force, 0.0)]
-    exact = model.estimate(displacements, delta_p)
-    rows.append(("direct, exact displacements", exact.net_force, 0.0))
+    rows = [("true (forward solve)", true_force, 0.0),
+            ("direct, exact displacements", model.estimate(displacements, delta_p).net_force, 0.0)]
     start = time.perf_counter()
     direct = model.estimate(observed, delta_p)
     rows.append((f"direct, {NOISE * 1e3:.1f} mm noise", direct.net_force, time.perf_counter() - start))
     start = time.perf_counter()
     sparse = model.estimate(observed, delta_p, sparsity=SPARSITY)
     rows.append((f"group-sparse, lambda {SPARSITY:g}", sparse.net_force, time.perf_counter() - start))
-    print(f"Membrane model check: {model.n_vertices}-vertex dome, E*t {model.stiffness:g} N/m, "
+    print(f"1. Membrane model check: {model.n_vertices}-vertex dome, E*t {model.stiffness:g} N/m, "
           f"nu {model.poisson:g}, dp {delta_p:g} Pa")
-    print(f"  {'estimate':32s} {'Fx (N)':>8s} {'Fy (N)':>8s} {'Fz (N)':>8s} {'time':>9s}")
+    print(f"   {'estimate':32s} {'Fx (N)':>8s} {'Fy (N)':>8s} {'Fz (N)':>8s} {'time':>9s}")
     for name, force, seconds in rows:
         timing = f"{seconds * 1e3:7.2f}ms" if seconds else ""
-        print(f"  {name:32s} {force[0]:8.3f} {force[1]:8.3f} {force[2]:8.3f} {timing:>9s}")
+        print(f"   {name:32s} {force[0]:8.3f} {force[1]:8.3f} {force[2]:8.3f} {timing:>9s}")
     picture = out / "model_check_pressure.png"
     plot_pressure_map(sparse, picture, title="group-sparse estimate of a simulated press",
                       true_net_force=true_force)
-    print(f"  pressure map: {picture}")
+    print(f"   pressure map: {picture}")
     return {"true": true_force, "direct": direct.net_force, "sparse": sparse.net_force}
+
+
+def contact_normals(model, estimates) -> np.ndarray:
+    """(F, 3) unit: the pressure-weighted mean vertex normal of each estimate's contact (z if none)."""
+    normals = np.tile([0.0, 0.0, 1.0], (len(estimates), 1))
+    for k, estimate in enumerate(estimates):
+        weights = np.clip(estimate.normal_pressure, 0.0, None) * model.vertex_areas * model.interior
+        if weights.sum() > 0:
+            normal = weights @ model.vertex_normals
+            normals[k] = normal / np.linalg.norm(normal)
+    return normals
+
+
+def model_only_errors(recording_dirs, calibration) -> dict:
+    """Errors of the calibrated FEM fed the simulator's own displacements (no camera)."""
+    from calibration.bubble import error_table
+    from fem import BubbleModel
+    from tactile.sim.bubble_recording import read_ground_truth
+
+    estimated, truth, normals = [], [], []
+    for directory in recording_dirs:
+        ground = read_ground_truth(directory)
+        model = BubbleModel(ground.reference_vertices, ground.triangles, ground.rim,
+                            stiffness=calibration.stiffness, poisson=calibration.poisson)
+        previous, estimates = None, []
+        for k in range(len(ground.t_s)):
+            delta_p = float(ground.pressure_pa[k] - ground.reference_pressure_pa)
+            previous = model.estimate(ground.displacements[k], delta_p, sparsity=calibration.sparsity,
+                                      initial=previous)
+            estimates.append(previous)
+        estimated.append(np.array([e.net_force for e in estimates]))
+        truth.append(ground.net_wrench[:, :3])
+        normals.append(contact_normals(model, estimates))
+    return error_table(np.concatenate(estimated), np.concatenate(truth), normals=np.concatenate(normals))
+
+
+def print_error_table(title: str, table: dict) -> None:
+    """Per-axis RMSE and correlation, normal and shear RMSE, each beside the peak it compares to."""
+    rmse, corr = table["rmse_n"], table["corr"]
+    print(f"   {title} ({table['n']} frames)")
+    print(f"     RMSE x/y/z {rmse[0]:.3f} / {rmse[1]:.3f} / {rmse[2]:.3f} N, correlation "
+          f"{corr[0]:.3f} / {corr[1]:.3f} / {corr[2]:.3f}; force vector RMSE {table['vector_rmse_n']:.3f} N "
+          f"(peak {table['peak_n']:.2f} N), magnitude correlation {table['magnitude_corr']:.3f}")
+    if "normal_rmse_n" in table:
+        normal_share = table["normal_rmse_n"] / max(table["peak_normal_n"], 1e-12)
+        shear_share = table["shear_rmse_n"] / max(table["peak_shear_n"], 1e-12)
+        print(f"     normal RMSE {table['normal_rmse_n']:.3f} N = {100 * normal_share:.1f}% of peak "
+              f"{table['peak_normal_n']:.2f} N; shear RMSE {table['shear_rmse_n']:.3f} N = "
+              f"{100 * shear_share:.1f}% of peak {table['peak_shear_n']:.2f} N")
+
+
+def run_simulated(out: Path, data: Path) -> dict:
+    """Calibrate on the first press of each indenter, estimate the others, print the tables."""
+    from calibration.bubble import CalibrationConfig, calibrate, error_table, estimate_recording
+    from calibration.commands import parse_rows, write_estimates
+    from tactile.bubble import FlowConfig, FrontEndConfig, load_sensor, open_recording
+
+    description = load_sensor(data / "sensors" / "sim-bubble.json")
+    fitting = [data / "recordings" / f"sim-{name}-0" for name in INDENTERS]
+    held_out = sorted(p for p in (data / "recordings").glob("sim-*") if p.is_dir() and p not in fitting)
+    print(f"2. Simulated soft bubble: calibrating on {len(fitting)} presses ({CALIBRATION_ROWS} of each), "
+          f"estimating {len(held_out)} others")
+    front_end = FrontEndConfig(flow=FlowConfig(scale=1.0))  # the shipped recordings are 160 x 120
+    sources = []
+    for directory in fitting:
+        recording = open_recording(directory)
+        sources.append((recording, parse_rows(CALIBRATION_ROWS, recording.n_frames)))
+    calibration = calibrate(sources, description, CalibrationConfig(), front_end=front_end, progress=True,
+                            command="tars demo")
+    calibration.save(out / "sim-bubble-calibration.json")
+    print(f"   calibrated: E*t {calibration.stiffness:.0f} N/m, Poisson {calibration.poisson:.2f}, "
+          f"sparsity {calibration.sparsity:.2e} m^2/N ({calibration.report['fit_seconds']:.0f} s)")
+    estimated, truth, normals = [], [], []
+    for directory in held_out:
+        table = estimate_recording(open_recording(directory), description, calibration, progress=True)
+        estimated.append(table.wrench[:, :3])
+        truth.append(table.truth)
+        normals.append(table.contact_normal)
+        if directory.name == held_out[0].name:
+            write_estimates(table, out / directory.name, title=f"{directory.name} (held out)")
+    camera = error_table(np.concatenate(estimated), np.concatenate(truth), normals=np.concatenate(normals))
+    print_error_table("held-out presses, RGB-D front end", camera)
+    model_only = model_only_errors(held_out, calibration)
+    print_error_table("held-out presses, the simulator's displacements (no camera)", model_only)
+    print(f"   plots: {out / held_out[0].name}")
+    return {"camera": camera, "model_only": model_only}
+
+
+def run_real(out: Path, data: Path, dataset: Path) -> dict:
+    """The shipped punyo-press calibration on the frames it was not fitted on."""
+    from calibration.bubble import Calibration, estimate_recording
+    from calibration.commands import write_estimates
+    from tactile.bubble import load_sensor, open_recording
+
+    description = load_sensor(data / "sensors" / "punyo-press.json")
+    calibration = Calibration.load(data / "calibrations" / "punyo-press.json")
+    recording = open_recording(dataset)
+    print(f"3. Real press {dataset}: shipped calibration (E*t {calibration.stiffness:.0f} N/m, Poisson "
+          f"{calibration.poisson:.2f}, sparsity {calibration.sparsity:.2e} m^2/N)")
+    table = estimate_recording(recording, description, calibration, progress=True)
+    used = {row for source in calibration.data for row in source["rows"]}
+    used |= set(calibration.config.reference_frames)
+    held_out = [k for k in range(recording.n_frames) if k not in used]
+    errors = table.errors(held_out)
+    print_error_table("frames not used for calibration, against the wrist F/T (mesh axes)", errors)
+    write_estimates(table, out / "punyo-press", title="punyo-press")
+    print(f"   plots: {out / 'punyo-press'}")
+    return errors
 
 
 def run_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
     run_model_check(out, np.random.default_rng(args.seed))
+    run_simulated(out, Path(args.data))
+    dataset = os.environ.get("TARS_PUNYO_PRESS")
+    if dataset and Path(dataset, "frames.csv").exists():
+        run_real(out, Path(args.data), Path(dataset))
+    else:
+        print("3. Real press: skipped (set TARS_PUNYO_PRESS to the punyo-press dataset folder to run it)")
+    print(f"done in {time.perf_counter() - start:.0f} s; outputs in {out}")
     return 0

@@ -57,10 +57,11 @@ class SolverState:
 
 @dataclass(frozen=True)
 class SolveResult:
-    """Outcome of one solve: free-dof displacements ``u`` (m), the state, and diagnostics."""
+    """Outcome of one solve: free-dof displacements ``u`` (m), the warm-start state for the next
+    frame (None: start the next frame cold), and diagnostics."""
 
     u: np.ndarray
-    state: SolverState
+    state: SolverState | None
     objective: float
     gap: float
     iterations: int
@@ -120,7 +121,7 @@ class GroupSparseSolver:
             # Warm starts tune the penalty across frames by hill climbing: keep stepping the
             # level in one direction while the sweep count falls, turn back when it rises.
             # Rescaling w keeps the multiplier rho * w.
-            direction = state.direction if state.iterations <= state.previous_iterations else -state.direction
+            direction = state.direction if state.iterations < state.previous_iterations else -state.direction
             level, previous_iterations = state.level + direction, state.iterations
             z, w = state.z.copy(), state.w * 2.0 ** (state.level - level)
         lu, rho = self._factor(level), 2.0**level
@@ -154,7 +155,13 @@ class GroupSparseSolver:
             mixed_state = acceleration.extrapolate(np.concatenate([z, w]), np.concatenate([z_next, w_next]))
             z, w = mixed_state[:size], mixed_state[size:]
         converged = gap <= tolerance * best_objective
-        return SolveResult(best_u, SolverState(z, w, level, direction, iteration, previous_iterations), best_objective, gap, iteration, converged)
+        if iteration <= GAP_CHECK_EVERY:
+            # Solved at the first check (a frame without contact): it says nothing about the
+            # penalty, so the warm start for the next frame stays what it was.
+            next_state = state
+        else:
+            next_state = SolverState(z, w, level, direction, iteration, previous_iterations)
+        return SolveResult(best_u, next_state, best_objective, gap, iteration, converged)
 
     def _dual(self, y: np.ndarray, data_force: np.ndarray, sparsity: float) -> float:
         """Dual objective, m^2, at the multiplier ``y`` (m^2/N) projected onto the balls |y_i| <= lam."""

@@ -9,11 +9,17 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+
+# The estimators' dense work is small (3 x 3 blocks, sparse solves): a multi-threaded BLAS
+# only adds contention. Set before numpy loads; an explicit setting by the user wins.
+for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_variable, "1")
 
 # (command words, module, add-arguments function, run function, help)
 COMMANDS = [
-    (("demo",), "tactile.demo", "add_demo_arguments", "run_demo",
+    (("demo",), "calibration.demo", "add_demo_arguments", "run_demo",
      "the main job on shipped data: calibrate, estimate, compare with ground truth"),
     (("simulate", "bubble"), "tactile.sim.bubble_commands", "add_simulate_bubble_arguments",
      "run_simulate_bubble", "simulate soft-bubble presses in MuJoCo and write recordings"),

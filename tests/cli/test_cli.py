@@ -6,7 +6,7 @@ import sys
 import numpy as np
 
 from policy.cli import build_parser
-from tactile.demo import run_model_check
+from calibration.demo import run_model_check
 
 
 def test_help_lists_every_command():
