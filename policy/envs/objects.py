@@ -23,7 +23,6 @@ _GEOM_TYPES = {
     "ellipsoid": mujoco.mjtGeom.mjGEOM_ELLIPSOID, "mesh": mujoco.mjtGeom.mjGEOM_MESH,
 }
 _X_AXIS = (np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0)  # turns a part's z axis onto x
-_Y_AXIS = (np.cos(np.pi / 4), -np.sin(np.pi / 4), 0.0, 0.0)  # turns a part's z axis onto y
 
 
 @dataclass(frozen=True)
@@ -59,17 +58,12 @@ def _rock(seed: int, radius: float) -> tuple:
     return (Part("mesh", (0, 0, 0), vertices=vertices),)
 
 
-def _ring(radius: float, tube: float, count: int = 8) -> tuple:
-    """A flat ring of ``count`` capsules around the z axis."""
+def _ring(radius: float, wall: float, half_height: float, count: int = 8) -> tuple:
+    """A short polygonal tube about the z axis: ``count`` boxes of wall thickness ``2 * wall`` m."""
     half = radius * np.tan(np.pi / count)
-    parts = []
-    for k in range(count):
-        angle = 2 * np.pi * k / count
-        centre = (radius * np.cos(angle), radius * np.sin(angle), 0.0)
-        quat = np.empty(4)
-        mujoco.mju_mulQuat(quat, np.array(_z_rotation(angle + np.pi / 2)), np.array(_X_AXIS))
-        parts.append(Part("capsule", (tube, half, 0), centre, tuple(quat)))
-    return tuple(parts)
+    return tuple(Part("box", (wall, half + wall, half_height),
+                      (radius * np.cos(a), radius * np.sin(a), 0.0), _z_rotation(a))
+                 for a in 2 * np.pi * np.arange(count) / count)
 
 
 def _catalogue() -> dict[str, ObjectShape]:
@@ -132,7 +126,7 @@ def _catalogue() -> dict[str, ObjectShape]:
         ObjectShape("bowling_pin", (Part("sphere", (0.028, 0, 0)), Part("capsule", (0.014, 0.02, 0), (0, 0, 0.035)),
                                     Part("sphere", (0.018, 0, 0), (0, 0, 0.07))), density=600.0,
                     rgba=(0.95, 0.95, 0.95, 1)),
-        ObjectShape("ring", _ring(0.028, 0.009), density=700.0, rgba=(0.7, 0.6, 0.1, 1)),
+        ObjectShape("ring", _ring(0.028, 0.006, 0.02), density=700.0, rgba=(0.7, 0.6, 0.1, 1)),
         ObjectShape("star", tuple(Part("box", (0.02, 0.011, 0.02), (0.015 * np.cos(a), 0.015 * np.sin(a), 0), _z_rotation(a))
                                   for a in np.arange(5) * 2 * np.pi / 5), rgba=(0.9, 0.6, 0.9, 1)),
         ObjectShape("rock_a", _rock(11, 0.04), density=900.0, rgba=(0.5, 0.45, 0.4, 1)),

@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 
 from policy.envs.base import CONTACT_FORCE, STATE
-from policy.envs.tasks import LIFT_HEIGHT, ArticulatedTask, LiftEnv, PickPlaceEnv
+from policy.envs.tasks import ArticulatedTask, LiftEnv, PickPlaceEnv
 
 HOVER = 0.08  # m above the grasp point before descending
 ALIGN_XY = 0.006  # m, horizontal error allowed before descending
@@ -121,5 +121,3 @@ def scripted_policy(env) -> Callable[[dict], np.ndarray]:
         return pull_controller
     raise ValueError(f"env: expected a TARS task environment, got {type(task).__name__}")
 
-
-__all__ = ["scripted_policy", "LIFT_HEIGHT"]

@@ -15,8 +15,8 @@ import mujoco
 import numpy as np
 
 from policy.envs.base import Placement, TarsEnv
-from policy.envs.fixtures import (DOOR, DOOR_JOINT, DRAWER, DRAWER_JOINT, GOAL_TABLE, HANDLE, add_door, add_drawer,
-                                  add_goal_table, yaw_quat)
+from policy.envs.fixtures import (DOOR_JOINT, DRAWER_JOINT, GOAL_TABLE, HANDLE, add_door, add_drawer, add_goal_table,
+                                  yaw_quat)
 from policy.envs.objects import TRAIN_OBJECT, add_object, get_object
 
 LIFT_HEIGHT = 0.10  # m
@@ -138,22 +138,19 @@ class ArticulatedTask(TarsEnv):
 
     placement = Placement((0.72, 0.0), xy=0.05, yaw=0.3)
     fixture: str
-    moving_body: str
     joint: str
     threshold: float
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._fixture = self.model.body(self.fixture).id
-        self._moving = self.model.body(self.moving_body).id
         self._handle = self.model.site(HANDLE).id
         self._joint_qpos = self.model.joint(self.joint).qposadr[0]
-        self._home_pos = self.model.body_pos[self._fixture].copy()
         self._velocity = np.zeros(6)
 
     def _reset_task(self, rng):
         xy, yaw = self.placement.sample(rng)
-        self.model.body_pos[self._fixture] = [xy[0], xy[1] + self._home_pos[1] - self.placement.centre[1] * 0, 0.0]
+        self.model.body_pos[self._fixture] = [xy[0], xy[1], 0.0]
         self.model.body_quat[self._fixture] = yaw_quat(yaw)
 
     def _object_pose(self):
@@ -179,7 +176,7 @@ class ArticulatedTask(TarsEnv):
 class PullDrawerEnv(ArticulatedTask):
     """``tars/PullDrawer-v0``: pull the drawer open by ``DRAWER_OPENING``."""
 
-    fixture, moving_body, joint, threshold = "cabinet", DRAWER, DRAWER_JOINT, DRAWER_OPENING
+    fixture, joint, threshold = "cabinet", DRAWER_JOINT, DRAWER_OPENING
 
     def _build_task(self, spec):
         add_drawer(spec)
@@ -188,7 +185,7 @@ class PullDrawerEnv(ArticulatedTask):
 class OpenDoorEnv(ArticulatedTask):
     """``tars/OpenDoor-v0``: open the door by ``DOOR_OPENING`` with its handle."""
 
-    fixture, moving_body, joint, threshold = "door_frame", DOOR, DOOR_JOINT, DOOR_OPENING
+    fixture, joint, threshold = "door_frame", DOOR_JOINT, DOOR_OPENING
     placement = Placement((0.72, 0.15), xy=0.05, yaw=0.3)
 
     def _build_task(self, spec):

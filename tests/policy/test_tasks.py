@@ -1,0 +1,210 @@
+"""The four registered tasks: spaces, seeding, start states, scripted success, tactile contact, clouds."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from policy.envs import TASKS, env_id, scripted_policy
+from policy.envs.base import CONTACT_FORCE, PROPRIO_DIM, STATE, STATE_DIM
+from policy.envs.cloud import CloudConfig
+from policy.envs.fixtures import HANDLE_RADIUS
+from policy.envs.robot import FINGERS, PADS
+
+ALL_TASKS = sorted(TASKS)
+SCRIPTED_EPISODES = 10
+# The scripted controllers succeed in 50 of 50 seeded episodes of every task (measured by
+# ``python bench/bench_envs.py --scripted 50``); 9 of 10 leaves room for one unlucky seed
+# while still failing a controller or a task that works only most of the time.
+SCRIPTED_THRESHOLD = 9
+
+
+@pytest.fixture(scope="module")
+def state_envs():
+    return {task: gym.make(env_id(task), obs_mode="state") for task in ALL_TASKS}
+
+
+@pytest.fixture(scope="module")
+def full_episodes():
+    """One scripted full-observation episode per task: (env, observations, infos, rewards),
+    observation and info 0 being the reset's."""
+    episodes = {}
+    for task in ALL_TASKS:
+        env = gym.make(env_id(task))
+        policy = scripted_policy(env)
+        obs, info = env.reset(seed=3)
+        observations, infos, rewards = [obs], [info], []
+        done = False
+        while not done:
+            obs, reward, terminated, truncated, info = env.step(policy(obs))
+            observations.append(obs)
+            infos.append(info)
+            rewards.append(reward)
+            done = terminated or truncated
+        episodes[task] = (env, observations, infos, rewards)
+    return episodes
+
+
+def rollout(env, seed, steps):
+    obs, _ = env.reset(seed=seed)
+    policy = scripted_policy(env)
+    states, rewards = [obs["state"]], []
+    for _ in range(steps):
+        obs, reward, *_ = env.step(policy(obs))
+        states.append(obs["state"])
+        rewards.append(reward)
+    return np.array(states), np.array(rewards)
+
+
+def test_every_task_is_registered():
+    assert all(env_id(task) in gym.registry for task in ALL_TASKS)
+    with pytest.raises(ValueError, match="task"):
+        env_id("Juggle")
+
+
+@pytest.mark.parametrize("task", ALL_TASKS)
+def test_spaces_and_observations_agree(task, full_episodes):
+    env, observations, infos, _ = full_episodes[task]
+    assert env.action_space.shape == (7,)
+    assert np.all(env.action_space.low == -1) and np.all(env.action_space.high == 1)
+    space = env.observation_space
+    assert space["state"].shape == (STATE_DIM,) and space["proprio"].shape == (PROPRIO_DIM,)
+    assert space["cloud"].shape == (8192, 3) and space["tactile_points"].shape == (2, 64, 3)
+    for obs in (observations[0], observations[-1]):
+        assert space.contains(obs)
+        np.testing.assert_array_equal(obs["proprio"], obs["state"][:PROPRIO_DIM])
+    assert all("is_success" in info and len(info["tactile"]) == 2 for info in infos)
+
+
+def test_gymnasium_env_checker_accepts_a_task():
+    from gymnasium.utils.env_checker import check_env
+
+    check_env(gym.make(env_id("Lift"), obs_mode="state").unwrapped, skip_render_check=True)
+
+
+@pytest.mark.parametrize("task", ALL_TASKS)
+def test_identical_seeds_give_identical_rollouts(task, state_envs):
+    env = state_envs[task]
+    first, rewards = rollout(env, 11, 25)
+    second, rewards_again = rollout(env, 11, 25)
+    np.testing.assert_array_equal(first, second)
+    np.testing.assert_array_equal(rewards, rewards_again)
+    other, _ = rollout(env, 12, 0)
+    assert not np.allclose(other[0], first[0])  # another seed places the object elsewhere
+
+
+@pytest.mark.parametrize("task", ALL_TASKS)
+def test_nothing_starts_in_collision(task, state_envs):
+    env = state_envs[task]
+    task_env = env.unwrapped
+    model = task_env.model
+    robot_bodies = {model.body(name).id for name in FINGERS + PADS} | {model.body("flange").id}
+    for seed in range(5):
+        env.reset(seed=seed)
+        data = task_env.data
+        for contact in data.contact[:data.ncon]:
+            bodies = {model.geom_bodyid[contact.geom1], model.geom_bodyid[contact.geom2]}
+            assert not bodies & robot_bodies, "the gripper touches something at reset"
+            assert contact.dist > -1e-3, "interpenetration deeper than 1 mm at reset"
+        if hasattr(task_env, "object_contacts"):
+            assert set(task_env.object_contacts()) <= {"table"}
+        assert np.all(task_env.pad_forces() == 0)
+
+
+@pytest.mark.parametrize("task", ALL_TASKS)
+def test_scripted_controller_succeeds(task, state_envs):
+    env = state_envs[task]
+    policy = scripted_policy(env)
+    wins = 0
+    for seed in range(100, 100 + SCRIPTED_EPISODES):
+        obs, info = env.reset(seed=seed)
+        done = False
+        while not done:
+            obs, _, terminated, truncated, info = env.step(policy(obs))
+            done = terminated or truncated
+        wins += info["is_success"]
+    assert wins >= SCRIPTED_THRESHOLD
+
+
+@pytest.mark.parametrize("task", ALL_TASKS)
+def test_tactile_contact_appears_on_both_pads_only_once_grasped(task, full_episodes):
+    _, observations, infos, _ = full_episodes[task]
+    assert infos[-1]["is_success"]
+    both = [i for i, info in enumerate(infos) if all(r.in_contact for r in info["tactile"])]
+    assert both, "the pads never both touched during a successful episode"
+    first = both[0]
+    for info in infos[:first]:  # before the grasp at most one pad touches, and only briefly
+        assert sum(r.in_contact for r in info["tactile"]) <= 1
+    assert not any(r.in_contact for r in infos[0]["tactile"])
+    assert np.all(observations[0]["tactile_mask"] == 0) and np.all(observations[0]["tactile_wrench"] == 0)
+    for reading in infos[-1]["tactile"]:
+        assert len(reading.points) > 0 and np.linalg.norm(reading.force) > CONTACT_FORCE
+        assert reading.force[2] < 0  # the load pushes into the gel (sensor -z)
+    final = observations[-1]
+    assert np.all(final["state"][STATE["pad_force"]] > CONTACT_FORCE)
+    tactile_rows = final["cloud_features"][:, 1] == 1
+    assert tactile_rows.sum() == final["tactile_mask"].sum() > 0
+    assert np.all(final["cloud_mask"][tactile_rows] == 1)
+
+
+@pytest.mark.parametrize("task", ALL_TASKS)
+def test_tactile_points_lie_on_the_grasped_thing(task, full_episodes):
+    _, observations, infos, _ = full_episodes[task]
+    grasped = observations[-1]["state"][STATE["object_pos"]]
+    for reading in infos[-1]["tactile"]:
+        distance = np.linalg.norm(reading.points_world() - grasped, axis=1)
+        limit = 0.04 if task in ("Lift", "PickPlace") else HANDLE_RADIUS + 0.02
+        assert np.all(distance < limit)
+
+
+@pytest.mark.parametrize("task", ALL_TASKS)
+def test_cloud_contains_points_of_the_object(task, full_episodes):
+    env, observations, _, _ = full_episodes[task]
+    obs = observations[0]
+    visual = obs["cloud"][obs["cloud_features"][:, 0] == 1]
+    assert len(visual) == 8192 - 128
+    near = np.linalg.norm(visual - obs["state"][STATE["object_pos"]], axis=1) < 0.05
+    assert near.sum() > 20, "the camera does not see the object or handle"
+    empty = obs["cloud_mask"] == 0
+    assert empty.sum() == 128  # no contact at reset: every tactile slot is empty
+    assert np.all(obs["cloud"][empty] == 0) and np.all(obs["cloud_features"][empty] == 0)
+    crop = env.unwrapped.cloud_config
+    assert np.all(visual >= crop.crop_low) and np.all(visual <= crop.crop_high)
+
+
+def test_downsampled_cloud_configuration():
+    env = gym.make(env_id("Lift"), cloud=CloudConfig.downsampled())
+    obs, _ = env.reset(seed=0)
+    assert obs["cloud"].shape == (2048, 3) and obs["cloud_mask"].sum() == 2048 - 32
+    assert env.observation_space.contains(obs)
+
+
+def test_vector_environment_steps_in_lockstep():
+    envs = gym.vector.SyncVectorEnv([lambda: gym.make(env_id("Lift"), obs_mode="state")] * 2)
+    obs, _ = envs.reset(seed=[5, 5])
+    np.testing.assert_array_equal(obs["state"][0], obs["state"][1])
+    obs, rewards, terminated, truncated, infos = envs.step(np.zeros((2, 7)))
+    assert obs["state"].shape == (2, STATE_DIM) and rewards.shape == (2,)
+    assert "is_success" in infos
+    envs.close()
+
+
+def test_bad_configuration_names_the_argument():
+    with pytest.raises(ValueError, match="obs_mode"):
+        gym.make(env_id("Lift"), obs_mode="pixels")
+    with pytest.raises(ValueError, match="object_name"):
+        gym.make(env_id("Lift"), object_name="teapot")
+    with pytest.raises(ValueError, match="num_tactile"):
+        CloudConfig(num_tactile=7)
+    with pytest.raises(ValueError, match="env"):
+        scripted_policy(gym.make("CartPole-v1"))
+
+
+@pytest.mark.parametrize("task", ALL_TASKS)
+def test_reward_says_reach_grasp_progress_and_success(task, full_episodes):
+    _, observations, infos, rewards = full_episodes[task]
+    # reach <= 1, 0.5 per pad in contact, progress <= 2 only while both pads hold, bonus 5.
+    assert rewards[0] < 1.0
+    both = next(i for i, info in enumerate(infos) if all(r.in_contact for r in info["tactile"]))
+    assert max(rewards[:both - 1]) < 1.5
+    assert rewards[-1] > 5.0 + 1.0 + 0.5 * 2
+    assert 1.0 < rewards[-2] < 5.0
