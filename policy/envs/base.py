@@ -37,7 +37,8 @@ from policy.envs.cloud import CloudConfig, DepthCamera, visuo_tactile_cloud
 from policy.envs.control import ACTION_DIM, ControlConfig, EndEffectorController, validate_action
 from policy.envs.fixtures import add_table
 from policy.envs.robot import FINGERS, JOINTS, PADS, TCP, RobotConfig, add_robot
-from tactile.sim.gelsight_pad import GelSightPad
+from tactile import TactileReading
+from tactile.sim.gelsight_pad import GelSightPad, frame_from_height_map
 
 STATE_LAYOUT = (
     ("joint_pos", 6), ("joint_vel", 6), ("gripper", 2), ("tcp_pos", 3), ("tcp_quat", 4),
@@ -119,6 +120,7 @@ class TarsEnv(gym.Env):
         self._finger_act = np.array([self.model.actuator(n).id for n in FINGERS])
         self._tcp = self.model.site(TCP).id
         self._pad_sites = [self.model.site(f"{n}_frame").id for n in PADS]
+        self._pad_bodies = [self.model.body(n).id for n in PADS]
         self.home_q = self.controller.solve(HOME_SEED, np.array(HOME_POS), np.array(HOME_QUAT), 300)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_DIM,), dtype=np.float32)
         self.observation_space = self._make_observation_space()
@@ -151,6 +153,10 @@ class TarsEnv(gym.Env):
         """Place the task's bodies (qpos or static body poses) before ``mj_forward``."""
         raise NotImplementedError
 
+    def _grasped_body(self) -> int:
+        """Id of the body the pads must hold (the object, or the body carrying the handle)."""
+        raise NotImplementedError
+
     def _object_pose(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The grasped thing: position (3,) m, quaternion (4,), velocity (6,) m/s and rad/s."""
         raise NotImplementedError
@@ -168,6 +174,7 @@ class TarsEnv(gym.Env):
         raise NotImplementedError
 
     def _success(self, both_contact: bool) -> bool:
+        """Whether the task is done; ``both_contact``: both pads touch the grasped body."""
         raise NotImplementedError
 
     # --- physics and observation -------------------------------------------------------------
@@ -176,9 +183,30 @@ class TarsEnv(gym.Env):
         """(2,) N, normal force the contacts press into each pad (left, right)."""
         return np.array([max(0.0, -pad.wrench(self.data)[2]) for pad in self.pads])
 
+    def pads_touching(self, body: int) -> np.ndarray:
+        """(2,) bool: whether each pad (left, right) has a contact with a geom of ``body``."""
+        pairs = self._contact_bodies()  # (ncon, 2)
+        return np.array([np.any(((pairs[:, 0] == pad) & (pairs[:, 1] == body))
+                                | ((pairs[:, 0] == body) & (pairs[:, 1] == pad))) for pad in self._pad_bodies])
+
+    def _contact_bodies(self) -> np.ndarray:
+        """(ncon, 2) int: the bodies of the two geoms of every active contact."""
+        return self.model.geom_bodyid[self.data.contact.geom.reshape(-1, 2)]
+
     def tcp_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Measured TCP ((3,) m, (3, 3) rotation) in the world."""
         return self.data.site_xpos[self._tcp].copy(), self.data.site_xmat[self._tcp].reshape(3, 3).copy()
+
+    def _read_pad(self, index: int, rng: np.random.Generator) -> TactileReading:
+        """Pad ``index``'s reading. The gel can only be indented by a geom that penetrates it,
+        which MuJoCo reports as a contact, so a pad without contacts reads no contact without
+        casting its rays (the same frame the rays would give)."""
+        pad, body = self.pads[index], self._pad_bodies[index]
+        if np.any(self._contact_bodies() == body):
+            return pad.read(self.data, rng)
+        empty = np.zeros(pad.config.geometry.grid_shape)
+        frame = frame_from_height_map(empty, np.zeros(6), pad.config, rng, pad.pose(self.data))
+        return frame.reading(float(self.data.time))
 
     def _state(self, pad_force: np.ndarray) -> np.ndarray:
         data = self.data
@@ -195,7 +223,7 @@ class TarsEnv(gym.Env):
         obs = {"state": state, "proprio": state[:PROPRIO_DIM].copy()}
         if self.obs_mode == "full":
             rng = self.np_random
-            self._readings = tuple(pad.read(self.data, rng) for pad in self.pads)
+            self._readings = tuple(self._read_pad(i, rng) for i in range(len(self.pads)))
             k = self.robot_config.pad.num_points
             points = np.zeros((2, k, 3))
             mask = np.zeros((2, k), dtype=np.int8)
@@ -215,8 +243,9 @@ class TarsEnv(gym.Env):
             info["tactile"] = self._readings
         return info
 
-    def _reward(self, pad_force: np.ndarray, success: bool) -> float:
-        contact = pad_force > CONTACT_FORCE
+    def _reward(self, contact: np.ndarray, success: bool) -> float:
+        """Reaching (1 - tanh(10 d), d the TCP-to-grasp-point distance in m), 0.5 per pad
+        touching the grasped body, 2 * progress while both do, and the success bonus."""
         grasp_pos = self._object_pose()[0]
         reach = 1.0 - np.tanh(10.0 * np.linalg.norm(grasp_pos - self.data.site_xpos[self._tcp]))
         progress = 2.0 * self._progress() * float(contact.all())
@@ -250,10 +279,10 @@ class TarsEnv(gym.Env):
         self.data.ctrl[self._finger_act] = high + (low - high) * (action[6] + 1.0) / 2.0
         mujoco.mj_step(self.model, self.data, nstep=self.control_config.substeps)
         self._steps += 1
-        pad_force = self.pad_forces()
-        success = self._success(bool(np.all(pad_force > CONTACT_FORCE)))
-        obs = self._observation(pad_force)
-        return obs, self._reward(pad_force, success), success, False, self._info(success)
+        contact = self.pads_touching(self._grasped_body())
+        success = self._success(bool(contact.all()))
+        obs = self._observation(self.pad_forces())
+        return obs, self._reward(contact, success), success, False, self._info(success)
 
     def render(self):
         """(H, W, 3) uint8 ray-cast picture of the scene (``render_mode="rgb_array"``)."""

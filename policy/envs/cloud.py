@@ -1,8 +1,10 @@
 """The external depth camera's point cloud by ray casting, and the visuo-tactile cloud of TARS.
 
 No GL context is needed: ``mujoco.mj_multiRay`` casts one ray per pixel from the camera
-centre. Hits are turned into world-frame points, cropped to the workspace box (which starts
-just above the table top, so the table itself is dropped) and sampled to a fixed count.
+centre. Hits are turned into world-frame points, cropped to the workspace box (the table top
+inside it included) and sampled to a fixed count without replacement. The default camera
+(136 x 102 rays, 45 degrees) sees 8,400-9,400 points inside the box, more than the 8,064
+camera rows.
 
 The visuo-tactile cloud has ``num_points`` rows: the first ``num_points - num_tactile`` are
 camera points, the rest are ``num_tactile / 2`` slots per pad for its contact points (world
@@ -39,12 +41,12 @@ class CloudConfig:
 
     num_points: int = 8192
     num_tactile: int = 128
-    width: int = 128
-    height: int = 96
-    fovy: float = np.deg2rad(55.0)
+    width: int = 136
+    height: int = 102
+    fovy: float = np.deg2rad(45.0)
     position: tuple = (0.25, -0.75, 0.65)
     lookat: tuple = (0.55, 0.0, 0.08)
-    crop_low: tuple = (0.15, -0.5, 0.003)
+    crop_low: tuple = (0.15, -0.5, -0.005)
     crop_high: tuple = (1.0, 0.55, 0.6)
     max_range: float = 3.0
 
@@ -59,8 +61,8 @@ class CloudConfig:
 
     @classmethod
     def downsampled(cls, **overrides) -> "CloudConfig":
-        """The 4x downsampled configuration: 2048 points, 32 of them tactile, 64 x 48 rays."""
-        return cls(**{"num_points": 2048, "num_tactile": 32, "width": 64, "height": 48, **overrides})
+        """The 4x downsampled configuration: 2048 points, 32 of them tactile, 68 x 51 rays."""
+        return cls(**{"num_points": 2048, "num_tactile": 32, "width": 68, "height": 51, **overrides})
 
 
 def camera_rays(position, lookat, fovy: float, width: int, height: int) -> np.ndarray:

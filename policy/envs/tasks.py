@@ -1,7 +1,7 @@
 """The four TARS tasks: Lift, Pick and Place, Pull Drawer, Open Door.
 
 Success criteria (TARS): Lift, the object at least ``LIFT_HEIGHT`` above its resting height
-while held by both pads; Pick and Place, the object within ``PLACE_TOLERANCE`` of a goal on
+while both pads touch it; Pick and Place, the object within ``PLACE_TOLERANCE`` of a goal on
 the raised table; Pull Drawer, the drawer opened by at least ``DRAWER_OPENING`` while both
 pads hold the handle; Open Door, the door opened by at least ``DOOR_OPENING`` while both pads
 hold the handle. Free objects are placed uniformly within +-0.15 m and +-0.785 rad yaw; the
@@ -15,7 +15,7 @@ import mujoco
 import numpy as np
 
 from policy.envs.base import Placement, TarsEnv
-from policy.envs.fixtures import (DOOR_JOINT, DRAWER_JOINT, GOAL_TABLE, HANDLE, add_door, add_drawer, add_goal_table,
+from policy.envs.fixtures import (DOOR, DOOR_JOINT, DRAWER, DRAWER_JOINT, GOAL_TABLE, HANDLE, add_door, add_drawer, add_goal_table,
                                   yaw_quat)
 from policy.envs.objects import TRAIN_OBJECT, add_object, get_object
 
@@ -69,6 +69,9 @@ class ObjectTask(TarsEnv):
 
     def _after_settle(self) -> None:
         self.rest_pos = self.data.xpos[self._body].copy()
+
+    def _grasped_body(self):
+        return self._body
 
     def _object_pose(self):
         data = self.data
@@ -138,12 +141,14 @@ class ArticulatedTask(TarsEnv):
 
     placement = Placement((0.72, 0.0), xy=0.05, yaw=0.3)
     fixture: str
+    moving_body: str
     joint: str
     threshold: float
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._fixture = self.model.body(self.fixture).id
+        self._moving = self.model.body(self.moving_body).id
         self._handle = self.model.site(HANDLE).id
         self._joint_qpos = self.model.joint(self.joint).qposadr[0]
         self._velocity = np.zeros(6)
@@ -152,6 +157,9 @@ class ArticulatedTask(TarsEnv):
         xy, yaw = self.placement.sample(rng)
         self.model.body_pos[self._fixture] = [xy[0], xy[1], 0.0]
         self.model.body_quat[self._fixture] = yaw_quat(yaw)
+
+    def _grasped_body(self):
+        return self._moving
 
     def _object_pose(self):
         data = self.data
@@ -176,7 +184,7 @@ class ArticulatedTask(TarsEnv):
 class PullDrawerEnv(ArticulatedTask):
     """``tars/PullDrawer-v0``: pull the drawer open by ``DRAWER_OPENING``."""
 
-    fixture, joint, threshold = "cabinet", DRAWER_JOINT, DRAWER_OPENING
+    fixture, moving_body, joint, threshold = "cabinet", DRAWER, DRAWER_JOINT, DRAWER_OPENING
 
     def _build_task(self, spec):
         add_drawer(spec)
@@ -185,7 +193,7 @@ class PullDrawerEnv(ArticulatedTask):
 class OpenDoorEnv(ArticulatedTask):
     """``tars/OpenDoor-v0``: open the door by ``DOOR_OPENING`` with its handle."""
 
-    fixture, joint, threshold = "door_frame", DOOR_JOINT, DOOR_OPENING
+    fixture, moving_body, joint, threshold = "door_frame", DOOR, DOOR_JOINT, DOOR_OPENING
     placement = Placement((0.72, 0.15), xy=0.05, yaw=0.3)
 
     def _build_task(self, spec):

@@ -162,8 +162,11 @@ def test_cloud_contains_points_of_the_object(task, full_episodes):
     obs = observations[0]
     visual = obs["cloud"][obs["cloud_features"][:, 0] == 1]
     assert len(visual) == 8192 - 128
+    above_table = visual[:, 2] > 0.003
     near = np.linalg.norm(visual - obs["state"][STATE["object_pos"]], axis=1) < 0.05
-    assert near.sum() > 20, "the camera does not see the object or handle"
+    assert (near & above_table).sum() > 20, "the camera does not see the object or handle"
+    # Enough distinct camera points that the fixed-size cloud does not repeat any.
+    assert len(np.unique(visual, axis=0)) == len(visual)
     empty = obs["cloud_mask"] == 0
     assert empty.sum() == 128  # no contact at reset: every tactile slot is empty
     assert np.all(obs["cloud"][empty] == 0) and np.all(obs["cloud_features"][empty] == 0)
@@ -208,3 +211,15 @@ def test_reward_says_reach_grasp_progress_and_success(task, full_episodes):
     assert max(rewards[:both - 1]) < 1.5
     assert rewards[-1] > 5.0 + 1.0 + 0.5 * 2
     assert 1.0 < rewards[-2] < 5.0
+
+
+def test_skipping_the_rays_of_an_untouched_pad_reads_what_the_rays_would(state_envs):
+    env = gym.make(env_id("Lift"))
+    env.reset(seed=0)
+    task = env.unwrapped
+    for i, pad in enumerate(task.pads):
+        cast = pad.read(task.data, np.random.default_rng(0))
+        skipped = task._read_pad(i, np.random.default_rng(0))
+        assert not cast.in_contact and not skipped.in_contact
+        np.testing.assert_array_equal(cast.wrench, skipped.wrench)
+        np.testing.assert_array_equal(cast.pose, skipped.pose)
