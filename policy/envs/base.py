@@ -85,7 +85,7 @@ class Placement:
 class TarsEnv(gym.Env):
     """Base class of the four tasks (not registered itself)."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}  # one frame per action
 
     def __init__(self, obs_mode: str = "full", cloud: CloudConfig | None = None,
                  control: ControlConfig | None = None, robot: RobotConfig | None = None,
@@ -124,7 +124,6 @@ class TarsEnv(gym.Env):
         self.home_q = self.controller.solve(HOME_SEED, np.array(HOME_POS), np.array(HOME_QUAT), 300)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_DIM,), dtype=np.float32)
         self.observation_space = self._make_observation_space()
-        self._steps = 0
         self._readings = None
 
     def _make_observation_space(self) -> gym.spaces.Dict:
@@ -265,7 +264,6 @@ class TarsEnv(gym.Env):
         self.controller.reset(self.home_q, HOME_POS, HOME_QUAT)
         mujoco.mj_step(model, data, nstep=int(round(SETTLE_TIME / model.opt.timestep)))
         self._after_settle()
-        self._steps = 0
         pad_force = self.pad_forces()
         return self._observation(pad_force), self._info(False)
 
@@ -278,14 +276,16 @@ class TarsEnv(gym.Env):
         low, high = self.robot_config.finger_range
         self.data.ctrl[self._finger_act] = high + (low - high) * (action[6] + 1.0) / 2.0
         mujoco.mj_step(self.model, self.data, nstep=self.control_config.substeps)
-        self._steps += 1
         contact = self.pads_touching(self._grasped_body())
         success = self._success(bool(contact.all()))
         obs = self._observation(self.pad_forces())
         return obs, self._reward(contact, success), success, False, self._info(success)
 
     def render(self):
-        """(H, W, 3) uint8 ray-cast picture of the scene (``render_mode="rgb_array"``)."""
+        """(H, W, 3) uint8 ray-cast picture of the scene with ``render_mode="rgb_array"``;
+        None without a render mode (gymnasium's convention)."""
+        if self.render_mode is None:
+            return None
         from policy.envs.render import render_scene
 
         return render_scene(self.model, self.data)

@@ -3,8 +3,8 @@
 Success criteria (TARS): Lift, the object at least ``LIFT_HEIGHT`` above its resting height
 while both pads touch it; Pick and Place, the object within ``PLACE_TOLERANCE`` of a goal on
 the raised table; Pull Drawer, the drawer opened by at least ``DRAWER_OPENING`` while both
-pads hold the handle; Open Door, the door opened by at least ``DOOR_OPENING`` while both pads
-hold the handle. Free objects are placed uniformly within +-0.15 m and +-0.785 rad yaw; the
+pads touch the drawer (its handle is the only part they can reach); Open Door, the door opened
+by at least ``DOOR_OPENING`` while both pads touch the door at its handle. Free objects are placed uniformly within +-0.15 m and +-0.785 rad yaw; the
 drawer cabinet and the door frame within +-0.05 m in x, +-0.1 m in y and +-0.3 rad yaw
 (their handles must stay within the arm's reach with the gripper pointing down).
 """

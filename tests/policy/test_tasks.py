@@ -7,7 +7,7 @@ import pytest
 from policy.envs import TASKS, env_id, scripted_policy
 from policy.envs.base import CONTACT_FORCE, PROPRIO_DIM, STATE, STATE_DIM
 from policy.envs.cloud import CloudConfig
-from policy.envs.fixtures import HANDLE_RADIUS
+from policy.envs.fixtures import GOAL_TABLE_HEIGHT, HANDLE_RADIUS
 from policy.envs.robot import FINGERS, PADS
 
 ALL_TASKS = sorted(TASKS)
@@ -223,3 +223,20 @@ def test_skipping_the_rays_of_an_untouched_pad_reads_what_the_rays_would(state_e
         assert not cast.in_contact and not skipped.in_contact
         np.testing.assert_array_equal(cast.wrench, skipped.wrench)
         np.testing.assert_array_equal(cast.pose, skipped.pose)
+
+
+@pytest.mark.parametrize("task", ALL_TASKS)
+def test_success_means_the_tars_criterion(task, full_episodes):
+    env, observations, infos, _ = full_episodes[task]
+    start, final = observations[0]["state"], observations[-1]["state"]
+    assert infos[-1]["is_success"] and not any(info["is_success"] for info in infos[:-1])
+    obj = final[STATE["object_pos"]]
+    if task == "Lift":
+        assert obj[2] - start[STATE["object_pos"]][2] >= 0.10
+    elif task == "PickPlace":
+        goal = final[STATE["goal"]]
+        assert np.linalg.norm(obj - goal) < 0.03 and goal[2] > GOAL_TABLE_HEIGHT
+    elif task == "PullDrawer":
+        assert final[STATE["articulation"]][0] >= 0.10 and start[STATE["articulation"]][0] < 0.01
+    else:
+        assert final[STATE["articulation"]][0] >= 0.2 and start[STATE["articulation"]][0] < 0.01
