@@ -49,12 +49,26 @@ def _z_rotation(angle: float) -> tuple:
 
 
 def _rock(seed: int, radius: float) -> tuple:
-    """A seeded convex polyhedron: the hull of 24 points on a bumpy sphere of ``radius`` m."""
+    """A seeded convex polyhedron: the hull of 24 points on a bumpy sphere of ``radius`` m,
+    centred on its centroid and turned to rest on its stable face (the face plane nearest the
+    centroid, onto which a uniform solid settles)."""
     rng = np.random.default_rng(seed)
     directions = rng.normal(size=(24, 3))
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
-    vertices = directions * radius * rng.uniform(0.7, 1.0, size=(24, 1)) * [1.0, 0.8, 0.75]
-    vertices = vertices[ConvexHull(vertices).vertices]
+    points = directions * radius * rng.uniform(0.7, 1.0, size=(24, 1)) * [1.0, 0.8, 0.75]
+    hull = ConvexHull(points)
+    apex = points[hull.vertices].mean(axis=0)
+    tetra = points[hull.simplices]  # (F, 3, 3): each face with the apex makes a tetrahedron
+    volumes = np.abs(np.einsum("ij,ij->i", tetra[:, 0] - apex, np.cross(tetra[:, 1] - apex, tetra[:, 2] - apex)))
+    centroid = (volumes[:, None] * (tetra.sum(axis=1) + apex) / 4).sum(axis=0) / volumes.sum()
+    normals, offsets = hull.equations[:, :3], hull.equations[:, 3]
+    down = normals[np.argmin(-(normals @ centroid + offsets))]  # outward normal of the stable face
+    rotation = np.empty(9)
+    quat = np.empty(4)
+    mujoco.mju_quatZ2Vec(quat, -down)  # takes z onto -down; its inverse takes down onto -z
+    mujoco.mju_negQuat(quat, quat.copy())
+    mujoco.mju_quat2Mat(rotation, quat)
+    vertices = (points[hull.vertices] - centroid) @ rotation.reshape(3, 3).T
     return (Part("mesh", (0, 0, 0), vertices=vertices),)
 
 
