@@ -51,6 +51,20 @@ class ControlConfig:
     workspace_low: tuple = (0.2, -0.45, 0.012)
     workspace_high: tuple = (0.85, 0.45, 0.5)
 
+    def __post_init__(self):
+        for name in ("timestep", "max_translation", "max_rotation", "damping"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
+                raise ValueError(f"{name}: expected a positive finite number (SI units), got {value!r}")
+        for name in ("substeps", "iterations"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"{name}: expected a positive integer, got {value!r}")
+        low, high = np.asarray(self.workspace_low, dtype=float), np.asarray(self.workspace_high, dtype=float)
+        if low.shape != (3,) or high.shape != (3,) or not np.all(low < high):
+            raise ValueError(f"workspace_low, workspace_high: expected (3,) m boxes with low < high, "
+                             f"got {self.workspace_low} and {self.workspace_high}")
+
     @property
     def control_period(self) -> float:
         """s, time between actions."""

@@ -90,3 +90,14 @@ def test_invalid_actions_name_the_argument(env, bad):
 
 def test_out_of_range_actions_are_clipped():
     np.testing.assert_array_equal(validate_action([2, -3, 0, 0, 0, 0, 1]), [1, -1, 0, 0, 0, 0, 1])
+
+
+def test_bad_control_settings_name_the_field():
+    from policy.envs.control import ControlConfig
+
+    with pytest.raises(ValueError, match="substeps"):
+        ControlConfig(substeps=0)
+    with pytest.raises(ValueError, match="timestep"):
+        ControlConfig(timestep=-0.002)
+    with pytest.raises(ValueError, match="workspace_low"):
+        ControlConfig(workspace_low=(1.0, 0.0, 0.0))
