@@ -66,6 +66,7 @@ def write_png(path: Path, image: np.ndarray) -> Path:
     try:
         with os.fdopen(handle, "wb") as file:
             file.write(encoded.tobytes())
+        os.chmod(temporary, 0o644)  # mkstemp makes owner-only files
         os.replace(temporary, path)
     except BaseException:
         Path(temporary).unlink(missing_ok=True)
