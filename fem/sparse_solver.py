@@ -79,6 +79,23 @@ class GroupSparseSolver:
         self.K = sp.csr_matrix(stiffness_free)
         self._K_csc = self.K.tocsc()
         self._factors: dict[int, spla.SuperLU] = {}
+        self.level_range = self._useful_levels(self.K)
+
+    @staticmethod
+    def _useful_levels(K: sp.csr_matrix) -> tuple[int, int]:
+        """Penalty levels between ``rho = 1 / s_max^2`` and ``1 / s_min^2`` (K's extreme eigenvalues).
+
+        Outside that range the u-step is data-dominated or constraint-dominated in every
+        mode at once and ADMM only slows down; both the cold-start rule and the warm-start
+        search are clamped to it.
+        """
+        s_max = float(abs(K).sum(axis=1).max())  # Gershgorin bound on the largest eigenvalue
+        s_min = float(spla.eigsh(K.tocsc(), k=1, sigma=0.0, which="LM", return_eigenvectors=False, tol=1e-2)[0])
+        return int(np.floor(-2.0 * np.log2(s_max))), int(np.ceil(-2.0 * np.log2(s_min)))
+
+    def _clamp(self, level: int) -> int:
+        low, high = self.level_range
+        return int(min(max(level, low), high))
 
     def penalty_level(self, data_force: np.ndarray, sparsity: float) -> int:
         """Pick the ADMM penalty for a cold start, as an integer level: ``rho = 2**level``, m^2/N^2.
@@ -91,7 +108,7 @@ class GroupSparseSolver:
         """
         typical = float(np.percentile(np.linalg.norm(data_force.reshape(-1, 3), axis=1), 90))
         typical = max(typical, 1e-12)
-        return int(np.round(np.log2(PENALTY_SCALE * sparsity / typical)))
+        return self._clamp(int(np.round(np.log2(PENALTY_SCALE * sparsity / typical))))
 
     def _factor(self, level: int) -> spla.SuperLU:
         """Complex LU of ``I + i sqrt(rho) K`` for ``rho = 2**level``, cached."""
@@ -122,7 +139,7 @@ class GroupSparseSolver:
             # level in one direction while the sweep count falls, turn back when it rises.
             # Rescaling w keeps the multiplier rho * w.
             direction = state.direction if state.iterations < state.previous_iterations else -state.direction
-            level, previous_iterations = state.level + direction, state.iterations
+            level, previous_iterations = self._clamp(state.level + direction), state.iterations
             z, w = state.z.copy(), state.w * 2.0 ** (state.level - level)
         lu, rho = self._factor(level), 2.0**level
         root_rho = np.sqrt(rho)

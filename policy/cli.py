@@ -33,6 +33,8 @@ COMMANDS = [
      "train the GelSight wrench CNN"),
     (("evaluate", "gelsight"), "tactile.gelsight.commands", "add_evaluate_arguments", "run_evaluate",
      "evaluate the GelSight pipeline on a dataset"),
+    (("render",), "policy.envs.commands", "add_render_arguments", "run_render",
+     "render an episode of a manipulation task (scripted controller) to PNG frames"),
 ]
 
 

@@ -12,7 +12,7 @@ from calibration.demo import run_model_check
 def test_help_lists_every_command():
     result = subprocess.run([sys.executable, "-m", "policy.cli", "--help"], capture_output=True, text=True,
                             check=True)
-    for command in ("demo", "simulate", "calibrate", "estimate", "train", "evaluate"):
+    for command in ("demo", "simulate", "calibrate", "estimate", "train", "evaluate", "render"):
         assert command in result.stdout
 
 
