@@ -32,8 +32,9 @@ class GelSightPadConfig:
         contact_threshold: m, indentation above which a cell counts as in contact.
         num_points: contact points sampled from the mask per reading.
         solref, solimp: MuJoCo contact softness of the gel (the gel geom has priority, so its
-            values govern every contact it makes). The impedance rises from 0.4 to 0.95 over
-            1.5 mm, a gel that stiffens as it is pressed: a few N indent it by about 0.5-1 mm.
+            values govern every contact it makes). The impedance rises linearly from 0.5 to
+            0.9 over 3 mm, a gel that stiffens mildly as it is pressed: 1 N indents it by about
+            0.5 mm under a 4 mm sphere, 6 N by about 1.4 mm.
             Sticking friction needs an elliptic cone with a large ``impratio`` and noslip
             iterations in the scene's options (see ``tactile.sim.gelsight_press``).
         friction: (sliding, torsional m, rolling m) coefficients of the gel.
@@ -46,7 +47,7 @@ class GelSightPadConfig:
     contact_threshold: float = 2e-5
     num_points: int = 64
     solref: tuple[float, float] = (0.003, 1.0)
-    solimp: tuple[float, float, float, float, float] = (0.4, 0.95, 0.0015, 0.5, 2.0)
+    solimp: tuple[float, float, float, float, float] = (0.5, 0.9, 0.003, 0.5, 1.0)
     friction: tuple[float, float, float] = (1.0, 0.003, 0.0001)
 
     def __post_init__(self):
