@@ -23,7 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from calibration.io import read_json, write_json_atomic
+from calibration.io import read_json
+from tactile.files import write_json_atomic
 
 FORMAT_VERSION = 1
 KIND = "bubble_calibration"

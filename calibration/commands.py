@@ -5,10 +5,8 @@ from __future__ import annotations
 import argparse
 import csv
 import io
-import os
 import shlex
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -153,25 +151,14 @@ def estimates_csv(table) -> str:
     return stream.getvalue()
 
 
-def _write_text_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w") as stream:
-            stream.write(text)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-
-
 def write_estimates(table, out: Path, title: str = "") -> list[Path]:
     """Write estimates.csv, force_vs_time.png and the pressure maps of the frames with most force."""
     from calibration.plots import force_vs_time, pressure_map
+    from tactile.files import write_text_atomic
 
     out = Path(out)
     written = [out / "estimates.csv"]
-    _write_text_atomic(written[0], estimates_csv(table))
+    write_text_atomic(written[0], estimates_csv(table))
     written.append(force_vs_time(table, out / "force_vs_time.png", title))
     strongest = np.argsort(-np.linalg.norm(table.wrench[:, :3], axis=1))[:PRESSURE_MAPS]
     for row in strongest:

@@ -1,27 +1,10 @@
-"""Atomic JSON files for calibrations: temp file in the same folder, then ``os.replace``."""
+"""Reading the calibration JSON files (writing goes through `tactile.files.write_json_atomic`)."""
 
 from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
-
-
-def write_json_atomic(path: str | os.PathLike, payload: dict) -> Path:
-    """Write ``payload`` as indented JSON to ``path``; a reader never sees a half-written file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w") as stream:
-            json.dump(payload, stream, indent=2)
-            stream.write("\n")
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return path
 
 
 def read_json(path: str | os.PathLike, what: str) -> dict:

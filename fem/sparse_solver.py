@@ -153,7 +153,7 @@ class GroupSparseSolver:
             u = lu.solve(observed + 1j * root_rho * (z - w + load)).real
             mixed = RELAXATION * (K @ u - load) + (1.0 - RELAXATION) * z
             v = (mixed + w).reshape(-1, 3)
-            norms = np.linalg.norm(v, axis=1, keepdims=True)
+            norms = np.sqrt(np.einsum("ij,ij->i", v, v))[:, None]
             z_new = (np.maximum(0.0, 1.0 - threshold / np.maximum(norms, 1e-300)) * v).ravel()
             return u, z_new, w + mixed - z_new
 
@@ -205,8 +205,9 @@ class AndersonAcceleration:
         self._best = np.inf
 
     def extrapolate(self, x: np.ndarray, image: np.ndarray) -> np.ndarray:
+        """The next iterate from the current one ``x`` (n,) and its image ``g(x)`` (n,)."""
         residual = image - x
-        size = float(np.linalg.norm(residual))
+        size = float(residual @ residual) ** 0.5
         if size > 2.0 * self._best or self.memory == 0:
             self._images, self._residuals = [], []
         self._best = min(self._best, size)
@@ -217,7 +218,10 @@ class AndersonAcceleration:
             self._residuals.pop(0)
         if len(self._images) < 2:
             return image
-        residual_steps = np.diff(np.array(self._residuals), axis=0).T  # (n, k)
-        image_steps = np.diff(np.array(self._images), axis=0).T
-        weights = np.linalg.lstsq(residual_steps, residual, rcond=None)[0]
-        return image - image_steps @ weights
+        residual_steps = np.diff(self._residuals, axis=0)  # (k, n)
+        image_steps = np.diff(self._images, axis=0)
+        # Least squares by its k x k normal equations (k <= memory), lightly regularised.
+        gram = residual_steps @ residual_steps.T
+        gram[np.diag_indices_from(gram)] += 1e-10 * np.trace(gram) + 1e-300
+        weights = np.linalg.solve(gram, residual_steps @ residual)
+        return image - weights @ image_steps

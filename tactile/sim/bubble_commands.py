@@ -39,7 +39,8 @@ def simulate_recordings(out: str | Path, presses: int = 3, seed: int = 0, width:
     from tactile.sim.bubble import (INDENTER_KINDS, BubbleSimConfig, BubbleSimulation, Indenter,
                                     PressPlan, random_plans, simulate_press, parked_pose)
     from tactile.sim.bubble_camera import BubbleCamera, membrane_texcoords, pattern_texture, render_rgbd
-    from tactile.sim.bubble_recording import sensor_description, write_json_atomic, write_recording
+    from tactile.files import write_json_atomic
+    from tactile.sim.bubble_recording import sensor_description, write_recording
 
     if int(presses) != presses or presses < 1:
         raise ValueError(f"presses: expected an integer >= 1 per indenter, got {presses!r}")

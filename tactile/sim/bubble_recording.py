@@ -87,22 +87,6 @@ def sensor_description(config, camera, rim: np.ndarray) -> dict:
     }
 
 
-def write_json_atomic(path: str | os.PathLike, payload: dict) -> Path:
-    """Write ``payload`` as JSON to ``path`` via a temporary file and ``os.replace``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w") as stream:
-            json.dump(payload, stream, indent=2)
-            stream.write("\n")
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return path
-
-
 def depth_to_png(depth: np.ndarray) -> np.ndarray:
     """(H, W) uint16 depth counts of 0.1 mm from a depth in m (0 stays 0)."""
     counts = np.rint(np.asarray(depth) / DEPTH_UNIT_M)
