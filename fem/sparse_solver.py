@@ -200,8 +200,9 @@ class AndersonAcceleration:
 
     def __init__(self, memory: int):
         self.memory = memory
-        self._images: list[np.ndarray] = []
-        self._residuals: list[np.ndarray] = []
+        self._last: tuple[np.ndarray, np.ndarray] | None = None  # previous (image, residual)
+        self._image_steps: list[np.ndarray] = []
+        self._residual_steps: list[np.ndarray] = []
         self._best = np.inf
 
     def extrapolate(self, x: np.ndarray, image: np.ndarray) -> np.ndarray:
@@ -209,19 +210,19 @@ class AndersonAcceleration:
         residual = image - x
         size = float(residual @ residual) ** 0.5
         if size > 2.0 * self._best or self.memory == 0:
-            self._images, self._residuals = [], []
+            self._last, self._image_steps, self._residual_steps = None, [], []
         self._best = min(self._best, size)
-        self._images.append(image)
-        self._residuals.append(residual)
-        if len(self._images) > self.memory + 1:
-            self._images.pop(0)
-            self._residuals.pop(0)
-        if len(self._images) < 2:
+        if self._last is not None:
+            self._image_steps.append(image - self._last[0])
+            self._residual_steps.append(residual - self._last[1])
+            if len(self._image_steps) > self.memory:
+                del self._image_steps[0], self._residual_steps[0]
+        self._last = (image, residual)
+        if not self._image_steps:
             return image
-        residual_steps = np.diff(self._residuals, axis=0)  # (k, n)
-        image_steps = np.diff(self._images, axis=0)
+        residual_steps = np.array(self._residual_steps)  # (k, n)
         # Least squares by its k x k normal equations (k <= memory), lightly regularised.
         gram = residual_steps @ residual_steps.T
-        gram[np.diag_indices_from(gram)] += 1e-10 * np.trace(gram) + 1e-300
+        gram.flat[:: len(gram) + 1] += 1e-10 * np.trace(gram) + 1e-300
         weights = np.linalg.solve(gram, residual_steps @ residual)
-        return image - weights @ image_steps
+        return image - weights @ np.array(self._image_steps)
