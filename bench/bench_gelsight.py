@@ -5,8 +5,7 @@ median; the pad simulation (height map by ray casting, mask, points, wrench) und
 sensor per step. Run: ``python bench/bench_gelsight.py``.
 """
 
-import time
-
+import common  # noqa: F401  (sets single-threaded BLAS before numpy loads)
 import cv2
 import mujoco
 import numpy as np
@@ -25,14 +24,7 @@ REPEATS = 200
 
 def median_ms(function, repeats=REPEATS) -> float:
     """Median wall time of ``function()`` in ms, after a few warm-up calls."""
-    for _ in range(5):
-        function()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return 1e3 * float(np.median(times))
+    return 1e3 * common.median_seconds(function, repeats, warmup=5)
 
 
 def main() -> None:

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from calibration.io import read_json
-from tactile.files import write_json_atomic
+from tactile.files import portable_path, write_json_atomic
 
 FORMAT_VERSION = 1
 KIND = "bubble_calibration"
@@ -443,7 +443,7 @@ def calibrate(sources, description, config: CalibrationConfig = CalibrationConfi
     if mount.calibrate:
         angle = math.degrees(math.acos(np.clip((np.trace(rotation @ mount.rotation.T) - 1) / 2, -1, 1)))
         report["mount_rotation_from_nominal_deg"] = angle
-    data = [{"recording": _portable(recording.directory), "rows": rows.tolist(),
+    data = [{"recording": portable_path(recording.directory), "rows": rows.tolist(),
              "frames": recording.frames[rows].tolist()} for recording, rows in sources]
     return Calibration(sensor=description.name, stiffness=float(stiffness), poisson=float(poisson),
                        sparsity=float(scale / stiffness), mount=fitted if mount.calibrate else mount,
@@ -458,14 +458,6 @@ def tqdm_iter(items, progress: bool, description: str):
     from tqdm import tqdm
 
     return tqdm(items, desc=description)
-
-
-def _portable(directory: Path) -> str:
-    """The recording's path relative to the working directory when inside it, else its name."""
-    try:
-        return str(Path(directory).resolve().relative_to(Path.cwd().resolve()))
-    except ValueError:
-        return Path(directory).name
 
 
 @dataclass(frozen=True)

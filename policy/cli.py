@@ -29,7 +29,7 @@ COMMANDS = [
      "fit a soft bubble's stiffness, Poisson ratio and sparsity to F/T ground truth"),
     (("estimate",), "calibration.commands", "add_estimate_arguments", "run_estimate",
      "estimate forces for every frame of a soft-bubble recording"),
-    (("train", "gelsight"), "tactile.gelsight.commands", "add_train_arguments", "run_train",
+    (("train", "gelsight"), "calibration.gelsight_commands", "add_train_arguments", "run_train",
      "train the GelSight wrench CNN"),
     (("evaluate", "gelsight"), "tactile.gelsight.commands", "add_evaluate_arguments", "run_evaluate",
      "evaluate the GelSight pipeline on a dataset"),

@@ -38,3 +38,12 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
 def write_json_atomic(path: str | os.PathLike, payload: dict) -> Path:
     """Write ``payload`` as indented JSON to ``path`` atomically; returns the path."""
     return write_text_atomic(path, json.dumps(payload, indent=2) + "\n")
+
+
+def portable_path(path: str | os.PathLike) -> str:
+    """``path`` relative to the working directory when inside it, else its name: what files
+    written by the tools record, so that they carry no machine's absolute paths."""
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return Path(path).name

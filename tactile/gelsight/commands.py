@@ -11,8 +11,10 @@ import shlex
 import sys
 from pathlib import Path
 
+from tactile.files import portable_path
 
-def _command_line() -> str:
+
+def command_line() -> str:
     return shlex.join(["tars", *sys.argv[1:]]) if sys.argv and sys.argv[0].endswith("tars") else shlex.join(sys.argv)
 
 
@@ -36,7 +38,7 @@ def run_simulate(args) -> None:
     config = dataset.DatasetConfig(samples=args.samples, seed=args.seed, indenters=args.indenters)
     pad, optics = GelSightPadConfig(), OpticalConfig()
     arrays = dataset.generate(config, pad, optics)
-    out = dataset.save(args.out, arrays, config, pad, optics, command=_command_line())
+    out = dataset.save(args.out, arrays, config, pad, optics, command=command_line())
     forces = np.abs(arrays["wrenches"])
     contact = arrays["masks"].mean(axis=(1, 2))
     print(f"wrote {len(forces)} presses ({config.indenters} indenters, seed {config.seed}) to {out}")
@@ -48,40 +50,6 @@ def run_simulate(args) -> None:
 def default_checkpoint_dir() -> Path:
     """``data/gelsight`` of the source tree: the shipped checkpoint and adjustment."""
     return Path(__file__).resolve().parents[2] / "data" / "gelsight"
-
-
-def add_train_arguments(parser) -> None:
-    """``tars train gelsight --data DIR [--out DIR] [--epochs E] [--seed S] ...``."""
-    parser.add_argument("--data", type=Path, required=True, help="dataset written by `tars simulate gelsight`")
-    parser.add_argument("--out", type=Path, default=default_checkpoint_dir(), help="output directory")
-    parser.add_argument("--epochs", type=int, default=24)
-    parser.add_argument("--batch-size", type=int, default=64)
-    parser.add_argument("--learning-rate", type=float, default=2e-3)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--threads", type=int, default=2, help="torch CPU threads")
-    parser.add_argument("--limit", type=int, default=None, help="use only the first N samples")
-
-
-def run_train(args) -> None:
-    """Train the wrench CNN, fit the adjustment and baseline into ``args.out``; print the validation summary."""
-    from dataclasses import replace
-
-    from tactile.gelsight import dataset, training
-
-    data = dataset.load(args.data)
-    if args.limit is not None:
-        if args.limit < 8:
-            raise ValueError(f"limit: expected at least 8 samples, got {args.limit}")
-        data = replace(data, **{name: getattr(data, name)[:args.limit] for name in dataset.ARRAYS},
-                       families=data.families[:args.limit])
-    config = training.TrainConfig(epochs=args.epochs, batch_size=args.batch_size, learning_rate=args.learning_rate,
-                                  seed=args.seed, threads=args.threads)
-    summary = training.train(data, config, args.out, command=_command_line())
-    print(f"trained {summary['parameters']} parameters on {len(data)} samples for {config.epochs} epochs; "
-          f"final validation loss {summary['history'][-1]['val_loss']:.4f}")
-    print("validation RMSE (adjusted) [Fx Fy Fz N, Tx Ty Tz N*m]:",
-          " ".join(f"{v:.4f}" for v in summary["validation_rmse"]))
-    print(f"wrote {summary['checkpoint']}, {summary['adjustment']}, {summary['curve']}")
 
 
 def add_evaluate_arguments(parser) -> None:
@@ -98,7 +66,7 @@ def run_evaluate(args) -> None:
     import json
     import os
 
-    from calibration.gelsight_adjustment import load_adjustment
+    from tactile.gelsight.adjustment import load_adjustment
     from tactile.gelsight import dataset, evaluation
     from tactile.gelsight.network import load_checkpoint
     from tactile.sim.gelsight_pad import GelSightPadConfig
@@ -108,9 +76,9 @@ def run_evaluate(args) -> None:
     adjustment = load_adjustment(args.adjustment)
     metrics = evaluation.evaluate(model, adjustment, metadata["baseline_coefficients"], data,
                                   GelSightPadConfig().geometry, force_threshold=args.force_threshold)
-    metrics.update({"format_version": 1, "data": str(args.data), "checkpoint": str(args.checkpoint),
-                    "adjustment": str(args.adjustment), "indenters": data.meta["config"]["indenters"],
-                    "seed": data.meta["config"]["seed"], "command": _command_line()})
+    metrics.update({"format_version": 1, "data": portable_path(args.data), "checkpoint": portable_path(args.checkpoint),
+                    "adjustment": portable_path(args.adjustment), "indenters": data.meta["config"]["indenters"],
+                    "seed": data.meta["config"]["seed"], "command": command_line()})
     print(evaluation.table(metrics))
     path = Path(args.data) / "metrics.json"
     temporary = path.with_name(".metrics.json.tmp")

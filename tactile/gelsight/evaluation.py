@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from tqdm import tqdm
 
-from calibration.gelsight_adjustment import GelSightAdjustment
+from tactile.gelsight.adjustment import GelSightAdjustment
 from tactile.gelsight import baseline
 from tactile.gelsight.contact import ContactConfig, contact_mask, iou, true_mask_image
 from tactile.gelsight.dataset import Dataset

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from calibration.gelsight_adjustment import GelSightAdjustment, load_adjustment
+from tactile.gelsight.adjustment import GelSightAdjustment, load_adjustment
 from tactile.gelsight.contact import ContactConfig, contact_mask, mask_points
 from tactile.gelsight.geometry import PadGeometry
 from tactile.gelsight.images import check_image

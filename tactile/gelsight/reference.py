@@ -46,7 +46,7 @@ def reference_inputs() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def main(directory: Path) -> Path:
-    from calibration.gelsight_adjustment import load_adjustment
+    from tactile.gelsight.adjustment import load_adjustment
     from tactile.gelsight.network import load_checkpoint
 
     model, _ = load_checkpoint(directory / "wrench_cnn.pt")

@@ -1,8 +1,9 @@
-"""Training the wrench CNN on a simulated dataset, then fitting the linear adjustment and the baseline.
+"""Training the wrench CNN on a simulated dataset, and fitting the linear baseline.
 
 Reads top to bottom: seed everything, split off a validation set, standardise the labels, run
-AdamW with a cosine learning-rate schedule, fit the affine adjustment and the linear baseline
-on the validation predictions / training features, save checkpoint, adjustment and curve.
+AdamW with a cosine learning-rate schedule, fit the linear baseline on the training features,
+save checkpoint and curve, and return the validation predictions (on which
+`calibration.gelsight_commands` fits the affine adjustment).
 """
 
 from __future__ import annotations
@@ -15,7 +16,6 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from calibration.gelsight_adjustment import fit_adjustment, save_adjustment
 from tactile.gelsight import baseline
 from tactile.gelsight.dataset import Dataset
 from tactile.gelsight.geometry import PadGeometry
@@ -76,8 +76,11 @@ def _predict(model: WrenchCNN, inputs: torch.Tensor, batch: int) -> np.ndarray:
 
 
 def train(data: Dataset, config: TrainConfig, out_dir, command: str = "", progress: bool = True) -> dict:
-    """Train on ``data`` and write ``wrench_cnn.pt``, ``adjustment.json`` and ``training_curve.png``
-    to ``out_dir``. Returns the summary (validation metrics, paths)."""
+    """Train on ``data`` and write ``wrench_cnn.pt`` and ``training_curve.png`` to ``out_dir``.
+
+    Returns the summary: paths, history, parameter count, and the validation split's raw CNN
+    outputs ``validation_predictions`` (V, 6) and labels ``validation_labels`` (V, 6), N and N*m.
+    """
     out_dir = Path(out_dir)
     random.seed(config.seed)
     np.random.seed(config.seed)
@@ -120,24 +123,21 @@ def train(data: Dataset, config: TrainConfig, out_dir, command: str = "", progre
         bar.set_postfix(train=f"{history[-1]['train_loss']:.4f}", val=f"{val_loss:.4f}")
 
     val_pred = _predict(model, x_val, 256)
-    adjustment = fit_adjustment(val_pred, y_val.numpy().astype(np.float64))
     geometry = PadGeometry(width_px=config.network.image_shape[1], height_px=config.network.image_shape[0])
     train_features = np.concatenate([baseline.features(data.images[c], data.references[c], geometry)
                                      for c in np.array_split(np.sort(train_idx), max(1, len(train_idx) // CHUNK))])
     baseline_coefficients = baseline.fit(train_features, np.asarray(data.wrenches)[np.sort(train_idx)])
-    val_rmse = np.sqrt(np.mean((adjustment.apply(val_pred) - y_val.numpy()) ** 2, axis=0))
+    val_rmse = np.sqrt(np.mean((val_pred - y_val.numpy()) ** 2, axis=0))
     metadata = {"train_config": asdict(config), "command": command, "history": history,
                 "dataset": {k: data.meta[k] for k in ("samples", "config", "command")},
-                "validation_rmse": val_rmse.tolist(), "baseline_coefficients": baseline_coefficients.tolist(),
+                "validation_rmse_raw": val_rmse.tolist(), "baseline_coefficients": baseline_coefficients.tolist(),
                 "validation_indices": np.sort(val_idx).tolist()}
     out_dir.mkdir(parents=True, exist_ok=True)
     checkpoint = save_checkpoint(out_dir / "wrench_cnn.pt", model, metadata)
-    adjustment_path = save_adjustment(out_dir / "adjustment.json", adjustment,
-                                      {"fitted_on": "validation split of the training data", "samples": n_val,
-                                       "command": command})
     curve = _plot_curve(history, out_dir / "training_curve.png")
-    return {"checkpoint": checkpoint, "adjustment": adjustment_path, "curve": curve, "history": history,
-            "validation_rmse": val_rmse, "parameters": sum(p.numel() for p in model.parameters())}
+    return {"checkpoint": checkpoint, "curve": curve, "history": history,
+            "validation_predictions": val_pred, "validation_labels": y_val.numpy().astype(np.float64),
+            "parameters": sum(p.numel() for p in model.parameters())}
 
 
 def _plot_curve(history: list, path: Path) -> Path:

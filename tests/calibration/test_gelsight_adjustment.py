@@ -7,8 +7,8 @@ import sys
 import numpy as np
 import pytest
 
-from calibration.gelsight_adjustment import (GelSightAdjustment, fit_adjustment, load_adjustment,
-                                             save_adjustment)
+from calibration.gelsight_adjustment import fit_adjustment
+from tactile.gelsight.adjustment import GelSightAdjustment, load_adjustment, save_adjustment
 
 
 def known_map(rng):

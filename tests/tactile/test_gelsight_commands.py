@@ -5,6 +5,7 @@ import json
 
 import pytest
 
+from calibration import gelsight_commands
 from tactile.gelsight import commands
 
 
@@ -19,7 +20,7 @@ def test_simulate_train_evaluate(tmp_path, capsys):
     commands.run_simulate(parse(commands.add_simulate_arguments, ["--samples", 14, "--seed", 3, "--out", data]))
     commands.run_simulate(parse(commands.add_simulate_arguments,
                                 ["--samples", 4, "--seed", 4, "--indenters", "held-out", "--out", held_out]))
-    commands.run_train(parse(commands.add_train_arguments,
+    gelsight_commands.run_train(parse(gelsight_commands.add_train_arguments,
                              ["--data", data, "--out", model, "--epochs", 1, "--threads", 1]))
     for name in ("wrench_cnn.pt", "adjustment.json", "training_curve.png"):
         assert (model / name).is_file()
@@ -39,4 +40,4 @@ def test_simulate_train_evaluate(tmp_path, capsys):
 def test_train_rejects_a_tiny_limit(tmp_path):
     commands.run_simulate(parse(commands.add_simulate_arguments, ["--samples", 2, "--seed", 0, "--out", tmp_path / "d"]))
     with pytest.raises(ValueError, match="limit"):
-        commands.run_train(parse(commands.add_train_arguments, ["--data", tmp_path / "d", "--limit", 3]))
+        gelsight_commands.run_train(parse(gelsight_commands.add_train_arguments, ["--data", tmp_path / "d", "--limit", 3]))

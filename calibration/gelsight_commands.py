@@ -1,0 +1,55 @@
+"""``tars train gelsight``: train the wrench CNN (`tactile.gelsight.training`), then fit the
+linear adjustment (`calibration.gelsight_adjustment`) on its validation predictions.
+
+It lives in `calibration` because it uses both: `tactile` may not import `calibration`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from tactile.gelsight.commands import command_line, default_checkpoint_dir
+
+
+def add_train_arguments(parser) -> None:
+    """``tars train gelsight --data DIR [--out DIR] [--epochs E] [--seed S] ...``."""
+    parser.add_argument("--data", type=Path, required=True, help="dataset written by `tars simulate gelsight`")
+    parser.add_argument("--out", type=Path, default=default_checkpoint_dir(), help="output directory")
+    parser.add_argument("--epochs", type=int, default=24)
+    parser.add_argument("--batch-size", type=int, default=64)
+    parser.add_argument("--learning-rate", type=float, default=2e-3)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    parser.add_argument("--limit", type=int, default=None, help="use only the first N samples")
+
+
+def run_train(args) -> None:
+    """Train the wrench CNN and the baseline, fit the adjustment on the validation split, all into
+    ``args.out``; print the validation summary."""
+    from dataclasses import replace
+
+    from calibration.gelsight_adjustment import fit_adjustment
+    from tactile.gelsight import dataset, training
+    from tactile.gelsight.adjustment import save_adjustment
+
+    data = dataset.load(args.data)
+    if args.limit is not None:
+        if args.limit < 8:
+            raise ValueError(f"limit: expected at least 8 samples, got {args.limit}")
+        data = replace(data, **{name: getattr(data, name)[:args.limit] for name in dataset.ARRAYS},
+                       families=data.families[:args.limit])
+    config = training.TrainConfig(epochs=args.epochs, batch_size=args.batch_size, learning_rate=args.learning_rate,
+                                  seed=args.seed, threads=args.threads)
+    summary = training.train(data, config, args.out, command=command_line())
+    print(f"trained {summary['parameters']} parameters on {len(data)} samples for {config.epochs} epochs; "
+          f"final validation loss {summary['history'][-1]['val_loss']:.4f}")
+    predictions, labels = summary["validation_predictions"], summary["validation_labels"]
+    adjustment = fit_adjustment(predictions, labels)
+    adjustment_path = save_adjustment(Path(args.out) / "adjustment.json", adjustment,
+                                      {"fitted_on": "validation split of the training data",
+                                       "samples": len(labels), "command": command_line()})
+    rmse = np.sqrt(np.mean((adjustment.apply(predictions) - labels) ** 2, axis=0))
+    print("validation RMSE (adjusted) [Fx Fy Fz N, Tx Ty Tz N*m]:", " ".join(f"{v:.4f}" for v in rmse))
+    print(f"wrote {summary['checkpoint']}, {adjustment_path}, {summary['curve']}")
