@@ -23,6 +23,7 @@ HANDLE_RADIUS = 0.009
 HANDLE_LENGTH = 0.07
 HANDLE_GRASP = 0.04  # m, from the face to the grasp point on the post
 HANDLE_HEIGHT = 0.1  # m above the table
+FIXTURE_TOP = 0.21  # m above the table: the tops of the cabinet and the door, below the gripper at home
 DRAWER, DRAWER_JOINT = "drawer", "drawer_slide"
 DOOR, DOOR_JOINT = "door", "door_hinge"
 DOOR_HANDLE_RADIUS = 0.25  # m, hinge axis to handle
@@ -60,7 +61,7 @@ def add_drawer(spec: mujoco.MjSpec) -> mujoco.MjsBody:
     """A cabinet (body ``cabinet``, origin on the table under its front face) with a drawer on
     a slide joint ``DRAWER_JOINT`` (m, 0 closed, positive open, up to 0.25 m)."""
     cabinet = spec.worldbody.add_body(name="cabinet", pos=[0.7, 0, 0])
-    cabinet.add_geom(name="cabinet_top", type=_BOX, size=[0.15, 0.17, 0.01], pos=[0.15, 0, 0.19],
+    cabinet.add_geom(name="cabinet_top", type=_BOX, size=[0.15, 0.17, 0.01], pos=[0.15, 0, FIXTURE_TOP - 0.01],
                      rgba=[0.5, 0.35, 0.25, 1], **_SCENE)
     for side in (-1, 1):
         cabinet.add_geom(name=f"cabinet_side{side + 1}", type=_BOX, size=[0.15, 0.01, 0.1],
@@ -82,12 +83,14 @@ def add_door(spec: mujoco.MjSpec) -> mujoco.MjsBody:
     hinge ``DOOR_JOINT`` about the vertical (rad, 0 closed, positive opening towards the
     robot) and a handle ``DOOR_HANDLE_RADIUS`` from the hinge."""
     frame = spec.worldbody.add_body(name="door_frame", pos=[0.7, 0.15, 0])
-    frame.add_geom(name="door_jamb", type=_BOX, size=[0.02, 0.01, 0.16], pos=[0.02, 0.01, 0.16],
+    frame.add_geom(name="door_jamb", type=_BOX, size=[0.02, 0.01, FIXTURE_TOP / 2],
+                   pos=[0.02, 0.01, FIXTURE_TOP / 2],
                    rgba=[0.4, 0.3, 0.25, 1], **_SCENE)
     door = frame.add_body(name=DOOR, pos=[0, 0, 0])
     door.add_joint(name=DOOR_JOINT, type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, -1], range=[0, 1.4],
                    damping=0.5, frictionloss=0.1, solref_limit=[0.004, 1.0])
-    door.add_geom(name="door_panel", type=_BOX, size=[0.01, 0.145, 0.15], pos=[0.01, -0.155, 0.16],
+    door.add_geom(name="door_panel", type=_BOX, size=[0.01, 0.145, FIXTURE_TOP / 2 - 0.005],
+                  pos=[0.01, -0.155, FIXTURE_TOP / 2 + 0.005],
                   rgba=[0.6, 0.5, 0.35, 1], mass=1.0, **_SCENE)
     _add_handle(door, (0.0, -DOOR_HANDLE_RADIUS, HANDLE_HEIGHT))
     spec.add_exclude(bodyname1="door_frame", bodyname2=DOOR)

@@ -4,8 +4,10 @@ this robot and these pads, and a test oracle (not the teacher).
 Every controller is stateless: it reads the phase off the observation (where the TCP is
 relative to the grasp point, whether both pads feel the object), so it recovers from a slip
 by approaching again. Phases: hover above the grasp point with the gripper open and its yaw
-aligned to the object's ``x`` axis (mod pi), descend, close until both pads are in contact,
-then do the task (lift; carry and lower onto the goal; pull along the handle's axis).
+aligned to the object's ``x`` axis (mod pi; a handle's post at any fixture yaw), descend,
+close until both pads are in contact, then do the task (lift; carry and lower onto the goal;
+pull along the handle's axis). Handles are approached from above the fixtures' tops
+(``HANDLE_HOVER``), as a turned cabinet or door may stand between the home pose and its handle.
 """
 
 from __future__ import annotations
@@ -16,9 +18,13 @@ import mujoco
 import numpy as np
 
 from policy.envs.base import CONTACT_FORCE, STATE
+from policy.envs.fixtures import FIXTURE_TOP, HANDLE_HEIGHT
 from policy.envs.tasks import ArticulatedTask, LiftEnv, PickPlaceEnv
 
-HOVER = 0.08  # m above the grasp point before descending
+HOVER = 0.08  # m above a free object's grasp point, travelling to it and before descending
+# m above a handle's grasp point: travelling there, the fingertips (13 mm below the TCP)
+# pass about 5 cm above the cabinet and the door, whatever their yaw.
+HANDLE_HOVER = FIXTURE_TOP - HANDLE_HEIGHT + 0.06
 ALIGN_XY = 0.006  # m, horizontal error allowed before descending
 ALIGN_YAW = 0.05  # rad
 GRASP_Z = 0.005  # m, vertical error allowed before closing
@@ -51,9 +57,10 @@ def _action(move: np.ndarray, yaw: float, grip: float) -> np.ndarray:
     return action
 
 
-def _approach(state: np.ndarray) -> tuple[np.ndarray | None, np.ndarray]:
-    """The approach and grasp phases: an action, or None once both pads hold the object.
-    Returns (action or None, (3,) m TCP-to-grasp-point error)."""
+def _approach(state: np.ndarray, hover: float = HOVER) -> tuple[np.ndarray | None, np.ndarray]:
+    """The approach and grasp phases: travel ``hover`` m above the grasp point, descend onto
+    it, close. Returns (action, or None once both pads hold the object; (3,) m TCP-to-grasp-point
+    error)."""
     tcp, target = state[STATE["tcp_pos"]], state[STATE["object_pos"]]
     error = target - tcp
     yaw = _yaw_error(state)
@@ -65,12 +72,12 @@ def _approach(state: np.ndarray) -> tuple[np.ndarray | None, np.ndarray]:
     aligned = np.linalg.norm(error[:2]) < ALIGN_XY and abs(yaw) < ALIGN_YAW
     if aligned and abs(error[2]) < GRASP_Z:
         return _action(error, yaw, 1.0), error
-    if aligned or (np.linalg.norm(error[:2]) < 2 * ALIGN_XY and error[2] < 0 and tcp[2] < target[2] + HOVER):
+    if aligned or (np.linalg.norm(error[:2]) < 2 * ALIGN_XY and error[2] < 0 and tcp[2] < target[2] + hover):
         return _action(error, yaw, -1.0), error
-    hover = np.array([target[0], target[1], target[2] + HOVER]) - tcp
-    if tcp[2] < target[2] + HOVER - 0.03:  # too low to travel sideways: rise first
-        hover[:2] = 0.0
-    return _action(hover, yaw, -1.0), error
+    travel = np.array([target[0], target[1], target[2] + hover]) - tcp
+    if tcp[2] < target[2] + hover - 0.03:  # too low to travel sideways: rise first
+        travel[:2] = 0.0
+    return _action(travel, yaw, -1.0), error
 
 
 def lift_controller(obs: dict) -> np.ndarray:
@@ -101,7 +108,7 @@ def pick_place_controller(obs: dict) -> np.ndarray:
 
 def pull_controller(obs: dict) -> np.ndarray:
     state = obs["state"]
-    action, error = _approach(state)
+    action, error = _approach(state, HANDLE_HOVER)
     if action is not None:
         return action
     pull = _axes(state[STATE["object_quat"]])[:, 0]

@@ -4,9 +4,15 @@ Success criteria (TARS): Lift, the object at least ``LIFT_HEIGHT`` above its res
 while both pads touch it; Pick and Place, the object within ``PLACE_TOLERANCE`` of a goal on
 the raised table; Pull Drawer, the drawer opened by at least ``DRAWER_OPENING`` while both
 pads touch the drawer (its handle is the only part they can reach); Open Door, the door opened
-by at least ``DOOR_OPENING`` while both pads touch the door at its handle. Free objects are placed uniformly within +-0.15 m and +-0.785 rad yaw; the
-drawer cabinet and the door frame within +-0.05 m in x, +-0.1 m in y and +-0.3 rad yaw
-(their handles must stay within the arm's reach with the gripper pointing down).
+by at least ``DOOR_OPENING`` while both pads touch the door at its handle.
+
+Pose randomisation: free objects are placed uniformly within +-0.15 m in x and y of their
+centre and +-0.785 rad in yaw. The drawer cabinet and the door frame are placed by their
+handle: its grasp point is uniform within +-0.15 m in x and y of ``ArticulatedTask.placement``'s
+centre, and the fixture's facing (its pull direction) is uniform within +-0.785 rad of the
+direction from the handle towards the robot base; the fixture is turned about the vertical
+through the handle's grasp point, so the handle stays within the arm's reach with the gripper
+pointing down whatever the yaw.
 """
 
 from __future__ import annotations
@@ -137,9 +143,14 @@ class PickPlaceEnv(ObjectTask):
 
 
 class ArticulatedTask(TarsEnv):
-    """A task whose grasped thing is the handle of a fixture on a joint."""
+    """A task whose grasped thing is the handle of a fixture on a joint.
 
-    placement = Placement((0.72, 0.0), xy=0.05, yaw=0.3)
+    ``placement`` is the handle's grasp point (centre and +-``xy`` m) and the fixture's yaw
+    (+-``yaw`` rad) about the nominal facing, towards the robot base (see the module
+    docstring).
+    """
+
+    placement = Placement((0.6, 0.0))
     fixture: str
     moving_body: str
     joint: str
@@ -147,15 +158,22 @@ class ArticulatedTask(TarsEnv):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self._fixture = self.model.body(self.fixture).id
-        self._moving = self.model.body(self.moving_body).id
-        self._handle = self.model.site(HANDLE).id
-        self._joint_qpos = self.model.joint(self.joint).qposadr[0]
+        model = self.model
+        self._fixture = model.body(self.fixture).id
+        self._moving = model.body(self.moving_body).id
+        self._handle = model.site(HANDLE).id
+        self._joint_qpos = model.joint(self.joint).qposadr[0]
         self._velocity = np.zeros(6)
+        # (2,) m, the grasp point in the fixture's frame with the joint at 0 (the moving body
+        # is not rotated in it).
+        self._handle_offset = model.body_pos[self._moving, :2] + model.site_pos[self._handle, :2]
 
     def _reset_task(self, rng):
-        xy, yaw = self.placement.sample(rng)
-        self.model.body_pos[self._fixture] = [xy[0], xy[1], 0.0]
+        handle, offset = self.placement.sample(rng)
+        yaw = np.arctan2(handle[1], handle[0]) + offset  # fixture -x (facing) towards the base, turned
+        rotation = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+        origin = handle - rotation @ self._handle_offset
+        self.model.body_pos[self._fixture] = [origin[0], origin[1], 0.0]
         self.model.body_quat[self._fixture] = yaw_quat(yaw)
 
     def _grasped_body(self):
@@ -194,7 +212,6 @@ class OpenDoorEnv(ArticulatedTask):
     """``tars/OpenDoor-v0``: open the door by ``DOOR_OPENING`` with its handle."""
 
     fixture, moving_body, joint, threshold = "door_frame", DOOR, DOOR_JOINT, DOOR_OPENING
-    placement = Placement((0.72, 0.15), xy=0.05, yaw=0.3)
 
     def _build_task(self, spec):
         add_door(spec)

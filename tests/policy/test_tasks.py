@@ -1,13 +1,14 @@
 """The four registered tasks: spaces, seeding, start states, scripted success, tactile contact, clouds."""
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 import pytest
 
 from policy.envs import TASKS, env_id, scripted_policy
 from policy.envs.base import CONTACT_FORCE, PROPRIO_DIM, STATE, STATE_DIM
 from policy.envs.cloud import CloudConfig
-from policy.envs.fixtures import GOAL_TABLE_HEIGHT, HANDLE_RADIUS
+from policy.envs.fixtures import FIXTURE_TOP, GOAL_TABLE_HEIGHT, HANDLE_RADIUS
 from policy.envs.robot import FINGERS, PADS
 
 ALL_TASKS = sorted(TASKS)
@@ -108,6 +109,60 @@ def test_nothing_starts_in_collision(task, state_envs):
         if hasattr(task_env, "object_contacts"):
             assert set(task_env.object_contacts()) <= {"table"}
         assert np.all(task_env.pad_forces() == 0)
+
+
+def _yaw(quat) -> float:
+    """rad, the rotation about world z of a yaw-only (w, x, y, z) quaternion."""
+    return float(2 * np.arctan2(quat[3], quat[0]))
+
+
+@pytest.mark.parametrize("task", ALL_TASKS)
+def test_poses_are_randomised_over_the_issue_ranges(task, state_envs):
+    # Issue 5: about +-0.15 m in x and y and +-0.785 rad in yaw. Free objects: their settled
+    # origin and yaw about the placement centre. Fixtures: their handle's grasp point about
+    # the centre, and their yaw about the facing towards the robot base (fixture -x).
+    env = state_envs[task]
+    task_env = env.unwrapped
+    centre = np.asarray(task_env.placement.centre)
+    offsets, yaws = [], []
+    for seed in range(40):
+        obs, _ = env.reset(seed=seed)
+        if hasattr(task_env, "object_contacts"):
+            offsets.append(obs["state"][STATE["object_pos"]][:2] - centre)
+            yaws.append(_yaw(task_env.data.xquat[task_env._body]))
+        else:
+            handle = obs["state"][STATE["object_pos"]][:2]
+            offsets.append(handle - centre)
+            facing = np.arctan2(handle[1], handle[0])
+            yaws.append((_yaw(task_env.model.body_quat[task_env._fixture]) - facing + np.pi) % (2 * np.pi) - np.pi)
+    offsets, yaws = np.array(offsets), np.array(yaws)
+    assert np.all(np.abs(offsets) <= 0.15 + 0.01) and np.all(np.abs(yaws) <= np.pi / 4 + 0.02)
+    assert np.all(offsets.max(axis=0) - offsets.min(axis=0) > 0.22)  # of the 0.30 m span
+    assert yaws.max() - yaws.min() > 1.2  # of the 1.57 rad span
+
+
+@pytest.mark.parametrize("task", ["PullDrawer", "OpenDoor"])
+def test_the_gripper_starts_above_the_fixtures(task, state_envs):
+    # Wherever the fixture stands, the gripper at home is above its top, so no placement puts
+    # the fixture through the gripper and the scripted approach starts clear of it.
+    env = state_envs[task]
+    task_env = env.unwrapped
+    model, data = task_env.model, task_env.data
+
+    def extent(bodies, sign):
+        """m, highest (sign 1) or lowest (sign -1) point of the box geoms of ``bodies``."""
+        geoms = [g for g in range(model.ngeom) if model.geom_bodyid[g] in bodies
+                 and model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX]
+        return sign * max(sign * data.geom_xpos[g, 2] + np.abs(data.geom_xmat[g, 6:9]) @ model.geom_size[g]
+                          for g in geoms)
+
+    gripper = {model.body(name).id for name in FINGERS + ("flange",)}
+    fixture = {task_env._fixture, task_env._moving}
+    for seed in range(5):
+        env.reset(seed=seed)
+        top = extent(fixture, 1.0)
+        assert top == pytest.approx(FIXTURE_TOP, abs=1e-9)
+        assert extent(gripper, -1.0) > top + 0.02
 
 
 @pytest.mark.parametrize("task", ALL_TASKS)
