@@ -10,12 +10,12 @@ with ``K`` the free-free block of the stiffness (N/m), ``U`` the observed displa
 ADMM on the split ``z = K u - b``: the u-step solves ``(I + rho K^2) u = U + rho K q``,
 which is the real part of ``(I + i sqrt(rho) K)^{-1} (U + i sqrt(rho) q)`` for the real
 symmetric K, so one complex sparse LU with K's own sparsity pattern (no fill from K^2)
-serves every frame. The penalty rho is
-picked from ``lam`` and the data at a cold start, on a ladder of powers of two, and each
-level's factorisation is cached on the solver; warm starts tune the level from frame to frame (see `GroupSparseSolver.solve`). The matrix
-has a positive definite Hermitian part (I), so it is factorised without pivoting. The
-z-step is a group soft threshold. Anderson acceleration of the (z, w) fixed-point
-iteration about halves the number of sweeps.
+serves every frame. The matrix has a positive definite Hermitian part (I), so it is
+factorised without pivoting. The penalty rho lives on a ladder of powers of two, each
+level's factorisation cached on the solver: a cold start picks it from ``lam`` and the
+data, warm starts tune it from frame to frame (see `GroupSparseSolver.solve`), both within
+the range that K's spectrum makes useful. The z-step is a group soft threshold. Anderson
+acceleration of the (z, w) fixed-point iteration about halves the number of sweeps.
 
 Stopping rule: the duality gap. The dual of the problem is::
 
