@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tactile.gelsight import dataset
-from tactile.gelsight.contact import contact_mask, iou, mask_points, true_mask_image
+from tactile.gelsight.contact import ContactConfig, contact_mask, iou, mask_points, surface_height, true_mask_image
 from tactile.gelsight.geometry import PadGeometry
 from tactile.gelsight.optics import OpticalConfig, render, render_reference
 from tactile.sim.gelsight_press import PressLoad, simulate_press
@@ -28,6 +28,39 @@ def test_mask_from_images_matches_the_simulator_mask(indenter):
     # The elastomer spreads the deformation a little past the contact edge; on mid-size
     # contacts like these the detector's region is within a few pixels of the true one.
     assert iou(contact_mask(image, reference, GEOMETRY), truth) > 0.75
+
+
+def _box_press(position, force):
+    rng = np.random.default_rng(0)
+    frame = simulate_press(BOX, PressLoad(force, position=position), rng)
+    optics = OpticalConfig()
+    image = render(frame.height_map, frame.wrench, GEOMETRY, optics, rng)
+    return image, render_reference(GEOMETRY, optics, rng), true_mask_image(frame.mask, GEOMETRY)
+
+
+@pytest.mark.parametrize("position", [(-9e-3, 0.0), (0.0, 6e-3)], ids=["left-edge", "top-edge"])
+def test_flat_contact_cut_by_the_image_edge_is_filled(position):
+    # A flat face leaves the gel flat inside the contact: only the rim changes colour, and
+    # here the image edge cuts the rim open, so contour filling alone keeps only the rim.
+    image, reference, truth = _box_press(position, 3.0)
+    assert iou(contact_mask(image, reference, GEOMETRY), truth) > 0.8
+
+
+def test_recovered_height_is_deeper_inside_the_contact():
+    image, reference, truth = _box_press((-3e-3, 2e-3), 3.0)
+    height = surface_height(image, reference)
+    assert height.shape == GEOMETRY.image_shape
+    inside, outside = np.median(height[truth]), np.median(height[~truth])
+    assert inside > 0 and abs(outside) < 0.05 * inside
+
+
+def test_detector_config_is_checked():
+    with pytest.raises(ValueError, match="plateau_fraction"):
+        ContactConfig(plateau_fraction=1.5)
+    with pytest.raises(ValueError, match="rim_band"):
+        ContactConfig(rim_band=0)
+    with pytest.raises(ValueError, match="light_azimuth"):
+        ContactConfig(light_azimuth=float("nan"))
 
 
 def test_untouched_gel_has_no_contact():
