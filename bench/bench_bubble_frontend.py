@@ -82,7 +82,8 @@ def main() -> int:
 
 def print_accuracy(recording, description, calibration) -> None:
     """Per-axis RMSE and correlation on the frames the calibration was not fitted on."""
-    from calibration.bubble import error_table, estimate_recording
+    from calibration.bubble_estimates import estimate_recording
+    from calibration.errors import error_table
 
     table = estimate_recording(recording, description, calibration, progress=False)
     used = {row for source in calibration.data for row in source["rows"]}

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from calibration.errors import error_table
 from calibration.io import read_json
 from tactile.files import portable_path, write_json_atomic
 
@@ -192,42 +193,6 @@ def huber_loss(residual: np.ndarray, delta: float) -> float:
     """Mean Huber loss, N^2, of residual norms (n,) N."""
     small = residual <= delta
     return float(np.mean(np.where(small, 0.5 * residual**2, delta * (residual - 0.5 * delta))))
-
-
-def error_table(estimated, truth, rows=None, normals=None) -> dict:
-    """Errors of net forces against ground truth over some rows.
-
-    Args:
-        estimated, truth: (F, 3) N. rows: indices used (default all).
-        normals: optional (F, 3) unit contact normals (pointing out of the bubble), to split
-            each force into its normal part and its shear (tangential) part.
-    Returns:
-        dict with ``n``, per-axis ``rmse_n`` (3,), ``corr`` (3,), ``vector_rmse_n``,
-        ``magnitude_corr``, ``peak_n`` (largest truth magnitude); with normals also
-        ``normal_rmse_n``, ``shear_rmse_n``, ``peak_normal_n``, ``peak_shear_n``.
-    """
-    estimated, truth = np.asarray(estimated, dtype=float), np.asarray(truth, dtype=float)
-    rows = np.arange(len(truth)) if rows is None else np.asarray(rows, dtype=np.int64)
-    e, t = estimated[rows], truth[rows]
-    error = e - t
-
-    def corr(a, b):
-        return float(np.corrcoef(a, b)[0, 1]) if len(a) > 2 and np.std(a) > 0 and np.std(b) > 0 else float("nan")
-
-    table = {"n": int(len(rows)), "rmse_n": np.sqrt(np.mean(error**2, axis=0)).tolist(),
-             "corr": [corr(e[:, k], t[:, k]) for k in range(3)],
-             "vector_rmse_n": float(np.sqrt(np.mean(np.sum(error**2, axis=1)))),
-             "magnitude_corr": corr(np.linalg.norm(e, axis=1), np.linalg.norm(t, axis=1)),
-             "peak_n": float(np.max(np.linalg.norm(t, axis=1))) if len(t) else 0.0}
-    if normals is not None:
-        n = np.asarray(normals, dtype=float)[rows]
-        normal_e, normal_t = np.einsum("ij,ij->i", e, n), np.einsum("ij,ij->i", t, n)
-        shear_e, shear_t = e - normal_e[:, None] * n, t - normal_t[:, None] * n
-        table.update(normal_rmse_n=float(np.sqrt(np.mean((normal_e - normal_t) ** 2))),
-                     shear_rmse_n=float(np.sqrt(np.mean(np.sum((shear_e - shear_t) ** 2, axis=1)))),
-                     peak_normal_n=float(np.max(np.abs(normal_t))) if len(t) else 0.0,
-                     peak_shear_n=float(np.max(np.linalg.norm(shear_t, axis=1))) if len(t) else 0.0)
-    return table
 
 
 @dataclass
@@ -458,74 +423,3 @@ def tqdm_iter(items, progress: bool, description: str):
     from tqdm import tqdm
 
     return tqdm(items, desc=description)
-
-
-@dataclass(frozen=True)
-class EstimateTable:
-    """Per-frame estimates of one recording (F frames, M vertices), mesh frame.
-
-    Attributes:
-        frames: (F,) int. t_s: (F,) s. wrench: (F, 6) N, N*m. contact_area: (F,) m^2.
-        normal_pressure: (F, M) Pa. contact_normal: (F, 3) unit, pressure-weighted normal of the
-            contact (mesh z where there is none). truth: (F, 3) N ground-truth force, or None.
-        vertices: (M, 3) m reference mesh. triangles: (T, 3).
-    """
-
-    frames: np.ndarray
-    t_s: np.ndarray
-    wrench: np.ndarray
-    contact_area: np.ndarray
-    normal_pressure: np.ndarray
-    contact_normal: np.ndarray
-    truth: np.ndarray | None
-    vertices: np.ndarray
-    triangles: np.ndarray
-
-    def errors(self, rows=None) -> dict:
-        """`error_table` of the net force against the truth (requires ground truth)."""
-        if self.truth is None:
-            raise ValueError("the recording has no ground truth")
-        return error_table(self.wrench[:, :3], self.truth, rows, normals=self.contact_normal)
-
-
-def estimate_recording(recording, description, calibration: Calibration, progress: bool = True) -> EstimateTable:
-    """Run the calibrated front end over every frame of a recording, in order.
-
-    Args:
-        recording: an opened `tactile.bubble.Recording` (any number of frames).
-        description: the `SensorDescription` (its F/T mount is replaced by the calibration's).
-        calibration: the `Calibration`.
-        progress: show a tqdm progress bar.
-    """
-    from tactile.bubble.sensor import BubbleSensor
-
-    description = calibration.sensor_description(description)
-    sensor = BubbleSensor.from_recording(recording, description, calibration.config.reference_frames,
-                                         stiffness=calibration.stiffness, poisson=calibration.poisson,
-                                         sparsity=calibration.sparsity, config=calibration.front_end_config())
-    pressures = description.pressure_pa(recording.column(description.pressure_column))
-    n = recording.n_frames
-    wrench, area = np.zeros((n, 6)), np.zeros(n)
-    pressure = np.zeros((n, sensor.model.n_vertices))
-    normals = np.tile([0.0, 0.0, 1.0], (n, 1))
-    rows = range(n)
-    if progress:
-        from tqdm import tqdm
-
-        rows = tqdm(rows, desc=f"estimating {recording.directory.name}", unit="frame")
-    for row in rows:
-        frame = recording.frames[row]
-        estimate = sensor.estimate(recording.color(frame), recording.depth(frame, description.depth_unit_m),
-                                   float(pressures[row]))
-        wrench[row], area[row], pressure[row] = estimate.wrench, estimate.contact_area, estimate.normal_pressure
-        weights = np.clip(estimate.normal_pressure, 0.0, None) * sensor.model.vertex_areas * sensor.model.interior
-        if weights.sum() > 0:
-            normal = weights @ sensor.model.vertex_normals
-            normals[row] = normal / np.linalg.norm(normal)
-    truth = None
-    mount = description.force_torque
-    if mount is not None and recording.has_columns(mount.columns[:3]):
-        truth = mount.forces_in_sensor(np.column_stack([recording.column(c) for c in mount.columns[:3]]))
-    return EstimateTable(frames=recording.frames.copy(), t_s=recording.times.copy(), wrench=wrench,
-                         contact_area=area, normal_pressure=pressure, contact_normal=normals, truth=truth,
-                         vertices=np.asarray(sensor.model.vertices), triangles=np.asarray(sensor.model.triangles))

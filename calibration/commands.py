@@ -63,7 +63,8 @@ def add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_calibrate(args: argparse.Namespace) -> int:
     """Fit a bubble calibration, write it, print the fit report."""
-    from calibration.bubble import CalibrationConfig, calibrate, estimate_recording
+    from calibration.bubble import CalibrationConfig, calibrate
+    from calibration.bubble_estimates import estimate_recording
     from tactile.bubble import load_sensor, open_recording
 
     description = load_sensor(args.sensor)
@@ -95,7 +96,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
             others.append((table.wrench[rest, :3], table.truth[rest]))
     report = dict(calibration.report)
     if others:
-        from calibration.bubble import error_table
+        from calibration.errors import error_table
 
         report["other_frames"] = error_table(np.concatenate([o[0] for o in others]),
                                              np.concatenate([o[1] for o in others]))
@@ -168,7 +169,8 @@ def write_estimates(table, out: Path, title: str = "") -> list[Path]:
 
 def run_estimate(args: argparse.Namespace) -> int:
     """Estimate every frame of a recording and write the CSV and pictures."""
-    from calibration.bubble import Calibration, estimate_recording
+    from calibration.bubble import Calibration
+    from calibration.bubble_estimates import estimate_recording
     from tactile.bubble import load_sensor, open_recording
 
     description = load_sensor(args.sensor)

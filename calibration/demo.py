@@ -84,7 +84,7 @@ def contact_normals(model, estimates) -> np.ndarray:
 
 def model_only_errors(recording_dirs, calibration) -> dict:
     """Errors of the calibrated FEM fed the simulator's own displacements (no camera)."""
-    from calibration.bubble import error_table
+    from calibration.errors import error_table
     from fem import BubbleModel
     from tactile.sim.bubble_recording import read_ground_truth
 
@@ -122,7 +122,9 @@ def print_error_table(title: str, table: dict) -> None:
 
 def run_simulated(out: Path, data: Path) -> dict:
     """Calibrate on the first press of each indenter, estimate the others, print the tables."""
-    from calibration.bubble import CalibrationConfig, calibrate, error_table, estimate_recording
+    from calibration.bubble import CalibrationConfig, calibrate
+    from calibration.bubble_estimates import estimate_recording
+    from calibration.errors import error_table
     from calibration.commands import parse_rows, write_estimates
     from tactile.bubble import FlowConfig, FrontEndConfig, load_sensor, open_recording
 
@@ -159,7 +161,8 @@ def run_simulated(out: Path, data: Path) -> dict:
 
 def run_real(out: Path, data: Path, dataset: Path) -> dict:
     """The shipped punyo-press calibration on the frames it was not fitted on."""
-    from calibration.bubble import Calibration, estimate_recording
+    from calibration.bubble import Calibration
+    from calibration.bubble_estimates import estimate_recording
     from calibration.commands import write_estimates
     from tactile.bubble import load_sensor, open_recording
 

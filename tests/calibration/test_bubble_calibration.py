@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from calibration.bubble import (Calibration, CalibrationConfig, MeasuredFrames, error_table, fit_mount,
-                                fit_parameters)
+from calibration.bubble import Calibration, CalibrationConfig, MeasuredFrames, fit_mount, fit_parameters
+from calibration.errors import error_table
 from fem import BubbleModel, elliptic_dome
 from fem.synthetic import gaussian_press_forces
 from tactile.bubble.description import ForceTorqueMount

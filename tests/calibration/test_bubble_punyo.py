@@ -12,7 +12,8 @@ import pytest
 
 pytest.importorskip("cv2")
 
-from calibration.bubble import Calibration, CalibrationConfig, calibrate, estimate_recording  # noqa: E402
+from calibration.bubble import Calibration, CalibrationConfig, calibrate  # noqa: E402
+from calibration.bubble_estimates import estimate_recording  # noqa: E402
 from tactile.bubble import BubbleSensor, load_sensor, open_recording  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -32,3 +32,32 @@ def test_manipulation_example_runs():
     namespace = {}
     exec(block, namespace)
     assert "is_success" in namespace["info"]
+
+
+def test_bubble_example_reads_a_real_frame():
+    import os
+
+    import pytest
+
+    dataset = os.environ.get("TARS_PUNYO_PRESS")
+    if not dataset or not Path(dataset, "frames.csv").exists():
+        pytest.skip("TARS_PUNYO_PRESS does not point at the punyo-press dataset")
+    from tactile.bubble import load_sensor, open_recording
+
+    block = next(b for b in python_blocks() if "BubbleSensor.from_recording" in b)
+    recording = open_recording(dataset)
+    description = load_sensor(Path(__file__).resolve().parents[2] / "data/sensors/punyo-press.json")
+    row = int(np.flatnonzero(recording.frames == 80)[0])  # mid-press
+    pressure = description.pressure_pa(recording.column(description.pressure_column))[row]
+    namespace = {"path": dataset, "color_bgr": recording.color(80),
+                 "depth_m": recording.depth(80, description.depth_unit_m),
+                 "pressure_pa": float(pressure), "timestamp": float(recording.times[row])}
+    cwd = os.getcwd()
+    os.chdir(Path(__file__).resolve().parents[2])
+    try:
+        exec(block, namespace)
+    finally:
+        os.chdir(cwd)
+    reading = namespace["reading"]
+    assert reading.sensor == "bubble" and reading.in_contact
+    assert np.linalg.norm(reading.force) > 0.5  # the press peaks near 3.5 N
