@@ -136,9 +136,15 @@ class GroupSparseSolver:
             z, w = data_force.copy(), np.zeros_like(data_force)
         else:
             # Warm starts tune the penalty across frames by hill climbing: keep stepping the
-            # level in one direction while the sweep count falls, turn back when it rises.
+            # level in one direction while the sweep count falls, turn back when it rises,
+            # stay while it holds (a resting level probes upwards once the count rises).
             # Rescaling w keeps the multiplier rho * w.
-            direction = state.direction if state.iterations < state.previous_iterations else -state.direction
+            if state.iterations < state.previous_iterations:
+                direction = state.direction if state.direction else 1
+            elif state.iterations > state.previous_iterations:
+                direction = -state.direction if state.direction else 1
+            else:
+                direction = 0
             level, previous_iterations = self._clamp(state.level + direction), state.iterations
             z, w = state.z.copy(), state.w * 2.0 ** (state.level - level)
         lu, rho = self._factor(level), 2.0**level
