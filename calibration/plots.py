@@ -2,26 +2,13 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from tactile.plots import plot_pressure_field, save_figure_atomically
+
 AXES = ("x", "y", "z")
-
-
-def _save(figure, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".png")
-    os.close(handle)
-    try:
-        figure.savefig(temporary, dpi=110)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return path
 
 
 def force_vs_time(table, path, title: str = "") -> Path:
@@ -47,31 +34,13 @@ def force_vs_time(table, path, title: str = "") -> Path:
     axes[0].set_title(title or "net contact force, sensor mesh frame")
     figure.tight_layout()
     try:
-        return _save(figure, Path(path))
+        return save_figure_atomically(figure, Path(path))
     finally:
         plt.close(figure)
 
 
 def pressure_map(table, row: int, path) -> Path:
-    """PNG of the normal contact pressure (kPa) over the membrane, seen from above the dome."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    figure, axis = plt.subplots(figsize=(6, 4.5))
-    v = table.vertices
-    shading = axis.tripcolor(v[:, 0] * 1e3, v[:, 1] * 1e3, table.triangles, table.normal_pressure[row] / 1e3,
-                             shading="gouraud", cmap="viridis")
-    axis.triplot(v[:, 0] * 1e3, v[:, 1] * 1e3, table.triangles, color="w", lw=0.2, alpha=0.4)
-    figure.colorbar(shading, ax=axis, label="normal pressure (kPa)")
+    """PNG of the normal contact pressure over the membrane at one row of an estimate table."""
     force = table.wrench[row, :3]
-    axis.set_title(f"frame {int(table.frames[row])}, t = {table.t_s[row]:.2f} s, |F| = {np.linalg.norm(force):.2f} N")
-    axis.set_xlabel("x (mm)")
-    axis.set_ylabel("y (mm)")
-    axis.set_aspect("equal")
-    figure.tight_layout()
-    try:
-        return _save(figure, Path(path))
-    finally:
-        plt.close(figure)
+    title = f"frame {int(table.frames[row])}, t = {table.t_s[row]:.2f} s, |F| = {np.linalg.norm(force):.2f} N"
+    return plot_pressure_field(Path(path), table.vertices, table.triangles, table.normal_pressure[row], title=title)
