@@ -19,8 +19,9 @@ def pressure_load(delta_p: float, vertex_areas: np.ndarray, vertex_normals: np.n
     return delta_p * vertex_areas[:, None] * vertex_normals
 
 
-def direct_forces(stiffness: "np.ndarray", displacements: np.ndarray, load: np.ndarray) -> np.ndarray:
-    """(M, 3) N: force on the membrane ``F = K U - dp a n`` for displacements (M, 3) m."""
+def direct_forces(stiffness, displacements: np.ndarray, load: np.ndarray) -> np.ndarray:
+    """(M, 3) N: force on the membrane ``F = K U - dp a n``; ``stiffness`` the (3M, 3M) sparse K, N/m,
+    ``displacements`` (M, 3) m, ``load`` the (M, 3) N pressure load."""
     return (stiffness @ displacements.ravel()).reshape(-1, 3) - load
 
 
