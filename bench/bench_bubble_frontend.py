@@ -35,7 +35,6 @@ def main() -> int:
     cv2.setNumThreads(1)
     from calibration.bubble import Calibration
     from tactile.bubble import BubbleSensor, load_sensor, open_recording
-    from tactile.bubble.sensor import pressure_load
 
     calibration = Calibration.load(ROOT / "data" / "calibrations" / "punyo-press.json")
     description = calibration.sensor_description(load_sensor(ROOT / "data" / "sensors" / "punyo-press.json"))
@@ -58,7 +57,7 @@ def main() -> int:
         observation = sensor.tracker.observe(sensor.flow.sample(dense, sensor.tracker.pixels), depth)
         t2 = time.perf_counter()
         delta_p = float(pressure - sensor.reference_pressure_pa)
-        displacements = sensor.fill(observation, pressure_load(sensor.model, delta_p))
+        displacements = sensor.fill(observation, sensor.model.pressure_load(delta_p))
         t3 = time.perf_counter()
         previous = sensor.model.estimate(displacements, delta_p, sparsity=sensor.sparsity, initial=previous)
         t4 = time.perf_counter()

@@ -10,7 +10,7 @@ import argparse
 import common  # noqa: F401  (sets single-threaded BLAS before numpy loads)
 import numpy as np
 
-from fem import BubbleModel, elliptic_dome
+from fem import BubbleModel, elliptic_dome, icosphere
 from fem.assembly import membrane_stiffness
 from fem.synthetic import moving_press
 
@@ -24,6 +24,17 @@ def bench_assembly(repeats):
         vertices, triangles, _ = elliptic_dome(n)
         t = common.median_seconds(lambda: membrane_stiffness(vertices, triangles, 800.0, 0.5), repeats)
         print(f"assemble K, {n:>6} vertices: {t * 1e3:8.2f} ms")
+
+
+def check_laplace():
+    """Mean normal pressure of a shrunk 2,562-vertex sphere against Laplace's law."""
+    radius, shrink, stiffness, poisson = 0.05, 1e-4, 800.0, 0.3
+    vertices, triangles, _ = icosphere(radius, 4)
+    model = BubbleModel(vertices, triangles, stiffness=stiffness, poisson=poisson)
+    mean = model.estimate(-shrink * vertices / radius, 0.0).normal_pressure.mean()
+    exact = 2.0 * stiffness * shrink / ((1.0 - poisson) * radius**2)
+    print(f"Laplace's law, 2562-vertex sphere: mean normal pressure {mean:.2f} Pa vs {exact:.2f} Pa "
+          f"({100 * (mean / exact - 1):+.3f}%)")
 
 
 def bench_direct(repeats):
@@ -58,9 +69,11 @@ def bench_sparse_sequence(n_vertices, rng):
         best = model.estimate(frames[k].observed, frames[k].delta_p, sparsity=SPARSITY, tolerance=1e-8,
                               initial=estimates[k]).solve.objective
         checked.append(estimates[k].solve.objective / best - 1.0)
+    per_sweep = np.median(np.array(times) / np.array(iterations))
     print(f"sparse estimate, {n_vertices:>5} vertices, {FRAMES} warm-started frames: "
           f"{np.median(times) * 1e3:7.2f} ms/frame median (max {np.max(times) * 1e3:.1f}), "
-          f"{np.median(iterations):.0f} iterations median; relative duality gap max {max(certified):.1e}, "
+          f"{np.median(iterations):.0f} iterations median ({per_sweep * 1e3:.2f} ms each); "
+          f"relative duality gap max {max(certified):.1e}, "
           f"excess over a 1e-8 solve on 3 frames max {max(checked):.1e}")
     return float(np.median(times)), model, frames
 
@@ -108,6 +121,7 @@ def main():
     repeats = 5 if args.quick else 21
     print(common.machine_line())
     print(f"sparse problems: dome press, noise {NOISE * 1e3:.2f} mm, lambda {SPARSITY:g} m^2/N, tolerance 1e-4")
+    check_laplace()
     bench_assembly(repeats)
     bench_direct(repeats)
     rng = np.random.default_rng(0)

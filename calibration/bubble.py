@@ -258,8 +258,6 @@ class _Objective:
 
     def net_forces(self, stiffness: float, poisson: float, scale_m: float) -> np.ndarray:
         """(n, 3) N, net forces of all calibration frames."""
-        from tactile.bubble.sensor import pressure_load
-
         forces = []
         for k, source in enumerate(self.sources):
             model, fill = self._model(k, stiffness, poisson)
@@ -267,7 +265,7 @@ class _Objective:
                 warm_key = (k, j, stiffness, poisson)
                 initial = self._warm.get(warm_key) if scale_m > 0 else None
                 delta_p = float(source.delta_p[j])
-                estimate = model.estimate(fill(observation, pressure_load(model, delta_p)), delta_p,
+                estimate = model.estimate(fill(observation, model.pressure_load(delta_p)), delta_p,
                                           sparsity=scale_m / stiffness, initial=initial)
                 if scale_m > 0:
                     self._warm[warm_key] = estimate

@@ -57,7 +57,7 @@ def estimate_recording(recording, description, calibration: Calibration, progres
     n = recording.n_frames
     wrench, area = np.zeros((n, 6)), np.zeros(n)
     pressure = np.zeros((n, sensor.model.n_vertices))
-    normals = np.tile([0.0, 0.0, 1.0], (n, 1))
+    normals = np.zeros((n, 3))
     rows = range(n)
     if progress:
         from tqdm import tqdm
@@ -68,10 +68,7 @@ def estimate_recording(recording, description, calibration: Calibration, progres
         estimate = sensor.estimate(recording.color(frame), recording.depth(frame, description.depth_unit_m),
                                    float(pressures[row]))
         wrench[row], area[row], pressure[row] = estimate.wrench, estimate.contact_area, estimate.normal_pressure
-        weights = np.clip(estimate.normal_pressure, 0.0, None) * sensor.model.vertex_areas * sensor.model.interior
-        if weights.sum() > 0:
-            normal = weights @ sensor.model.vertex_normals
-            normals[row] = normal / np.linalg.norm(normal)
+        normals[row] = estimate.contact_normal
     truth = None
     mount = description.force_torque
     if mount is not None and recording.has_columns(mount.columns[:3]):

@@ -71,17 +71,6 @@ def run_model_check(out: Path, rng: np.random.Generator) -> dict:
     return {"true": true_force, "direct": direct.net_force, "sparse": sparse.net_force}
 
 
-def contact_normals(model, estimates) -> np.ndarray:
-    """(F, 3) unit: the pressure-weighted mean vertex normal of each estimate's contact (z if none)."""
-    normals = np.tile([0.0, 0.0, 1.0], (len(estimates), 1))
-    for k, estimate in enumerate(estimates):
-        weights = np.clip(estimate.normal_pressure, 0.0, None) * model.vertex_areas * model.interior
-        if weights.sum() > 0:
-            normal = weights @ model.vertex_normals
-            normals[k] = normal / np.linalg.norm(normal)
-    return normals
-
-
 def model_only_errors(recording_dirs, calibration) -> dict:
     """Errors of the calibrated FEM fed the simulator's own displacements (no camera)."""
     from calibration.errors import error_table
@@ -101,7 +90,7 @@ def model_only_errors(recording_dirs, calibration) -> dict:
             estimates.append(previous)
         estimated.append(np.array([e.net_force for e in estimates]))
         truth.append(ground.net_wrench[:, :3])
-        normals.append(contact_normals(model, estimates))
+        normals.append(np.array([e.contact_normal for e in estimates]))
     return error_table(np.concatenate(estimated), np.concatenate(truth), normals=np.concatenate(normals))
 
 

@@ -78,6 +78,17 @@ class Estimate:
         mask[self.model.rim] = False
         return mask
 
+    @cached_property
+    def contact_normal(self) -> np.ndarray:
+        """(3,) unit: the mean outward normal of the contact, weighted by positive normal
+        pressure times area over non-rim vertices (the model's z axis when nothing pushes)."""
+        model = self.model
+        weights = np.clip(self.normal_pressure, 0.0, None) * model.vertex_areas * model.interior
+        if weights.sum() <= 0:
+            return np.array([0.0, 0.0, 1.0])
+        normal = weights @ model.vertex_normals
+        return normal / np.linalg.norm(normal)
+
     @property
     def contact_area(self) -> float:
         """m^2: total lumped area of the vertices in contact."""

@@ -74,6 +74,10 @@ class BubbleModel:
     def n_vertices(self) -> int:
         return len(self.vertices)
 
+    def pressure_load(self, delta_p: float) -> np.ndarray:
+        """(M, 3) N: the air-pressure load ``dp a n`` on every vertex for a change ``delta_p``, Pa."""
+        return pressure_load(delta_p, self.vertex_areas, self.vertex_normals)
+
     @cached_property
     def free_dofs(self) -> np.ndarray:
         """(3 * interior count,) int: dof indices of the non-rim vertices."""
@@ -106,7 +110,7 @@ class BubbleModel:
         """
         forces = validation.finite_array("forces", forces, (self.n_vertices, 3), "N")
         delta_p = validation.finite_scalar("delta_p", delta_p, "Pa")
-        rhs = (forces + pressure_load(delta_p, self.vertex_areas, self.vertex_normals)).ravel()
+        rhs = (forces + self.pressure_load(delta_p)).ravel()
         displacements = np.zeros(3 * self.n_vertices)
         displacements[self.free_dofs] = self._forward_lu.solve(rhs[self.free_dofs])
         return displacements.reshape(-1, 3)
@@ -128,7 +132,7 @@ class BubbleModel:
         sparsity = validation.finite_scalar("sparsity", sparsity, "m^2/N", minimum=0.0)
         if initial is not None and (not isinstance(initial, Estimate) or initial.model is not self):
             raise ValueError("initial: expected an Estimate produced by this same model")
-        load = pressure_load(delta_p, self.vertex_areas, self.vertex_normals)
+        load = self.pressure_load(delta_p)
         if sparsity == 0.0:
             return Estimate(self, direct_forces(self.K, displacements, load), displacements, delta_p)
         tolerance = validation.finite_scalar("tolerance", tolerance, "(relative)", 0.0, strict_minimum=True)

@@ -184,7 +184,7 @@ class BubbleSensor:
     def displacements(self, observation: Observation, delta_p: float = 0.0) -> np.ndarray:
         """(M, 3) m: an observation with unobserved vertices filled (no contact force under the
         pressure change ``delta_p``, Pa) and the rim fixed."""
-        return self.fill(observation, pressure_load(self.model, delta_p))
+        return self.fill(observation, self.model.pressure_load(delta_p))
 
     def delta_p(self, pressure_pa: float) -> float:
         """Pa: the pressure change from the reference, after checking the absolute pressure's range."""
@@ -209,11 +209,6 @@ class BubbleSensor:
         the net wrench on the membrane and the normal pressure at those vertices (Pa)."""
         estimate = self.estimate(color, depth, pressure_pa)
         return reading_from_estimate(estimate, timestamp)
-
-
-def pressure_load(model: BubbleModel, delta_p: float) -> np.ndarray:
-    """(M, 3) N: the air-pressure load ``dp a n`` on the model's vertices for ``delta_p`` Pa."""
-    return delta_p * model.vertex_areas[:, None] * model.vertex_normals
 
 
 def reading_from_estimate(estimate: Estimate, timestamp: float = 0.0) -> TactileReading:

@@ -34,3 +34,16 @@ def test_press_shows_contact_where_it_pushes():
     assert not estimate.contact_mask[model.rim].any()
     assert estimate.net_force[2] < 0  # pushing down into the dome
     np.testing.assert_allclose(estimate.contact_area, model.vertex_areas[estimate.contact_mask].sum())
+
+
+def test_contact_normal_is_the_membrane_normal_where_it_is_pushed():
+    vertices, triangles, rim = elliptic_dome(390)
+    model = BubbleModel(vertices, triangles, rim)
+    # A press on the side of the dome: its contact normal tilts like the membrane there.
+    side = int(np.argmin(np.abs(vertices[:, 0] - 0.035) + np.abs(vertices[:, 1])))
+    forces = gaussian_press_forces(model, vertices[side], peak_pressure=6000.0, radius=0.006)
+    estimate = model.estimate(model.displacements_under(forces, 0.0), 0.0)
+    assert np.dot(estimate.contact_normal, model.vertex_normals[side]) > 0.99
+    assert estimate.contact_normal[0] > 0.2  # tilted towards +x, away from the top
+    untouched = model.estimate(np.zeros_like(vertices), 0.0)
+    np.testing.assert_array_equal(untouched.contact_normal, [0.0, 0.0, 1.0])

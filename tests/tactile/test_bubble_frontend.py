@@ -17,7 +17,6 @@ from tactile.bubble import (BubbleSensor, RecordingError, SensorDescription, Sen
                             load_sensor, open_recording)
 from tactile.bubble.flow import DenseFlow, FlowConfig  # noqa: E402
 from tactile.bubble.lifting import LiftConfig, Observation, VertexTracker, ZeroForceFill  # noqa: E402
-from tactile.bubble.sensor import pressure_load  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 SIM_SENSOR = ROOT / "data" / "sensors" / "sim-bubble.json"
@@ -100,7 +99,7 @@ def test_zero_force_fill_leaves_hidden_vertices_unloaded():
     truth = model.displacements_under(forces, delta_p)
     hidden = model.interior & (rng.random(len(vertices)) < 0.3)
     observed = Observation(np.where(hidden[:, None], 0.0, truth), model.interior & ~hidden)
-    filled = ZeroForceFill(model.K, model.rim)(observed, pressure_load(model, delta_p))
+    filled = ZeroForceFill(model.K, model.rim)(observed, model.pressure_load(delta_p))
     estimate = model.estimate(filled, delta_p)
     np.testing.assert_allclose(estimate.forces[hidden], 0.0, atol=1e-10)
     np.testing.assert_allclose(filled[~hidden], truth[~hidden], atol=1e-15)
