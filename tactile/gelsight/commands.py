@@ -19,11 +19,14 @@ def command_line() -> str:
 
 
 def add_simulate_arguments(parser) -> None:
-    """``tars simulate gelsight --samples N --seed S [--indenters held-out] --out DIR``."""
+    """``tars simulate gelsight --samples N --seed S [--indenters held-out] [--gel box] --out DIR``."""
     parser.add_argument("--samples", type=int, required=True, help="number of presses")
     parser.add_argument("--seed", type=int, required=True, help="seed of the dataset's generator")
     parser.add_argument("--indenters", choices=("train", "held-out"), default="train",
                         help="indenter family set: the training families or the held-out one")
+    parser.add_argument("--gel", choices=("taxels", "box"), default="taxels",
+                        help="gel contact model of the pad (tactile.sim.gelsight_pad): the taxel grid "
+                             "(normal force follows the indented area; the default) or the single gel box")
     parser.add_argument("--out", type=Path, required=True, help="output directory")
 
 
@@ -31,17 +34,20 @@ def run_simulate(args) -> None:
     """Generate and save a dataset in ``args.out``."""
     import numpy as np
 
+    from dataclasses import replace
+
     from tactile.gelsight import dataset
     from tactile.gelsight.optics import OpticalConfig
-    from tactile.sim.gelsight_pad import GelSightPadConfig
+    from tactile.sim.gelsight_press import PRESS_PAD
 
     config = dataset.DatasetConfig(samples=args.samples, seed=args.seed, indenters=args.indenters)
-    pad, optics = GelSightPadConfig(), OpticalConfig()
+    pad, optics = replace(PRESS_PAD, gel_model=getattr(args, "gel", "taxels")), OpticalConfig()
     arrays = dataset.generate(config, pad, optics)
     out = dataset.save(args.out, arrays, config, pad, optics, command=command_line())
     forces = np.abs(arrays["wrenches"])
     contact = arrays["masks"].mean(axis=(1, 2))
-    print(f"wrote {len(forces)} presses ({config.indenters} indenters, seed {config.seed}) to {out}")
+    print(f"wrote {len(forces)} presses ({config.indenters} indenters, seed {config.seed}, {pad.gel_model} gel) "
+          f"to {out}")
     print(f"  |F| max N: {np.round(forces[:, :3].max(0), 3).tolist()}   "
           f"|T| max N*m: {np.round(forces[:, 3:].max(0), 4).tolist()}")
     print(f"  contact area fraction: median {np.median(contact):.4f}, max {contact.max():.4f}")

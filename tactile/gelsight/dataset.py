@@ -18,7 +18,7 @@ from tqdm import tqdm
 from tactile.gelsight.geometry import PadGeometry
 from tactile.gelsight.optics import OpticalConfig, Randomization, render, render_reference
 from tactile.sim.gelsight_pad import GelSightPadConfig
-from tactile.sim.gelsight_press import PressLoad, simulate_press
+from tactile.sim.gelsight_press import PRESS_PAD, PressLoad, simulate_press
 from tactile.sim.indenters import FAMILY_SETS, random_indenter
 
 FORMAT_VERSION = 1
@@ -105,9 +105,9 @@ def generate(config: DatasetConfig, pad: GelSightPadConfig | None = None, optics
 
     Each sample has its own generator spawned from ``config.seed``, so sample ``i`` does not
     depend on how many samples are made. Returns a dict of the arrays in ``ARRAYS`` and
-    ``families`` (list of str).
+    ``families`` (list of str). The pad defaults to ``PRESS_PAD`` (the taxel gel).
     """
-    pad = pad or GelSightPadConfig()
+    pad = pad or PRESS_PAD
     optics = optics or OpticalConfig()
     geometry = pad.geometry
     families = FAMILY_SETS[config.indenters]

@@ -16,8 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from tactile.gelsight.optics import OpticalConfig, render, render_reference
-from tactile.sim.gelsight_pad import GelSightPadConfig
-from tactile.sim.gelsight_press import PressLoad, simulate_press
+from tactile.sim.gelsight_press import PRESS_PAD, PressLoad, simulate_press
 from tactile.sim.indenters import Indenter, Part
 
 CASES = (
@@ -33,7 +32,7 @@ CASES = (
 def reference_inputs() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Images (3, 240, 320, 3) uint8, references (3, 240, 320, 3) uint8 and simulator
     wrenches (3, 6) N, N*m of the fixed cases, rendered without noise."""
-    pad = GelSightPadConfig()
+    pad = PRESS_PAD
     optics = replace(OpticalConfig(), noise=0.0)
     rng = np.random.default_rng(0)
     images, references, wrenches = [], [], []

@@ -1,7 +1,17 @@
 """A GelSight Mini pad as a MuJoCo body: indentation height map by ray casting, contact wrench.
 
 The pad body holds a housing box and the gel box; its site ``<name>_frame`` is the sensor
-frame (see ``tactile.gelsight.geometry``). Rays leave a virtual camera inside the housing,
+frame (see ``tactile.gelsight.geometry``). The gel's contact model is one of two
+(``GelSightPadConfig.gel_model``):
+
+- ``"box"``: the gel box itself collides. Cheap, but its normal force is MuJoCo's soft contact
+  on however many contact points the collision pair produces (a sphere 1, a box face 4 to 8,
+  a mesh 1), so it does not follow the contact area.
+- ``"taxels"``: a discretised elastic layer (a Winkler foundation). A grid of collision
+  spheres ("taxels") fixed in the pad body, their tops on the gel surface ``z = 0``, each
+  making at most one contact; the gel box is then only visual. The normal force is the sum
+  over taxels of a spring force of each taxel's penetration, so about ``stiffness per area *
+  indented volume``: area and depth together, as in an elastic layer. Rays leave a virtual camera inside the housing,
 ``camera_distance`` below the gel surface, through the centre of every height-map cell; where
 one meets a non-pad geom below the undeformed surface the object has pressed the gel in.
 """
@@ -17,6 +27,7 @@ from tactile.gelsight.geometry import PadGeometry, sample_mask_points
 from tactile.reading import TactileReading
 
 SENSOR = "gelsight_mini"
+GEL_MODELS = ("box", "taxels")
 
 
 @dataclass(frozen=True)
@@ -38,6 +49,22 @@ class GelSightPadConfig:
             Sticking friction needs an elliptic cone with a large ``impratio`` and noslip
             iterations in the scene's options (see ``tactile.sim.gelsight_press``).
         friction: (sliding, torsional m, rolling m) coefficients of the gel.
+        gel_model: ``"box"`` (the gel box collides; ``solref``/``solimp`` apply) or
+            ``"taxels"`` (a grid of collision spheres; ``taxel_*`` apply).
+        taxel_spacing: m, pitch of the square taxel grid; the grid covers the sensing area.
+        taxel_radius: m, radius of each taxel sphere; with the spacing it sets how far the
+            top envelope sags between taxels (``spacing**2 / (4 * radius)`` at the diagonal
+            midpoint).
+        taxel_solref, taxel_solimp: MuJoCo contact softness of each taxel, in MuJoCo's direct
+            form ``solref = (-k, -b)`` with a small constant impedance ``d``: each taxel is then
+            a linear spring-damper, at rest a taxel penetrated by ``p`` pushes with
+            ``m k / (1 - d) * p`` and damps with about ``m b``, where ``m`` is the effective mass
+            of the contacting body (MuJoCo's soft contact scales with it). A small ``d`` keeps
+            many simultaneous contacts from stiffening the dynamics beyond ``k / d`` (so the
+            explicit damping stays stable at the 0.5 ms step). The defaults are tuned for the
+            20 g press indenter: 60 N/m per 0.5 mm taxel (2.4e8 N/m**3 per unit area); 1 N
+            indents a 4 mm sphere by 0.48 mm, 6 N by 1.26 mm; 1 N indents a flat 2 x 2 mm
+            face by 0.36 mm and an 8 x 8 mm face by 0.06 mm.
     """
 
     geometry: PadGeometry = field(default_factory=PadGeometry)
@@ -49,6 +76,11 @@ class GelSightPadConfig:
     solref: tuple[float, float] = (0.003, 1.0)
     solimp: tuple[float, float, float, float, float] = (0.5, 0.9, 0.003, 0.5, 1.0)
     friction: tuple[float, float, float] = (1.0, 0.003, 0.0001)
+    gel_model: str = "box"
+    taxel_spacing: float = 0.5e-3
+    taxel_radius: float = 2e-3
+    taxel_solref: tuple[float, float] = (-3000.0, -10.0)
+    taxel_solimp: tuple[float, float, float, float, float] = (0.01, 0.01, 0.001, 0.5, 2.0)
 
     def __post_init__(self):
         if not isinstance(self.geometry, PadGeometry):
@@ -64,6 +96,36 @@ class GelSightPadConfig:
         if isinstance(self.num_points, bool) or not isinstance(self.num_points, (int, np.integer)) \
                 or self.num_points < 0:
             raise ValueError(f"num_points: expected a non-negative integer, got {self.num_points!r}")
+        if self.gel_model not in GEL_MODELS:
+            raise ValueError(f"gel_model: expected one of {GEL_MODELS}, got {self.gel_model!r}")
+        for name in ("taxel_spacing", "taxel_radius"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
+                raise ValueError(f"{name}: expected a positive length in m, got {value!r}")
+        if not self.taxel_radius <= self.geometry.gel_thickness:
+            raise ValueError(f"taxel_radius: expected at most the gel thickness {self.geometry.gel_thickness} m, "
+                             f"got {self.taxel_radius}")
+        if not self.taxel_spacing <= self.taxel_radius:
+            raise ValueError(f"taxel_spacing: expected at most the taxel radius {self.taxel_radius} m (else the "
+                             f"gel surface sags by more than a quarter radius between taxels), got {self.taxel_spacing}")
+        width, height = self.geometry.size
+        if self.taxel_spacing > min(width, height) / 2:
+            raise ValueError(f"taxel_spacing: expected at most half the sensing area's height, got {self.taxel_spacing}")
+        for name, length in (("solref", 2), ("solimp", 5), ("taxel_solref", 2), ("taxel_solimp", 5)):
+            value = np.asarray(getattr(self, name), dtype=np.float64)
+            if value.shape != (length,) or not np.all(np.isfinite(value)):
+                raise ValueError(f"{name}: expected {length} finite MuJoCo parameters, got {getattr(self, name)!r}")
+
+    def taxel_centres(self) -> np.ndarray:
+        """(T, 3) float64, m: taxel sphere centres in the sensor frame, a grid of pitch
+        ``taxel_spacing`` centred on the sensing area, tops at ``z = 0``."""
+        width, height = self.geometry.size
+        axes = []
+        for extent in (width, height):
+            count = int(np.floor(extent / self.taxel_spacing + 1e-9)) + 1
+            axes.append((np.arange(count) - (count - 1) / 2) * self.taxel_spacing)
+        x, y = np.meshgrid(*axes, indexing="xy")
+        return np.stack([x.ravel(), y.ravel(), np.full(x.size, -self.taxel_radius)], axis=1)
 
 
 def attach_gelsight_pad(parent, name: str, config: GelSightPadConfig | None = None,
@@ -73,7 +135,8 @@ def attach_gelsight_pad(parent, name: str, config: GelSightPadConfig | None = No
     Args:
         parent: ``mujoco.MjsBody`` to attach to.
         name: prefix of the new body, geoms and site: ``name``, ``name_gel``, ``name_housing``,
-            ``name_frame``.
+            ``name_frame``; with the taxel gel also ``name_taxel<i>`` (in geom group 3, hidden
+            by default), and ``name_gel`` does not collide.
         config: pad parameters (defaults: the published sensor).
         pos: (3,) m, sensor-frame origin (gel surface centre) in the parent frame.
         quat: (4,) w, x, y, z orientation of the sensor frame in the parent; ``+z`` of the
@@ -88,10 +151,18 @@ def attach_gelsight_pad(parent, name: str, config: GelSightPadConfig | None = No
     width, height = config.geometry.size
     thickness = config.geometry.gel_thickness
     body = parent.add_body(name=name, pos=list(pos), quat=list(quat))
-    body.add_geom(name=f"{name}_gel", type=mujoco.mjtGeom.mjGEOM_BOX,
-                  size=[width / 2, height / 2, thickness / 2], pos=[0, 0, -thickness / 2],
-                  rgba=[0.8, 0.8, 0.75, 1], condim=6, priority=1, friction=list(config.friction),
-                  solref=list(config.solref), solimp=list(config.solimp), mass=0.005)
+    gel = body.add_geom(name=f"{name}_gel", type=mujoco.mjtGeom.mjGEOM_BOX,
+                        size=[width / 2, height / 2, thickness / 2], pos=[0, 0, -thickness / 2],
+                        rgba=[0.8, 0.8, 0.75, 1], condim=6, priority=1, friction=list(config.friction),
+                        solref=list(config.solref), solimp=list(config.solimp), mass=0.005)
+    if config.gel_model == "taxels":
+        gel.contype = 0
+        gel.conaffinity = 0
+        for i, centre in enumerate(config.taxel_centres()):
+            body.add_geom(name=f"{name}_taxel{i}", type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                          size=[config.taxel_radius, 0, 0], pos=centre.tolist(), group=3,
+                          rgba=[0.8, 0.8, 0.75, 0.3], condim=4, priority=1, friction=list(config.friction),
+                          solref=list(config.taxel_solref), solimp=list(config.taxel_solimp), mass=0.0)
     margin = config.housing_margin
     body.add_geom(name=f"{name}_housing", type=mujoco.mjtGeom.mjGEOM_BOX,
                   size=[width / 2 + margin, height / 2 + margin, config.housing_depth / 2],
@@ -199,21 +270,31 @@ class GelSightPad:
         apply to the pad's geoms, in the sensor frame."""
         rotation = data.site_xmat[self.site_id].reshape(3, 3)
         origin = data.site_xpos[self.site_id]
-        force = np.zeros(3)
-        torque = np.zeros(3)
-        local = np.empty(6)
+        if data.ncon == 0:
+            return np.zeros(6)
+        contacts = data.contact
         body_of = self.model.geom_bodyid
-        for i in range(data.ncon):
-            contact = data.contact[i]
-            on_geom1 = body_of[contact.geom1] == self.body_id
-            if on_geom1 == (body_of[contact.geom2] == self.body_id):
-                continue
-            mujoco.mj_contactForce(self.model, data, i, local)
-            frame = contact.frame.reshape(3, 3)  # rows: normal (geom1 -> geom2), tangents
-            sign = -1.0 if on_geom1 else 1.0  # local is the force on geom2
-            f_world = sign * frame.T @ local[:3]
-            force += f_world
-            torque += np.cross(contact.pos - origin, f_world) + sign * frame.T @ local[3:]
+        on_geom1 = body_of[contacts.geom1] == self.body_id
+        index = np.flatnonzero(on_geom1 != (body_of[contacts.geom2] == self.body_id))
+        if self.model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC:
+            # Elliptic cones store each contact's force in its own frame, row by row, in efc_force
+            # (what mj_contactForce returns); read them all at once (the taxel gel makes hundreds).
+            address, dim = contacts.efc_address[index], contacts.dim[index]
+            index, address, dim = index[address >= 0], address[address >= 0], dim[address >= 0]
+            local = np.zeros((len(index), 6))
+            for j in range(6):
+                rows = dim > j
+                local[rows, j] = data.efc_force[address[rows] + j]
+        else:
+            local = np.zeros((len(index), 6))
+            for row, i in enumerate(index):
+                mujoco.mj_contactForce(self.model, data, int(i), local[row])
+        frames = contacts.frame[index].reshape(-1, 3, 3)  # rows: normal (geom1 -> geom2), tangents
+        sign = np.where(on_geom1[index], -1.0, 1.0)[:, None]  # local is the force on geom2
+        f_world = sign * np.einsum("nij,ni->nj", frames, local[:, :3])
+        t_world = sign * np.einsum("nij,ni->nj", frames, local[:, 3:])
+        force = f_world.sum(axis=0)
+        torque = (np.cross(contacts.pos[index] - origin, f_world) + t_world).sum(axis=0)
         return np.concatenate([rotation.T @ force, rotation.T @ torque])
 
     def frame(self, data: mujoco.MjData, rng: np.random.Generator) -> PadFrame:

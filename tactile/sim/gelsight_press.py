@@ -3,7 +3,8 @@
 The pad's sensor frame is the world frame (gel facing ``+z``). The indenter hangs on slide
 joints along x, y, z and a hinge about z; a load ramped in over ``ramp_time`` and then held
 pushes it into the gel. After ``duration`` the pad reports the height map and the contact
-wrench that MuJoCo's contact forces put on it.
+wrench that MuJoCo's contact forces put on it. Presses use the taxel gel (``PRESS_PAD``)
+unless given another pad configuration.
 """
 
 from __future__ import annotations
@@ -18,6 +19,10 @@ from tactile.sim.indenters import Indenter
 
 PAD = "pad"
 INDENTER = "indenter"
+# The pad of the dataset presses: the taxel gel, whose normal force follows the indented area
+# and depth (the box gel's follows the number of contact points; see ``gelsight_pad``).
+PRESS_PAD = GelSightPadConfig(gel_model="taxels")
+TAXEL_ARENA_BYTES = 256 * 2**20
 _GEOM_TYPES = {
     "sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
     "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER, "box": mujoco.mjtGeom.mjGEOM_BOX,
@@ -65,6 +70,12 @@ def build_press_model(indenter: Indenter, pad: GelSightPadConfig, press: PressCo
     spec.option.noslip_iterations = 10
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = 50.0
+    if pad.gel_model == "taxels":
+        # Hundreds of contacts: room for the solver's matrices. The taxel contacts stick without
+        # noslip (measured: the same wrench to 1e-3 N), and noslip's dense matrix of all the
+        # contact rows would cost ten times the rest of the step.
+        spec.memory = TAXEL_ARENA_BYTES
+        spec.option.noslip_iterations = 0
     attach_gelsight_pad(spec.worldbody, PAD, pad)
     body = spec.worldbody.add_body(name=INDENTER, pos=[0, 0, press.gap])
     for axis, name in (([1, 0, 0], "x"), ([0, 1, 0], "y"), ([0, 0, 1], "z")):
@@ -92,13 +103,13 @@ def simulate_press(indenter: Indenter, load: PressLoad, rng: np.random.Generator
         indenter: the shape.
         load: applied normal force, shear, twist and start placement.
         rng: picks the frame's contact points.
-        pad, press: pad and simulation parameters (defaults when None).
+        pad, press: pad and simulation parameters (``PRESS_PAD`` and ``PressConfig()`` when None).
 
     Returns:
         ``PadFrame`` at the end of the hold: height map (m), mask, points, and the wrench
         (N, N*m) on the pad in the sensor frame.
     """
-    pad = pad or GelSightPadConfig()
+    pad = pad or PRESS_PAD
     press = press or PressConfig()
     if not (np.isfinite(load.normal) and load.normal > 0):
         raise ValueError(f"load.normal: expected a positive force in N, got {load.normal!r}")

@@ -101,3 +101,81 @@ def test_bad_inputs_name_the_argument():
     model = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
     with pytest.raises(ValueError, match="name"):
         GelSightPad(model, "missing")
+
+
+def _flat_punch(half_width):
+    return Indenter("box", (Part("box", (half_width, half_width, 2e-3), (0, 0, 2e-3)),))
+
+
+TAXELS = GelSightPadConfig(gel_model="taxels")
+BOX_GEL = GelSightPadConfig(gel_model="box")
+
+
+def test_taxel_gel_normal_force_follows_the_contact_area():
+    # A discretised elastic layer: the same force spread over a face of 9 times the area
+    # indents it far less (an ideal Winkler layer: 9 times less; the taxels just outside the
+    # face's rim, pressed by its edges, take part of the load, so here about 3.5 times).
+    small, large = (simulate_press(_flat_punch(h), PressLoad(2.0), np.random.default_rng(0), TAXELS)
+                    for h in (1e-3, 3e-3))
+    for frame in (small, large):
+        np.testing.assert_allclose(frame.wrench[:3], [0, 0, -2.0], atol=0.01)
+    assert large.height_map.max() < small.height_map.max() / 3
+    # Same face, twice the force: about twice the depth (a linear layer).
+    double = simulate_press(_flat_punch(3e-3), PressLoad(4.0), np.random.default_rng(0), TAXELS)
+    assert 1.6 < double.height_map.max() / large.height_map.max() < 2.2
+    # A sphere: force ~ depth**2 (area ~ depth), so four times the force doubles the depth.
+    light, heavy = (simulate_press(SPHERE, PressLoad(f), np.random.default_rng(0), TAXELS) for f in (1.0, 4.0))
+    assert 1.6 < heavy.height_map.max() / light.height_map.max() < 2.4
+
+
+def test_box_gel_normal_force_ignores_the_contact_area():
+    # The limitation that the taxel gel removes: on the single gel box a face of any size makes
+    # the same four corner contacts, so the same force gives the same depth.
+    small, large = (simulate_press(_flat_punch(h), PressLoad(2.0), np.random.default_rng(0), BOX_GEL)
+                    for h in (1e-3, 3e-3))
+    np.testing.assert_allclose(large.height_map.max(), small.height_map.max(), rtol=0.05)
+
+
+@pytest.mark.parametrize("pad", [TAXELS, BOX_GEL], ids=["taxels", "box"])
+def test_both_gels_hold_shear_and_twist(pad):
+    # Sticking friction: shear of half the normal force and the largest twist of the datasets
+    # come back as the pad's wrench (the indenter is at rest).
+    normal = 3.0
+    load = PressLoad(normal, (0.5 * normal * 0.8, -0.5 * normal * 0.6), 0.0018 * normal, (1e-3, 1e-3))
+    frame = simulate_press(SPHERE, load, np.random.default_rng(0), pad)
+    np.testing.assert_allclose(frame.wrench[:3], [load.shear[0], load.shear[1], -normal], atol=0.01 * normal)
+    np.testing.assert_allclose(frame.wrench[5], load.twist + 1e-3 * (load.shear[1] - load.shear[0]),
+                               rtol=0.08)
+
+
+def test_taxels_collide_but_stay_out_of_the_height_map():
+    spec = mujoco.MjSpec()
+    attach_gelsight_pad(spec.worldbody, "pad", TAXELS)
+    model = spec.compile()
+    taxels = [i for i in range(model.ngeom) if model.geom(i).name.startswith("pad_taxel")]
+    assert len(taxels) == len(TAXELS.taxel_centres()) > 1000
+    assert model.geom("pad_gel").contype == 0 and model.geom("pad_gel").conaffinity == 0
+    centres = TAXELS.taxel_centres()
+    np.testing.assert_allclose(centres[:, 2] + TAXELS.taxel_radius, 0.0)
+    width, height = TAXELS.geometry.size
+    assert np.abs(centres[:, 0]).max() <= width / 2 and np.abs(centres[:, 1]).max() <= height / 2
+    # A sphere pressed to a known depth: the rays see the indenter, not the taxels under it.
+    frame = simulate_press(SPHERE, PressLoad(2.0), np.random.default_rng(0), TAXELS)
+    x, y = TAXELS.geometry.grid_xy()[..., 0], TAXELS.geometry.grid_xy()[..., 1]
+    depth = frame.height_map.max()
+    inside = x**2 + y**2 < 0.5 * (2 * 4e-3 * depth - depth**2)
+    expected = depth - (4e-3 - np.sqrt(16e-6 - (x**2 + y**2)[inside]))
+    np.testing.assert_allclose(frame.height_map[inside], expected, atol=2e-5)
+
+
+def test_bad_gel_parameters_name_the_argument():
+    with pytest.raises(ValueError, match="gel_model"):
+        GelSightPadConfig(gel_model="foam")
+    with pytest.raises(ValueError, match="taxel_spacing"):
+        GelSightPadConfig(gel_model="taxels", taxel_spacing=0.0)
+    with pytest.raises(ValueError, match="taxel_spacing"):
+        GelSightPadConfig(gel_model="taxels", taxel_spacing=3e-3, taxel_radius=2e-3)
+    with pytest.raises(ValueError, match="taxel_radius"):
+        GelSightPadConfig(gel_model="taxels", taxel_radius=5e-3)
+    with pytest.raises(ValueError, match="taxel_solimp"):
+        GelSightPadConfig(gel_model="taxels", taxel_solimp=(0.01, 0.01))
