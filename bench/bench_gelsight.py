@@ -2,7 +2,9 @@
 
 Targets (issue 4): rendering one image and running the CNN on one image each under 10 ms
 median; the pad simulation (height map by ray casting, mask, points, wrench) under 1 ms per
-sensor per step. Run: ``python bench/bench_gelsight.py``.
+sensor per step. Both gel models are timed (``GelSightPadConfig.gel_model``): the box gel (the
+pad default, used by the manipulation environments) and the taxel gel (the dataset presses),
+the latter also under a flat 8 x 8 mm face, its worst case. Run: ``python bench/bench_gelsight.py``.
 """
 
 import common  # noqa: F401  (sets single-threaded BLAS before numpy loads)
@@ -16,8 +18,8 @@ from tactile.gelsight.network import load_checkpoint
 from tactile.gelsight.optics import OpticalConfig, render, render_reference
 from tactile.gelsight.pipeline import DEFAULT_CHECKPOINT
 from tactile.sim.gelsight_pad import GelSightPad, GelSightPadConfig
-from tactile.sim.gelsight_press import PAD, PressConfig, PressLoad, build_press_model, simulate_press
-from tactile.sim.indenters import random_indenter
+from tactile.sim.gelsight_press import PAD, PRESS_PAD, PressConfig, PressLoad, build_press_model, simulate_press
+from tactile.sim.indenters import Indenter, Part, random_indenter
 
 REPEATS = 200
 
@@ -40,30 +42,45 @@ def main() -> None:
     image = render(frame.height_map, frame.wrench, geometry, optics, rng)
     reference = render_reference(geometry, optics, rng)
 
-    model = build_press_model(indenter, pad_config, PressConfig())
-    data = mujoco.MjData(model)
-    data.qpos[model.joint("slide_z").qposadr[0]] = -0.6e-3
-    mujoco.mj_forward(model, data)
-    pad = GelSightPad(model, PAD, pad_config)
-    in_contact = pad.frame(data, rng).mask.sum()
-    assert in_contact > 0, "the benchmark state must have the indenter pressed into the gel"
+    def pressed(indenter, config, depth):
+        model = build_press_model(indenter, config, PressConfig())
+        data = mujoco.MjData(model)
+        data.qpos[model.joint("slide_z").qposadr[0]] = -depth
+        mujoco.mj_forward(model, data)
+        pad = GelSightPad(model, PAD, config)
+        in_contact = pad.frame(data, rng).mask.sum()
+        assert in_contact > 0, "the benchmark state must have the indenter pressed into the gel"
+        return model, data, pad, in_contact
+
+    model, data, pad, in_contact = pressed(indenter, pad_config, 0.6e-3)
+    tmodel, tdata, tpad, _ = pressed(indenter, PRESS_PAD, 0.6e-3)
+    flat = Indenter("box", (Part("box", (4e-3, 4e-3, 2e-3), (0, 0, 2e-3)),))
+    fmodel, fdata, fpad, _ = pressed(flat, PRESS_PAD, 0.3e-3)
     cnn, _ = load_checkpoint(DEFAULT_CHECKPOINT)
+    rays = geometry.grid_shape[0] * geometry.grid_shape[1]
 
     rows = [
         ("render one 320x240 image", median_ms(lambda: render(frame.height_map, frame.wrench, geometry, optics, rng)),
          10.0),
         ("CNN wrench, one image (incl. preprocessing)", median_ms(lambda: cnn.predict(image[None], reference[None])),
          10.0),
-        (f"pad simulation per step ({geometry.grid_shape[0] * geometry.grid_shape[1]} rays, wrench, points)",
+        (f"pad simulation per step, box gel ({rays} rays, wrench, points)",
          median_ms(lambda: pad.frame(data, rng)), 1.0),
+        (f"pad simulation per step, taxel gel, sphere ({tdata.ncon} contacts)",
+         median_ms(lambda: tpad.frame(tdata, rng)), 1.0),
+        (f"pad simulation per step, taxel gel, 8x8 mm face ({fdata.ncon} contacts)",
+         median_ms(lambda: fpad.frame(fdata, rng)), 1.0),
         ("contact mask from images (OpenCV)", median_ms(lambda: contact_mask(image, reference, geometry)), None),
-        ("mj_step of the press scene (for scale)", median_ms(lambda: mujoco.mj_step(model, data)), None),
+        ("mj_step of the press scene, box gel (for scale)", median_ms(lambda: mujoco.mj_step(model, data)), None),
+        (f"mj_step of the press scene, taxel gel, sphere ({len(PRESS_PAD.taxel_centres())} taxels)",
+         median_ms(lambda: mujoco.mj_step(tmodel, tdata)), None),
+        ("mj_step of the press scene, taxel gel, 8x8 mm face", median_ms(lambda: mujoco.mj_step(fmodel, fdata)), None),
     ]
     print(f"GelSight Mini benchmarks, one CPU core, median of {REPEATS} runs "
           f"(pad state: {in_contact} height-map cells in contact)")
     for name, ms, target in rows:
         verdict = "" if target is None else (f"target < {target:g} ms: " + ("met" if ms < target else "MISSED"))
-        print(f"  {name:<62}{ms:8.3f} ms   {verdict}")
+        print(f"  {name:<68}{ms:8.3f} ms   {verdict}")
 
 
 if __name__ == "__main__":

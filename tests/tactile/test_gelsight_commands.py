@@ -41,3 +41,11 @@ def test_train_rejects_a_tiny_limit(tmp_path):
     commands.run_simulate(parse(commands.add_simulate_arguments, ["--samples", 2, "--seed", 0, "--out", tmp_path / "d"]))
     with pytest.raises(ValueError, match="limit"):
         gelsight_commands.run_train(parse(gelsight_commands.add_train_arguments, ["--data", tmp_path / "d", "--limit", 3]))
+
+
+def test_simulate_records_the_gel_model(tmp_path):
+    # The datasets default to the taxel gel; `--gel box` gives the single gel box.
+    for gel, argv in (("taxels", []), ("box", ["--gel", "box"])):
+        out = tmp_path / gel
+        commands.run_simulate(parse(commands.add_simulate_arguments, ["--samples", 2, "--seed", 0, "--out", out, *argv]))
+        assert json.loads((out / "meta.json").read_text())["pad"]["gel_model"] == gel
