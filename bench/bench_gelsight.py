@@ -56,6 +56,16 @@ def main() -> None:
     tmodel, tdata, tpad, _ = pressed(indenter, PRESS_PAD, 0.6e-3)
     flat = Indenter("box", (Part("box", (4e-3, 4e-3, 2e-3), (0, 0, 2e-3)),))
     fmodel, fdata, fpad, _ = pressed(flat, PRESS_PAD, 0.3e-3)
+    def step_pressed(model, data):
+        """One mj_step from the pressed state (restored each time: unloaded, it would spring back)."""
+        state = data.qpos.copy()
+
+        def step():
+            data.qpos[:] = state
+            data.qvel[:] = 0
+            mujoco.mj_step(model, data)
+        return step
+
     cnn, _ = load_checkpoint(DEFAULT_CHECKPOINT)
     rays = geometry.grid_shape[0] * geometry.grid_shape[1]
 
@@ -71,10 +81,10 @@ def main() -> None:
         (f"pad simulation per step, taxel gel, 8x8 mm face ({fdata.ncon} contacts)",
          median_ms(lambda: fpad.frame(fdata, rng)), 1.0),
         ("contact mask from images (OpenCV)", median_ms(lambda: contact_mask(image, reference, geometry)), None),
-        ("mj_step of the press scene, box gel (for scale)", median_ms(lambda: mujoco.mj_step(model, data)), None),
-        (f"mj_step of the press scene, taxel gel, sphere ({len(PRESS_PAD.taxel_centres())} taxels)",
-         median_ms(lambda: mujoco.mj_step(tmodel, tdata)), None),
-        ("mj_step of the press scene, taxel gel, 8x8 mm face", median_ms(lambda: mujoco.mj_step(fmodel, fdata)), None),
+        ("mj_step of the pressed scene, box gel (for scale)", median_ms(step_pressed(model, data)), None),
+        (f"mj_step of the pressed scene, taxel gel, sphere ({len(PRESS_PAD.taxel_centres())} taxels)",
+         median_ms(step_pressed(tmodel, tdata)), None),
+        ("mj_step of the pressed scene, taxel gel, 8x8 mm face", median_ms(step_pressed(fmodel, fdata)), None),
     ]
     print(f"GelSight Mini benchmarks, one CPU core, median of {REPEATS} runs "
           f"(pad state: {in_contact} height-map cells in contact)")
