@@ -21,9 +21,15 @@ Stopping rule: the duality gap. The dual of the problem is::
 
     maximise_y  y . (K U - b) - 1/2 |K y|^2    subject to  |y_i|_2 <= lam,
 
-so ``P(u) - D(y)`` with ``y`` the ADMM multiplier projected onto the balls bounds the
-primal suboptimality. The solver stops when the gap is at most ``tolerance * P(u)``:
-the returned objective is then within ``tolerance`` (relative) of the optimum.
+so ``P(u) - D(y)`` for any ``y`` in the balls bounds the primal suboptimality. The
+primal point is ``K^-1 (z + b)``, the displacements whose forces are exactly the
+thresholded split variable (zero off the contact; it converges in far fewer sweeps than
+the u-step's iterate), and the dual point is ``K^-1 (U - u)`` (the optimality condition
+``u = U - K y`` read backwards), which the imaginary part of the u-step's complex solve
+already holds, projected onto the balls. The best of each seen so far is kept. The solver
+stops when the gap is at most ``tolerance * P``: the returned objective is then within
+``tolerance`` (relative) of the optimum. A gap check costs one real solve with K, so the
+checks are spaced by how far the last gap was from the target.
 """
 
 from __future__ import annotations
@@ -33,10 +39,12 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from scipy.linalg import lapack
 
 DEFAULT_TOLERANCE = 1e-4  # relative duality gap at which the solver stops
 RELAXATION = 1.6  # ADMM over-relaxation factor (Boyd et al. 2011, sec. 3.4.3)
-GAP_CHECK_EVERY = 5  # iterations between duality-gap evaluations
+CHECK_SPACING = ((10.0, 2), (1000.0, 4), (np.inf, 8))  # (gap / target below, sweeps to the next gap check)
+QUICK_SOLVE = 4  # a frame solved within this many sweeps leaves the warm-start penalty alone
 ANDERSON_MEMORY = 5  # past ADMM sweeps combined by Anderson acceleration (0 = plain ADMM)
 PENALTY_SCALE = 64.0  # rho = PENALTY_SCALE * lam / large vertex force; tuned on dome presses (bench/)
 
@@ -79,6 +87,8 @@ class GroupSparseSolver:
         self.K = sp.csr_matrix(stiffness_free)
         self._K_csc = self.K.tocsc()
         self._factors: dict[int, spla.SuperLU] = {}
+        self._forward = spla.splu(self._K_csc, permc_spec="MMD_AT_PLUS_A",
+                                  options={"SymmetricMode": True, "DiagPivotThresh": 0.0})  # K is SPD
         self.level_range = self._useful_levels(self.K)
 
     @staticmethod
@@ -150,37 +160,46 @@ class GroupSparseSolver:
         lu, rho = self._factor(level), 2.0**level
         root_rho = np.sqrt(rho)
         threshold = sparsity / rho
-        best_u, best_objective, gap = observed, np.inf, np.inf
+        best_u, best_objective, best_dual, gap = observed, np.inf, -np.inf, np.inf
         size = len(z)
-
-        def admm_step(z, w):
-            """One over-relaxed ADMM sweep; returns (u, z, w)."""
-            # Re[(I + i s K)^-1 (U + i s q)] = (I + rho K^2)^-1 (U + rho K q), s = sqrt(rho)
-            u = lu.solve(observed + 1j * root_rho * (z - w + load)).real
+        acceleration = AndersonAcceleration(ANDERSON_MEMORY)
+        iteration = 0
+        next_check = CHECK_SPACING[0][1]
+        rhs = np.empty(size, dtype=np.complex128)
+        rhs.real = observed
+        for iteration in range(1, max_iterations + 1):
+            # Re[(I + i s K)^-1 (U + i s q)] = (I + rho K^2)^-1 (U + rho K q), s = sqrt(rho);
+            # the imaginary part is -K^-1 (U - u) / s, a dual candidate at no extra cost.
+            rhs.imag = root_rho * (z - w + load)
+            solved = lu.solve(rhs)
+            u = solved.real
             mixed = RELAXATION * (K @ u - load) + (1.0 - RELAXATION) * z
             v = (mixed + w).reshape(-1, 3)
             norms = np.sqrt(np.einsum("ij,ij->i", v, v))[:, None]
-            z_new = (np.maximum(0.0, 1.0 - threshold / np.maximum(norms, 1e-300)) * v).ravel()
-            return u, z_new, w + mixed - z_new
-
-        acceleration = AndersonAcceleration(ANDERSON_MEMORY)
-        iteration = 0
-        for iteration in range(1, max_iterations + 1):
-            u, z_next, w_next = admm_step(z, w)
-            if iteration % GAP_CHECK_EVERY == 0 or iteration == max_iterations:
-                primal = self.objective(u, observed, load, sparsity)
+            z_next = (np.maximum(0.0, 1.0 - threshold / np.maximum(norms, 1e-300)) * v).ravel()
+            w_next = w + mixed - z_next
+            if iteration == next_check or iteration == max_iterations:
+                # Primal point: the displacements whose forces are exactly the thresholded z
+                # (zero off the contact); dual point: -K^-1 (U - u) / s from the same solve,
+                # projected onto the balls. Any such pair brackets the optimum.
+                sparse_u = self._forward.solve(z_next + load)
+                primal = self.objective(sparse_u, observed, load, sparsity)
                 if primal < best_objective:
-                    best_u, best_objective = u, primal
-                gap = best_objective - self._dual(rho * w_next, data_force, sparsity)
+                    best_u, best_objective = sparse_u, primal
+                best_dual = max(best_dual, self._dual(-root_rho * solved.imag, data_force, sparsity))
+                gap = best_objective - best_dual
                 if gap <= tolerance * best_objective:
                     z, w = z_next, w_next
                     break
+                # Checks cost a real solve: space them by how far the gap still is from the target.
+                excess = gap / (tolerance * best_objective)
+                next_check = iteration + next(step for bound, step in CHECK_SPACING if excess < bound)
             mixed_state = acceleration.extrapolate(np.concatenate([z, w]), np.concatenate([z_next, w_next]))
             z, w = mixed_state[:size], mixed_state[size:]
         converged = gap <= tolerance * best_objective
-        if iteration <= GAP_CHECK_EVERY:
-            # Solved at the first check (a frame without contact): it says nothing about the
-            # penalty, so the warm start for the next frame stays what it was.
+        if iteration <= QUICK_SOLVE:
+            # Solved within a few sweeps (a frame without contact): it says nothing about
+            # the penalty, so the warm start for the next frame stays what it was.
             next_state = state
         else:
             next_state = SolverState(z, w, level, direction, iteration, previous_iterations)
@@ -201,34 +220,52 @@ class AndersonAcceleration:
     Given the last ``memory`` iterates and their images, the next iterate is the image
     combination whose residuals ``g(x) - x`` have the least norm (Walker and Ni, 2011; as
     SCS uses it for ADMM). When the residual grows past twice the best seen, the history
-    is dropped and the plain step is taken.
+    is dropped and the plain step is taken. The differences live in a ring buffer whose
+    Gram matrix is updated one row per step.
     """
 
     def __init__(self, memory: int):
         self.memory = memory
         self._last: tuple[np.ndarray, np.ndarray] | None = None  # previous (image, residual)
-        self._image_steps: list[np.ndarray] = []
-        self._residual_steps: list[np.ndarray] = []
+        self._image_steps: np.ndarray | None = None  # (memory, n) ring buffers
+        self._residual_steps: np.ndarray | None = None
+        self._gram = np.zeros((memory, memory))
+        self._count = 0  # filled rows
+        self._steps = 0  # rows written since the last restart (the next slot is steps % memory)
         self._best = np.inf
 
     def extrapolate(self, x: np.ndarray, image: np.ndarray) -> np.ndarray:
         """The next iterate from the current one ``x`` (n,) and its image ``g(x)`` (n,)."""
         residual = image - x
         size = float(residual @ residual) ** 0.5
-        if size > 2.0 * self._best or self.memory == 0:
-            self._last, self._image_steps, self._residual_steps = None, [], []
+        if self.memory == 0:
+            return image
+        if size > 2.0 * self._best:
+            self._last, self._count, self._steps = None, 0, 0
         self._best = min(self._best, size)
         if self._last is not None:
-            self._image_steps.append(image - self._last[0])
-            self._residual_steps.append(residual - self._last[1])
-            if len(self._image_steps) > self.memory:
-                del self._image_steps[0], self._residual_steps[0]
+            if self._image_steps is None:
+                self._image_steps = np.empty((self.memory, len(x)))
+                self._residual_steps = np.empty((self.memory, len(x)))
+            slot = self._steps % self.memory
+            np.subtract(image, self._last[0], out=self._image_steps[slot])
+            np.subtract(residual, self._last[1], out=self._residual_steps[slot])
+            self._steps += 1
+            self._count = min(self._count + 1, self.memory)
+            row = self._residual_steps[: self._count] @ self._residual_steps[slot]
+            self._gram[slot, : self._count] = row
+            self._gram[: self._count, slot] = row
         self._last = (image, residual)
-        if not self._image_steps:
+        if self._count == 0:
             return image
-        residual_steps = np.array(self._residual_steps)  # (k, n)
+        k = self._count
+        residual_steps = self._residual_steps[:k]
         # Least squares by its k x k normal equations (k <= memory), lightly regularised.
-        gram = residual_steps @ residual_steps.T
-        gram.flat[:: len(gram) + 1] += 1e-10 * np.trace(gram) + 1e-300
-        weights = np.linalg.solve(gram, residual_steps @ residual)
-        return image - weights @ np.array(self._image_steps)
+        gram = self._gram[:k, :k].copy()
+        gram.flat[:: k + 1] += 1e-10 * np.trace(gram) + 1e-300
+        # LAPACK's Cholesky solve directly: numpy.linalg.solve's overhead exceeds the k^3 work.
+        _, weights, info = lapack.dposv(gram, residual_steps @ residual)
+        if info != 0:  # numerically singular history: restart with the plain step
+            self._last, self._count, self._steps = None, 0, 0
+            return image
+        return image - weights @ self._image_steps[:k]
