@@ -45,8 +45,9 @@ def bench_direct(repeats):
     print(f"direct estimate, 2500 vertices: {t * 1e3:8.3f} ms")
 
 
-def bench_sparse_sequence(n_vertices, rng):
-    """Warm-started 30-frame press; returns (median s per frame, model, frames).
+def bench_sparse_sequence(n_vertices, rng, passes):
+    """Warm-started 30-frame press, run ``passes`` times from a cold first frame; returns
+    (median s per warm frame over all passes, model, frames).
 
     Optimality: every solve stops at a duality gap <= 1e-4 of its objective, which bounds its
     excess over the optimum; three frames are also checked against a solve to gap 1e-8.
@@ -55,25 +56,31 @@ def bench_sparse_sequence(n_vertices, rng):
     model = BubbleModel(vertices, triangles, rim)
     frames = moving_press(model, FRAMES, NOISE, rng)
     model.estimate(frames[0].observed, frames[0].delta_p, sparsity=SPARSITY)  # factorise once
-    previous, times, certified, iterations, estimates = None, [], [], [], []
-    for frame in frames:
-        start = common.time.perf_counter()
-        estimate = model.estimate(frame.observed, frame.delta_p, sparsity=SPARSITY, initial=previous)
-        times.append(common.time.perf_counter() - start)
-        iterations.append(estimate.solve.iterations)
-        certified.append(estimate.solve.gap / estimate.solve.objective)
-        estimates.append(estimate)
-        previous = estimate
+    times, certified, iterations, pass_medians = [], [], [], []
+    for _ in range(passes):
+        previous, estimates, pass_times = None, [], []
+        for frame in frames:
+            start = common.time.perf_counter()
+            estimate = model.estimate(frame.observed, frame.delta_p, sparsity=SPARSITY, initial=previous)
+            elapsed = common.time.perf_counter() - start
+            if previous is not None:  # the first frame of a pass is a cold start
+                pass_times.append(elapsed)
+                iterations.append(estimate.solve.iterations)
+            certified.append(estimate.solve.gap / estimate.solve.objective)
+            estimates.append(estimate)
+            previous = estimate
+        times += pass_times
+        pass_medians.append(np.median(pass_times))
     checked = []
     for k in (0, FRAMES // 2, FRAMES - 1):
         best = model.estimate(frames[k].observed, frames[k].delta_p, sparsity=SPARSITY, tolerance=1e-8,
                               initial=estimates[k]).solve.objective
         checked.append(estimates[k].solve.objective / best - 1.0)
     per_sweep = np.median(np.array(times) / np.array(iterations))
-    print(f"sparse estimate, {n_vertices:>5} vertices, {FRAMES} warm-started frames: "
-          f"{np.median(times) * 1e3:7.2f} ms/frame median (max {np.max(times) * 1e3:.1f}), "
-          f"{np.median(iterations):.0f} iterations median ({per_sweep * 1e3:.2f} ms each); "
-          f"relative duality gap max {max(certified):.1e}, "
+    print(f"sparse estimate, {n_vertices:>5} vertices, {FRAMES} warm-started frames x {passes} passes: "
+          f"{np.median(times) * 1e3:7.2f} ms/frame median (pass medians {min(pass_medians) * 1e3:.1f}-"
+          f"{max(pass_medians) * 1e3:.1f}), {np.median(iterations):.0f} iterations median "
+          f"({per_sweep * 1e3:.2f} ms each); relative duality gap max {max(certified):.1e}, "
           f"excess over a 1e-8 solve on 3 frames max {max(checked):.1e}")
     return float(np.median(times)), model, frames
 
@@ -125,8 +132,8 @@ def main():
     bench_assembly(repeats)
     bench_direct(repeats)
     rng = np.random.default_rng(0)
-    small_time, small_model, small_frames = bench_sparse_sequence(400, rng)
-    bench_sparse_sequence(2500, rng)
+    small_time, small_model, small_frames = bench_sparse_sequence(400, rng, passes=repeats // 2)
+    bench_sparse_sequence(2500, rng, passes=max(1, repeats // 7))
     bench_cold(small_model, small_frames, repeats)
     bench_cvxpy(small_model, small_frames, small_time)
 

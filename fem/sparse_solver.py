@@ -12,10 +12,11 @@ which is the real part of ``(I + i sqrt(rho) K)^{-1} (U + i sqrt(rho) q)`` for t
 symmetric K, so one complex sparse LU with K's own sparsity pattern (no fill from K^2)
 serves every frame. The matrix has a positive definite Hermitian part (I), so it is
 factorised without pivoting. The penalty rho lives on a ladder of powers of two, each
-level's factorisation cached on the solver: a cold start picks it from ``lam`` and the
-data, warm starts tune it from frame to frame (see `GroupSparseSolver.solve`), both within
-the range that K's spectrum makes useful. The z-step is a group soft threshold. Anderson
-acceleration of the (z, w) fixed-point iteration about halves the number of sweeps.
+level's factorisation cached on the solver: a cold start begins from zero force at a
+level fixed on K's softest mode, warm starts carry the previous frame's iterates and tune
+the level from frame to frame (see `GroupSparseSolver.solve`), both within the range that
+K's spectrum makes useful. The z-step is a group soft threshold. Anderson acceleration of
+the (z, w) fixed-point iteration about halves the number of sweeps.
 
 Stopping rule: the duality gap. The dual of the problem is::
 
@@ -42,11 +43,12 @@ import scipy.sparse.linalg as spla
 from scipy.linalg import lapack
 
 DEFAULT_TOLERANCE = 1e-4  # relative duality gap at which the solver stops
-RELAXATION = 1.6  # ADMM over-relaxation factor (Boyd et al. 2011, sec. 3.4.3)
+RELAXATION = 1.8  # ADMM over-relaxation factor (Boyd et al. 2011, sec. 3.4.3)
 CHECK_SPACING = ((10.0, 2), (1000.0, 4), (np.inf, 8))  # (gap / target below, sweeps to the next gap check)
+SWEEP_NOISE = 4  # sweep-count changes within this band between frames do not move the penalty
 QUICK_SOLVE = 4  # a frame solved within this many sweeps leaves the warm-start penalty alone
 ANDERSON_MEMORY = 5  # past ADMM sweeps combined by Anderson acceleration (0 = plain ADMM)
-PENALTY_SCALE = 64.0  # rho = PENALTY_SCALE * lam / large vertex force; tuned on dome presses (bench/)
+COLD_PENALTY = 2.0**-5.5  # cold-start rho = COLD_PENALTY / s_min^2; tuned on dome presses (bench/)
 
 
 @dataclass(frozen=True)
@@ -89,36 +91,17 @@ class GroupSparseSolver:
         self._factors: dict[int, spla.SuperLU] = {}
         self._forward = spla.splu(self._K_csc, permc_spec="MMD_AT_PLUS_A",
                                   options={"SymmetricMode": True, "DiagPivotThresh": 0.0})  # K is SPD
-        self.level_range = self._useful_levels(self.K)
-
-    @staticmethod
-    def _useful_levels(K: sp.csr_matrix) -> tuple[int, int]:
-        """Penalty levels between ``rho = 1 / s_max^2`` and ``1 / s_min^2`` (K's extreme eigenvalues).
-
-        Outside that range the u-step is data-dominated or constraint-dominated in every
-        mode at once and ADMM only slows down; both the cold-start rule and the warm-start
-        search are clamped to it.
-        """
-        s_max = float(abs(K).sum(axis=1).max())  # Gershgorin bound on the largest eigenvalue
-        s_min = float(spla.eigsh(K.tocsc(), k=1, sigma=0.0, which="LM", return_eigenvectors=False, tol=1e-2)[0])
-        return int(np.floor(-2.0 * np.log2(s_max))), int(np.ceil(-2.0 * np.log2(s_min)))
+        s_max = float(abs(self.K).sum(axis=1).max())  # Gershgorin bound on the largest eigenvalue
+        s_min = float(spla.eigsh(self._K_csc, k=1, sigma=0.0, which="LM", return_eigenvectors=False, tol=1e-2)[0])
+        # Penalties between rho = 1 / s_max^2 and 1 / s_min^2 (K's extreme eigenvalues): outside
+        # that range the u-step is data-dominated or constraint-dominated in every mode at once
+        # and ADMM only slows down; the cold-start rule and the warm-start search keep to it.
+        self.level_range = int(np.floor(-2.0 * np.log2(s_max))), int(np.ceil(-2.0 * np.log2(s_min)))
+        self.cold_level = self._clamp(int(np.round(np.log2(COLD_PENALTY / s_min**2))))
 
     def _clamp(self, level: int) -> int:
         low, high = self.level_range
         return int(min(max(level, low), high))
-
-    def penalty_level(self, data_force: np.ndarray, sparsity: float) -> int:
-        """Pick the ADMM penalty for a cold start, as an integer level: ``rho = 2**level``, m^2/N^2.
-
-        The z-step soft-thresholds vertex forces by ``lam / rho``; convergence is fastest when
-        that threshold is comparable to the larger vertex forces of the data, so
-        ``rho ~ lam / (90th percentile of |(K U - b)_i|)``, rounded to a power of two so that
-        factorisations are shared between frames. (The median would collapse on clean data,
-        where most vertices carry no force.)
-        """
-        typical = float(np.percentile(np.linalg.norm(data_force.reshape(-1, 3), axis=1), 90))
-        typical = max(typical, 1e-12)
-        return self._clamp(int(np.round(np.log2(PENALTY_SCALE * sparsity / typical))))
 
     def _factor(self, level: int) -> spla.SuperLU:
         """Complex LU of ``I + i sqrt(rho) K`` for ``rho = 2**level``, cached."""
@@ -142,16 +125,20 @@ class GroupSparseSolver:
         data_force = K @ observed - load  # K U - b, N
         direction, previous_iterations = 1, np.inf
         if state is None:
-            level = self.penalty_level(data_force, sparsity)
-            z, w = data_force.copy(), np.zeros_like(data_force)
+            # A cold start begins from no force anywhere (the sparse prior), at a penalty fixed
+            # on K's spectrum: rho s_min^2 = COLD_PENALTY, so that the u-step weighs the data
+            # and the constraint about equally in the softest modes.
+            level = self.cold_level
+            z, w = np.zeros_like(data_force), np.zeros_like(data_force)
         else:
             # Warm starts tune the penalty across frames by hill climbing: keep stepping the
             # level in one direction while the sweep count falls, turn back when it rises,
-            # stay while it holds (a resting level probes upwards once the count rises).
-            # Rescaling w keeps the multiplier rho * w.
-            if state.iterations < state.previous_iterations:
+            # stay while it holds within SWEEP_NOISE (a resting level probes upwards once the
+            # count rises). Rescaling w keeps the multiplier rho * w.
+            change = state.iterations - state.previous_iterations
+            if change < -SWEEP_NOISE:
                 direction = state.direction if state.direction else 1
-            elif state.iterations > state.previous_iterations:
+            elif change > SWEEP_NOISE:
                 direction = -state.direction if state.direction else 1
             else:
                 direction = 0
@@ -162,22 +149,42 @@ class GroupSparseSolver:
         threshold = sparsity / rho
         best_u, best_objective, best_dual, gap = observed, np.inf, -np.inf, np.inf
         size = len(z)
+        state_now = np.concatenate([z, w])  # the fixed-point variable (z, w) of the sweeps
+        z, w = state_now[:size], state_now[size:]
         acceleration = AndersonAcceleration(ANDERSON_MEMORY)
         iteration = 0
         next_check = CHECK_SPACING[0][1]
         rhs = np.empty(size, dtype=np.complex128)
         rhs.real = observed
+        relaxed_load = RELAXATION * load
+        mixed, scratch, norms = np.empty(size), np.empty(size), np.empty(size // 3)
         for iteration in range(1, max_iterations + 1):
-            # Re[(I + i s K)^-1 (U + i s q)] = (I + rho K^2)^-1 (U + rho K q), s = sqrt(rho);
-            # the imaginary part is -K^-1 (U - u) / s, a dual candidate at no extra cost.
-            rhs.imag = root_rho * (z - w + load)
+            # Re[(I + i s K)^-1 (U + i s q)] = (I + rho K^2)^-1 (U + rho K q), q = z - w + b,
+            # s = sqrt(rho); the imaginary part is -K^-1 (U - u) / s, a dual candidate for free.
+            np.subtract(z, w, out=scratch)
+            scratch += load
+            np.multiply(scratch, root_rho, out=rhs.imag)
             solved = lu.solve(rhs)
             u = solved.real
-            mixed = RELAXATION * (K @ u - load) + (1.0 - RELAXATION) * z
-            v = (mixed + w).reshape(-1, 3)
-            norms = np.sqrt(np.einsum("ij,ij->i", v, v))[:, None]
-            z_next = (np.maximum(0.0, 1.0 - threshold / np.maximum(norms, 1e-300)) * v).ravel()
-            w_next = w + mixed - z_next
+            # mixed = relaxation * (K u - b) + (1 - relaxation) * z
+            np.multiply(K @ u, RELAXATION, out=mixed)
+            mixed -= relaxed_load
+            np.multiply(z, 1.0 - RELAXATION, out=scratch)
+            mixed += scratch
+            # z-step: group soft threshold of mixed + w; then the multiplier step.
+            image = np.empty(2 * size)
+            z_next, w_next = image[:size], image[size:]
+            np.add(mixed, w, out=scratch)
+            groups = scratch.reshape(-1, 3)
+            np.einsum("ij,ij->i", groups, groups, out=norms)
+            np.sqrt(norms, out=norms)
+            np.maximum(norms, 1e-300, out=norms)
+            np.divide(threshold, norms, out=norms)
+            np.subtract(1.0, norms, out=norms)
+            np.maximum(norms, 0.0, out=norms)
+            np.multiply(groups, norms[:, None], out=z_next.reshape(-1, 3))
+            np.add(w, mixed, out=w_next)
+            w_next -= z_next
             if iteration == next_check or iteration == max_iterations:
                 # Primal point: the displacements whose forces are exactly the thresholded z
                 # (zero off the contact); dual point: -K^-1 (U - u) / s from the same solve,
@@ -194,8 +201,8 @@ class GroupSparseSolver:
                 # Checks cost a real solve: space them by how far the gap still is from the target.
                 excess = gap / (tolerance * best_objective)
                 next_check = iteration + next(step for bound, step in CHECK_SPACING if excess < bound)
-            mixed_state = acceleration.extrapolate(np.concatenate([z, w]), np.concatenate([z_next, w_next]))
-            z, w = mixed_state[:size], mixed_state[size:]
+            state_now = acceleration.extrapolate(state_now, image)
+            z, w = state_now[:size], state_now[size:]
         converged = gap <= tolerance * best_objective
         if iteration <= QUICK_SOLVE:
             # Solved within a few sweeps (a frame without contact): it says nothing about
