@@ -9,6 +9,8 @@ compared with the simulator's net contact force, split along the true contact no
 force-weighted mean vertex normal). Three models:
 
 - simulator's parameters: the E*t and Poisson ratio the simulation ran with;
+- shipped calibration: the E*t and Poisson ratio of ``data/calibrations/sim-bubble.json``
+  (fitted through the RGB-D front end by ``tars demo``'s calibration), still direct;
 - fitted: the E*t and Poisson ratio minimising the squared net-force error over every frame
   of every press (a grid; the best the linear model can do on these presses);
 - fitted + prestress: the same search with the linearised pre-tension of the inflated
@@ -19,6 +21,7 @@ force-weighted mean vertex normal). Three models:
 RMSE is printed as % of the peak normal or shear force over all frames, per press phase.
 """
 
+import json
 import sys
 from pathlib import Path
 
@@ -133,6 +136,9 @@ def main() -> int:
     directories = sorted(p for p in (ROOT / "data" / "recordings").glob("sim-*") if p.is_dir())
     presses = [press_data(d) for d in directories]
     own = [net_forces(p, p["model"].with_parameters(p["stiffness"], p["poisson"]).K) for p in presses]
+    shipped = json.loads((ROOT / "data" / "calibrations" / "sim-bubble.json").read_text())["parameters"]
+    calibrated = [net_forces(p, p["model"].with_parameters(shipped["stiffness_n_per_m"], shipped["poisson"]).K)
+                  for p in presses]
     _, stiffness, poisson, fitted = fit(presses)
     extra = [prestress_stiffness(p["truth"].rest_vertices, p["truth"].reference_vertices, p["truth"].triangles,
                                  p["stiffness"], p["poisson"], p["gauge"],
@@ -147,9 +153,11 @@ def main() -> int:
     print(f"{len(presses)} simulated presses, {len(truth)} frames in contact; peak normal {peak_normal:.2f} N, "
           f"peak shear {peak_shear:.2f} N")
     print(f"simulator's parameters: E*t {presses[0]['stiffness']:.0f} N/m, nu {presses[0]['poisson']:.2f}; "
+          f"shipped calibration: E*t {shipped['stiffness_n_per_m']:.0f} N/m, nu {shipped['poisson']:.2f}; "
           f"fitted: E*t {stiffness:.0f} N/m, nu {poisson:.2f}; fitted + prestress: E*t {stiffness_p:.0f} N/m, "
           f"nu {poisson_p:.2f}")
-    columns = {"simulator's parameters": own, "fitted": fitted, "fitted + prestress": prestressed}
+    columns = {"simulator's parameters": own, "shipped calibration": calibrated, "fitted": fitted,
+               "fitted + prestress": prestressed}
     print(f"{'phase':>9s} {'frames':>6s}" + "".join(f" | {name:>24s}" for name in columns))
     print(f"{'':>16s}" + " | normal % / shear % of peak" * len(columns))
     rows = [(name, phase == k) for k, name in enumerate(names) if np.any(phase == k)] + [("all", phase >= 0)]
