@@ -27,10 +27,12 @@ primal point is ``K^-1 (z + b)``, the displacements whose forces are exactly the
 thresholded split variable (zero off the contact; it converges in far fewer sweeps than
 the u-step's iterate), and the dual point is ``K^-1 (U - u)`` (the optimality condition
 ``u = U - K y`` read backwards), which the imaginary part of the u-step's complex solve
-already holds, projected onto the balls. The best of each seen so far is kept. The solver
-stops when the gap is at most ``tolerance * P``: the returned objective is then within
-``tolerance`` (relative) of the optimum. A gap check costs one real solve with K, so the
-checks are spaced by how far the last gap was from the target.
+already holds, made feasible (on the thresholded forces' support put on the sphere
+``|y_i| = lam`` where the optimum has it, elsewhere projected onto the ball). The best of
+each seen so far is kept. The solver stops when the gap is at most ``tolerance * P``: the
+returned objective is then within ``tolerance`` (relative) of the optimum. A gap check
+costs one real solve with K, so the checks are spaced by how far the last gap was from
+the target.
 """
 
 from __future__ import annotations
@@ -188,13 +190,13 @@ class GroupSparseSolver:
             w_next -= z_next
             if iteration == next_check or iteration == max_iterations:
                 # Primal point: the displacements whose forces are exactly the thresholded z
-                # (zero off the contact); dual point: -K^-1 (U - u) / s from the same solve,
-                # projected onto the balls. Any such pair brackets the optimum.
+                # (zero off the contact); dual point: K^-1 (U - u) = -s Im(solved), made
+                # feasible on the support of z (norms > 0 there). Any such pair brackets the optimum.
                 sparse_u = self._forward.solve(z_next + load)
                 primal = self.objective(sparse_u, observed, load, sparsity)
                 if primal < best_objective:
                     best_u, best_objective = sparse_u, primal
-                best_dual = max(best_dual, self._dual(-root_rho * solved.imag, data_force, sparsity))
+                best_dual = max(best_dual, self._dual(-root_rho * solved.imag, data_force, sparsity, norms > 0))
                 gap = best_objective - best_dual
                 if gap <= tolerance * best_objective:
                     z, w = z_next, w_next
@@ -213,11 +215,15 @@ class GroupSparseSolver:
             next_state = SolverState(z, w, level, direction, iteration, previous_iterations)
         return SolveResult(best_u, next_state, best_objective, gap, iteration, converged)
 
-    def _dual(self, y: np.ndarray, data_force: np.ndarray, sparsity: float) -> float:
-        """Dual objective, m^2, at the multiplier ``y`` (m^2/N) projected onto the balls |y_i| <= lam."""
+    def _dual(self, y: np.ndarray, data_force: np.ndarray, sparsity: float, support: np.ndarray) -> float:
+        """Dual objective, m^2, at the multiplier ``y`` (m^2/N) made feasible: groups on the
+        primal's force ``support`` (M,) bool are put on their sphere |y_i| = lam (where the
+        optimum has them; a shortfall there costs the bound to first order), the others
+        projected onto their balls |y_i| <= lam."""
         groups = y.reshape(-1, 3)
-        norms = np.linalg.norm(groups, axis=1, keepdims=True)
-        y = (groups * np.minimum(1.0, sparsity / np.maximum(norms, 1e-300))).ravel()
+        norms = np.maximum(np.linalg.norm(groups, axis=1), 1e-300)
+        scale = np.where(support, sparsity / norms, np.minimum(1.0, sparsity / norms))
+        y = (groups * scale[:, None]).ravel()
         ky = self.K @ y
         return float(y @ data_force) - 0.5 * float(ky @ ky)
 
