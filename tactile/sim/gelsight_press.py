@@ -9,6 +9,7 @@ unless given another pad configuration.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import mujoco
@@ -62,8 +63,11 @@ class PressConfig:
     gap: float = 1e-4
 
 
-def build_press_model(indenter: Indenter, pad: GelSightPadConfig, press: PressConfig) -> mujoco.MjModel:
-    """Compile a scene with the pad at the origin and ``indenter`` above it."""
+@functools.lru_cache(maxsize=4)
+def _pad_scene(pad: GelSightPadConfig, press: PressConfig) -> mujoco.MjSpec:
+    """The press scene without the indenter: options and the pad. Built once per pad and press
+    configuration and copied for each press (``MjSpec.copy`` takes a few ms; adding the taxel
+    gel's thousands of geoms one by one takes tens)."""
     spec = mujoco.MjSpec()
     spec.option.timestep = press.timestep
     spec.option.gravity = [0, 0, 0]
@@ -77,6 +81,12 @@ def build_press_model(indenter: Indenter, pad: GelSightPadConfig, press: PressCo
         spec.memory = TAXEL_ARENA_BYTES
         spec.option.noslip_iterations = 0
     attach_gelsight_pad(spec.worldbody, PAD, pad)
+    return spec
+
+
+def build_press_model(indenter: Indenter, pad: GelSightPadConfig, press: PressConfig) -> mujoco.MjModel:
+    """Compile a scene with the pad at the origin and ``indenter`` above it."""
+    spec = _pad_scene(pad, press).copy()
     body = spec.worldbody.add_body(name=INDENTER, pos=[0, 0, press.gap])
     for axis, name in (([1, 0, 0], "x"), ([0, 1, 0], "y"), ([0, 0, 1], "z")):
         body.add_joint(name=f"slide_{name}", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis, damping=press.damping)

@@ -179,3 +179,17 @@ def test_bad_gel_parameters_name_the_argument():
         GelSightPadConfig(gel_model="taxels", taxel_radius=5e-3)
     with pytest.raises(ValueError, match="taxel_solimp"):
         GelSightPadConfig(gel_model="taxels", taxel_solimp=(0.01, 0.01))
+
+
+def test_presses_share_the_cached_pad_scene_without_leaking_between_them():
+    # build_press_model copies one cached pad scene per configuration: a press after a press
+    # with another indenter gives the same frame as the first, and the scene holds no indenter.
+    from tactile.sim.gelsight_press import PressConfig, _pad_scene
+
+    box = Indenter("box", (Part("box", (3e-3, 2e-3, 2e-3), (0, 0, 2e-3)),))
+    first = simulate_press(SPHERE, PressLoad(2.0), np.random.default_rng(0), TAXELS)
+    simulate_press(box, PressLoad(3.0), np.random.default_rng(0), TAXELS)
+    again = simulate_press(SPHERE, PressLoad(2.0), np.random.default_rng(0), TAXELS)
+    np.testing.assert_array_equal(first.wrench, again.wrench)
+    np.testing.assert_array_equal(first.height_map, again.height_map)
+    assert [body.name for body in _pad_scene(TAXELS, PressConfig()).bodies] == ["world", "pad"]
