@@ -28,7 +28,6 @@ from tactile.reading import TactileReading
 
 SENSOR = "gelsight_mini"
 GEL_MODELS = ("box", "taxels")
-TAXEL_GROUP = 3  # geom group of the taxel spheres (hidden by default, skipped by the rays)
 
 
 @dataclass(frozen=True)
@@ -161,7 +160,7 @@ def attach_gelsight_pad(parent, name: str, config: GelSightPadConfig | None = No
         gel.conaffinity = 0
         for i, centre in enumerate(config.taxel_centres()):
             body.add_geom(name=f"{name}_taxel{i}", type=mujoco.mjtGeom.mjGEOM_SPHERE,
-                          size=[config.taxel_radius, 0, 0], pos=centre.tolist(), group=TAXEL_GROUP,
+                          size=[config.taxel_radius, 0, 0], pos=centre.tolist(), group=3,
                           rgba=[0.8, 0.8, 0.75, 0.3], condim=4, priority=1, friction=list(config.friction),
                           solref=list(config.taxel_solref), solimp=list(config.taxel_solimp), mass=0.0)
     margin = config.housing_margin
@@ -246,13 +245,6 @@ class GelSightPad:
         self._geom_ids = np.empty(len(grid), dtype=np.int32)
         self._distances = np.empty(len(grid))
         self._cutoff = float(np.max(camera / self._directions[:, 2]))
-        # The rays skip the taxel gel's geoms by group as well as by body: mj_multiRay tests the
-        # group before any geometry, so thousands of taxels cost nothing (geoms of other bodies
-        # in group 3 are then not seen either; the box gel keeps every group visible).
-        self._geomgroup = None
-        if self.config.gel_model == "taxels":
-            self._geomgroup = np.ones(6, dtype=np.uint8)
-            self._geomgroup[TAXEL_GROUP] = 0
 
     def pose(self, data: mujoco.MjData) -> np.ndarray:
         """(4, 4) float64: world_from_sensor at the current state."""
@@ -267,7 +259,7 @@ class GelSightPad:
         camera = self.config.camera_distance
         origin = data.site_xpos[self.site_id] - camera * rotation[:, 2]
         self._rays_world[:] = (self._directions @ rotation.T).ravel()
-        mujoco.mj_multiRay(self.model, data, origin, self._rays_world, self._geomgroup, 1, self.body_id,
+        mujoco.mj_multiRay(self.model, data, origin, self._rays_world, None, 1, self.body_id,
                            self._geom_ids, self._distances, None, len(self._distances), self._cutoff)
         hit_z = np.where(self._distances >= 0, self._distances * self._directions[:, 2] - camera, 0.0)
         depth = np.clip(-hit_z, 0.0, self.config.geometry.gel_thickness)
