@@ -11,9 +11,11 @@ frame (see ``tactile.gelsight.geometry``). The gel's contact model is one of two
   spheres ("taxels") fixed in the pad body, their tops on the gel surface ``z = 0``, each
   making at most one contact; the gel box is then only visual. The normal force is the sum
   over taxels of a spring force of each taxel's penetration, so about ``stiffness per area *
-  indented volume``: area and depth together, as in an elastic layer. Rays leave a virtual camera inside the housing,
-``camera_distance`` below the gel surface, through the centre of every height-map cell; where
-one meets a non-pad geom below the undeformed surface the object has pressed the gel in.
+  indented volume``: area and depth together, as in an elastic layer.
+
+Rays leave a virtual camera inside the housing, ``camera_distance`` below the gel surface,
+through the centre of every height-map cell; where one meets a non-pad geom below the
+undeformed surface the object has pressed the gel in.
 """
 
 from __future__ import annotations
