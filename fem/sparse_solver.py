@@ -30,9 +30,10 @@ the u-step's iterate), and the dual point is ``K^-1 (U - u)`` (the optimality co
 already holds, made feasible (on the thresholded forces' support put on the sphere
 ``|y_i| = lam`` where the optimum has it, elsewhere projected onto the ball). The best of
 each seen so far is kept. The solver stops when the gap is at most ``tolerance * P``: the
-returned objective is then within ``tolerance`` (relative) of the optimum. A gap check
-costs one real solve with K, so the checks are spaced by how far the last gap was from
-the target.
+returned objective is then within ``tolerance`` (relative) of the optimum. The primal
+point costs one real solve with K: gap checks are spaced by how far the last gap was from
+the target, and once the primal point stops improving against the gap it is refreshed
+only every ``PRIMAL_REFRESH`` sweeps (the dual point, nearly free, at every check).
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ from scipy.linalg import lapack
 DEFAULT_TOLERANCE = 1e-4  # relative duality gap at which the solver stops
 RELAXATION = 1.8  # ADMM over-relaxation factor (Boyd et al. 2011, sec. 3.4.3)
 CHECK_SPACING = ((10.0, 2), (1000.0, 4), (np.inf, 8))  # (gap / target below, sweeps to the next gap check)
+PRIMAL_REFRESH = 8  # sweeps between primal points once they stop improving against the gap
 SWEEP_NOISE = 4  # sweep-count changes within this band between frames do not move the penalty
 QUICK_SOLVE = 4  # a frame solved within this many sweeps leaves the warm-start penalty alone
 ANDERSON_MEMORY = 5  # past ADMM sweeps combined by Anderson acceleration (0 = plain ADMM)
@@ -157,6 +159,7 @@ class GroupSparseSolver:
         acceleration = AndersonAcceleration(ANDERSON_MEMORY)
         iteration = 0
         next_check = CHECK_SPACING[0][1]
+        primal_settled, last_primal = False, 0
         rhs = np.empty(size, dtype=np.complex128)
         rhs.real = observed
         relaxed_load = RELAXATION * load
@@ -189,19 +192,26 @@ class GroupSparseSolver:
             np.add(w, mixed, out=w_next)
             w_next -= z_next
             if iteration == next_check or iteration == max_iterations:
-                # Primal point: the displacements whose forces are exactly the thresholded z
-                # (zero off the contact); dual point: K^-1 (U - u) = -s Im(solved), made
-                # feasible on the support of z (norms > 0 there). Any such pair brackets the optimum.
-                sparse_u = self._forward.solve(z_next + load)
-                primal = self.objective(sparse_u, observed, load, sparsity)
-                if primal < best_objective:
-                    best_u, best_objective = sparse_u, primal
+                # Dual point: K^-1 (U - u) = -s Im(solved), made feasible on the support of z
+                # (norms > 0 there). Primal point: the displacements whose forces are exactly
+                # the thresholded z (zero off the contact); it costs a real solve, so once it
+                # has stopped improving against the gap it is refreshed only every
+                # PRIMAL_REFRESH sweeps. Any such pair brackets the optimum.
                 best_dual = max(best_dual, self._dual(-root_rho * solved.imag, data_force, sparsity, norms > 0))
                 gap = best_objective - best_dual
+                refresh = not primal_settled or iteration - last_primal >= PRIMAL_REFRESH
+                if best_objective == np.inf or (gap > tolerance * best_objective and refresh):
+                    sparse_u = self._forward.solve(z_next + load)
+                    primal = self.objective(sparse_u, observed, load, sparsity)
+                    primal_settled = best_objective - primal < 0.1 * gap
+                    last_primal = iteration
+                    if primal < best_objective:
+                        best_u, best_objective = sparse_u, primal
+                    gap = best_objective - best_dual
                 if gap <= tolerance * best_objective:
                     z, w = z_next, w_next
                     break
-                # Checks cost a real solve: space them by how far the gap still is from the target.
+                # Space the checks by how far the gap still is from the target.
                 excess = gap / (tolerance * best_objective)
                 next_check = iteration + next(step for bound, step in CHECK_SPACING if excess < bound)
             state_now = acceleration.extrapolate(state_now, image)
