@@ -80,3 +80,29 @@ def test_sparsity_suppresses_noise_forces(problem):
     spurious_direct = np.linalg.norm(direct.forces[true_zero], axis=1).sum()
     spurious_sparse = np.linalg.norm(sparse.forces[true_zero], axis=1).sum()
     assert spurious_sparse < 0.5 * spurious_direct
+
+
+def test_duality_gap_bounds_the_true_excess(problem):
+    # The certificate: the optimum lies between the returned objective minus its reported gap
+    # (the dual bound) and the returned objective, and the gap is within the tolerance.
+    model, frames = problem
+    previous = None
+    for frame in frames:
+        best = model.estimate(frame.observed, frame.delta_p, sparsity=1e-5, tolerance=1e-10).solve
+        estimate = model.estimate(frame.observed, frame.delta_p, sparsity=1e-5, initial=previous)
+        result = estimate.solve
+        assert best.converged and result.converged
+        assert result.gap <= 1e-4 * result.objective
+        assert best.objective <= result.objective * (1 + 1e-12)
+        assert result.objective - result.gap <= best.objective * (1 + 1e-12)
+        previous = estimate
+
+
+def test_forces_are_exactly_zero_off_the_contact(problem):
+    # The returned solution is the displacement field of the thresholded forces, so vertices
+    # outside the contact carry no force at all (not merely small ones).
+    model, frames = problem
+    estimate = model.estimate(frames[2].observed, frames[2].delta_p, sparsity=1e-4)
+    magnitudes = np.linalg.norm(estimate.forces[model.interior], axis=1)
+    zero = magnitudes <= 1e-9 * magnitudes.max()
+    assert 0.3 * len(magnitudes) <= zero.sum() < len(magnitudes)
