@@ -6,11 +6,10 @@ from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from fem import assembly, geometry, validation
 from fem.estimate import Estimate, direct_forces, pressure_load
-from fem.sparse_solver import DEFAULT_TOLERANCE, GroupSparseSolver
+from fem.sparse_solver import DEFAULT_TOLERANCE, GroupSparseSolver, spd_factor
 
 DEFAULT_CONTACT_THRESHOLD = 2000.0  # Pa, normal pressure above which a vertex is in contact
 
@@ -93,11 +92,11 @@ class BubbleModel:
 
     @cached_property
     def _forward_lu(self):
-        return spla.splu(self._stiffness_free)
+        return spd_factor(self._stiffness_free)
 
     @cached_property
     def _sparse_solver(self) -> GroupSparseSolver:
-        return GroupSparseSolver(self._stiffness_free)
+        return GroupSparseSolver(self._stiffness_free, self._forward_lu)
 
     def displacements_under(self, forces, delta_p: float = 0.0) -> np.ndarray:
         """(M, 3) m: the forward problem, displacements under given forces with the rim fixed.

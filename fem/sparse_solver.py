@@ -55,6 +55,13 @@ ANDERSON_MEMORY = 5  # past ADMM sweeps combined by Anderson acceleration (0 = p
 COLD_PENALTY = 2.0**-5.5  # cold-start rho = COLD_PENALTY / s_min^2; tuned on dome presses (bench/)
 
 
+def spd_factor(matrix: sp.spmatrix) -> spla.SuperLU:
+    """Sparse LU of a symmetric positive definite (or Hermitian-part-definite) matrix, without
+    pivoting: a symmetric fill-reducing ordering on both sides."""
+    return spla.splu(sp.csc_matrix(matrix), permc_spec="MMD_AT_PLUS_A",
+                     options={"SymmetricMode": True, "DiagPivotThresh": 0.0})
+
+
 @dataclass(frozen=True)
 class SolverState:
     """ADMM iterates kept for a warm start: split variable z (N), scaled multiplier w (N),
@@ -87,14 +94,14 @@ class GroupSparseSolver:
 
     Args:
         stiffness_free: (n, n) sparse symmetric, N/m, the free-free block of K; n = 3 * free vertices.
+        forward: its LU (`spd_factor`) when the caller has one already.
     """
 
-    def __init__(self, stiffness_free: sp.spmatrix):
+    def __init__(self, stiffness_free: sp.spmatrix, forward: spla.SuperLU | None = None):
         self.K = sp.csr_matrix(stiffness_free)
         self._K_csc = self.K.tocsc()
         self._factors: dict[int, spla.SuperLU] = {}
-        self._forward = spla.splu(self._K_csc, permc_spec="MMD_AT_PLUS_A",
-                                  options={"SymmetricMode": True, "DiagPivotThresh": 0.0})  # K is SPD
+        self._forward = spd_factor(self._K_csc) if forward is None else forward
         s_max = float(abs(self.K).sum(axis=1).max())  # Gershgorin bound on the largest eigenvalue
         s_min = float(spla.eigsh(self._K_csc, k=1, sigma=0.0, which="LM", return_eigenvectors=False, tol=1e-2)[0])
         # Penalties between rho = 1 / s_max^2 and 1 / s_min^2 (K's extreme eigenvalues): outside
@@ -112,8 +119,7 @@ class GroupSparseSolver:
         if level not in self._factors:
             n = self.K.shape[0]
             system = sp.identity(n, dtype=np.complex128, format="csc") + 1j * np.sqrt(2.0**level) * self._K_csc
-            self._factors[level] = spla.splu(system.tocsc(), permc_spec="MMD_AT_PLUS_A",
-                                             options={"SymmetricMode": True, "DiagPivotThresh": 0.0})
+            self._factors[level] = spd_factor(system)
         return self._factors[level]
 
     def objective(self, u: np.ndarray, observed: np.ndarray, load: np.ndarray, sparsity: float) -> float:
