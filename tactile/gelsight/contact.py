@@ -132,7 +132,8 @@ def _poisson_denominator(shape: tuple[int, int]) -> np.ndarray:
     return denominator
 
 
-def _height(clean: np.ndarray, clean_reference: np.ndarray, config: ContactConfig) -> np.ndarray:
+def _half_height(clean: np.ndarray, clean_reference: np.ndarray, config: ContactConfig) -> np.ndarray:
+    """(2 * (H // 4), 2 * (W // 4)) float32: the relative height on the about 2 x 2 binned grid."""
     rows, columns = clean.shape[:2]
     # the gradient is integrated on a grid binned about 2 x 2 (speed), of even size (cv2.dct)
     half = (max(2 * (columns // 4), 2), max(2 * (rows // 4), 2))
@@ -150,7 +151,12 @@ def _height(clean: np.ndarray, clean_reference: np.ndarray, config: ContactConfi
     spectrum[0, 0] = 0.0
     height = cv2.idct(spectrum)
     height -= np.median(height[::2, ::2])  # the untouched gel, most of the image, at 0
-    return cv2.resize(height, (columns, rows), interpolation=cv2.INTER_LINEAR)
+    return height
+
+
+def _height(clean: np.ndarray, clean_reference: np.ndarray, config: ContactConfig) -> np.ndarray:
+    rows, columns = clean.shape[:2]
+    return cv2.resize(_half_height(clean, clean_reference, config), (columns, rows), interpolation=cv2.INTER_LINEAR)
 
 
 def surface_height(image: np.ndarray, reference: np.ndarray, config: ContactConfig | None = None,
@@ -162,6 +168,14 @@ def surface_height(image: np.ndarray, reference: np.ndarray, config: ContactConf
     image = check_image("image", image, geometry)
     reference = check_image("reference", reference, geometry)
     return _height(*_clean(image, reference, config), config)
+
+
+def binned_surface_height(image: np.ndarray, reference: np.ndarray, config: ContactConfig | None = None) -> np.ndarray:
+    """(2 * (H // 4), 2 * (W // 4)) float32, relative units: ``surface_height`` on the grid it is
+    integrated on (about 2 x 2 pixels per cell; (120, 160) for the Mini), before upsampling.
+    ``image`` and ``reference`` are (H, W, 3) uint8 of any size (no geometry check)."""
+    config = config or ContactConfig()
+    return _half_height(*_clean(np.ascontiguousarray(image), np.ascontiguousarray(reference), config), config)
 
 
 def _fill_deeper_regions(filled: np.ndarray, height: np.ndarray, band: int) -> None:

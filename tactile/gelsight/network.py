@@ -1,14 +1,19 @@
 """The wrench CNN: (image, reference) -> the 6-axis wrench on the pad; checkpoint files.
 
 Input: the colour difference ``image - reference`` averaged over 2 x 2 pixel blocks
-(3 x 120 x 160 for the Mini). Strided convolutions with batch normalisation map it to a
+(3 x 120 x 160 for the Mini) and, as a fourth channel (format 2, ``height_channel``), the
+gel's indentation that ``contact.binned_surface_height`` reconstructs from the pair by
+photometric stereo and a Poisson solve, on the same grid. The normal force is about the
+integral of the indentation, which the colour difference gives only through the shading of
+the surface slopes; the height channel gives it directly. Strided convolutions with batch normalisation map it to a
 coarse grid of cells, and a 1 x 1 convolution gives every cell a force density ``f`` (3, N)
 and a local torque ``tau`` (3, N*m). The wrench is their sum, with the moments of the cell
 forces about the pad centre: ``F = sum f``, ``T = sum (r x f) + sum tau``, ``r`` the cell's
 (x, y, 0) in m. The head is thus translation-equivariant and a larger contact adds more
 force, which is what lets it carry over to shapes and places it was not trained on.
 Outputs are standardised with the training labels' mean and standard deviation, which the
-checkpoint stores.
+checkpoint stores. Format 1 checkpoints (colour difference only) still load, as networks
+without the height channel.
 """
 
 from __future__ import annotations
@@ -18,28 +23,38 @@ import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
 
+from tactile.gelsight.contact import binned_surface_height
 from tactile.gelsight.geometry import METRES_PER_PIXEL
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READABLE_FORMATS = (1, 2)  # format 1: no height channel
 KIND = "gelsight_wrench_cnn"
 POOL = 2  # pixels averaged per input cell along each axis
 DIFFERENCE_SCALE = 1.0 / 32.0  # grey levels -> order-one inputs (contact differences reach ~100)
 STRIDED = 3  # the first three convolutions halve the resolution: cells of 16 pixels, about 1 mm
+HEIGHT_SCALE = 0.25  # reconstructed height (relative units, firm presses peak at ~6-8) -> order one
 
 
 @dataclass(frozen=True)
 class NetworkConfig:
     """Layer sizes: convolution channels (the first ``STRIDED`` halve the resolution), width of
-    the per-cell head, and the (rows, columns) of the image it takes."""
+    the per-cell head, the (rows, columns) of the image it takes, and whether the reconstructed
+    gel height is a fourth input channel."""
 
     channels: tuple = (16, 32, 64, 64)
     hidden: int = 64
     image_shape: tuple = (240, 320)
+    height_channel: bool = True
+
+    @property
+    def input_channels(self) -> int:
+        return 4 if self.height_channel else 3
 
     def __post_init__(self):
         if len(self.channels) < 1 or any(int(c) < 1 for c in self.channels) or int(self.hidden) < 1:
@@ -48,21 +63,30 @@ class NetworkConfig:
             raise ValueError(f"image_shape: expected (rows, columns) divisible by {POOL}, got {self.image_shape}")
 
 
-def preprocess(images: np.ndarray, references: np.ndarray) -> torch.Tensor:
-    """(B, H, W, 3) uint8 pairs -> (B, 3, H/2, W/2) float32 scaled, pooled difference."""
+def preprocess(images: np.ndarray, references: np.ndarray, height: bool = True) -> torch.Tensor:
+    """(B, H, W, 3) uint8 pairs -> (B, 3, H/2, W/2) float32 scaled, pooled difference, and with
+    ``height`` the scaled reconstructed gel height as a fourth channel: (B, 4, H/2, W/2)."""
     difference = images.astype(np.float32) - references.astype(np.float32)  # (B, H, W, 3)
     b, h, w, c = difference.shape
     pooled = difference.reshape(b, h // POOL, POOL, w // POOL, POOL, c).mean(axis=(2, 4))
-    return torch.from_numpy(np.ascontiguousarray(pooled.transpose(0, 3, 1, 2) * DIFFERENCE_SCALE))
+    out = np.empty((b, c + int(height), h // POOL, w // POOL), dtype=np.float32)
+    out[:, :c] = pooled.transpose(0, 3, 1, 2) * DIFFERENCE_SCALE
+    if height:
+        for i in range(b):
+            relief = binned_surface_height(np.asarray(images[i]), np.asarray(references[i]))
+            if relief.shape != (h // POOL, w // POOL):  # images whose sides are not multiples of 4
+                relief = cv2.resize(relief, (w // POOL, h // POOL), interpolation=cv2.INTER_LINEAR)
+            out[i, c] = relief * HEIGHT_SCALE
+    return torch.from_numpy(out)
 
 
 class WrenchCNN(nn.Module):
-    """Pooled difference (B, 3, H/2, W/2) -> standardised wrench (B, 6)."""
+    """Network input (B, 3 or 4, H/2, W/2) from ``preprocess`` -> standardised wrench (B, 6)."""
 
     def __init__(self, config: NetworkConfig):
         super().__init__()
         self.config = config
-        layers, previous = [], 3
+        layers, previous = [], config.input_channels
         for i, channels in enumerate(config.channels):
             stride = 2 if i < STRIDED else 1
             layers += [nn.Conv2d(previous, channels, 5 if i == 0 else 3, stride=stride, padding=2 if i == 0 else 1,
@@ -83,7 +107,7 @@ class WrenchCNN(nn.Module):
         self.register_buffer("label_std", torch.ones(6))
 
     def wrench(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, 3, H/2, W/2) -> (B, 6) wrench in N and N*m."""
+        """(B, 3 or 4, H/2, W/2) -> (B, 6) wrench in N and N*m."""
         cells = self.features(x) * self.density_scale.view(1, 6, 1, 1)  # (B, 6, h, w)
         f, tau = cells[:, :3], cells[:, 3:]
         force = f.sum(dim=(2, 3))  # (B, 3)
@@ -94,15 +118,20 @@ class WrenchCNN(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return (self.wrench(x) - self.label_mean) / self.label_std  # (B, 6)
 
-    def loss(self, x: torch.Tensor, wrenches: torch.Tensor) -> torch.Tensor:
-        """Mean squared error of standardised wrenches; ``wrenches`` (B, 6) in N, N*m."""
-        return F.mse_loss(self(x), (wrenches - self.label_mean) / self.label_std)
+    def loss(self, x: torch.Tensor, wrenches: torch.Tensor, weights: torch.Tensor | None = None) -> torch.Tensor:
+        """Mean squared error of standardised wrenches, each axis times ``weights`` (6,) when given
+        (then divided by their mean); ``wrenches`` (B, 6) in N, N*m."""
+        squared = (self(x) - (wrenches - self.label_mean) / self.label_std) ** 2
+        if weights is None:
+            return squared.mean()
+        return (squared * weights).mean() / weights.mean()
 
     @torch.no_grad()
     def predict(self, images: np.ndarray, references: np.ndarray, batch: int = 64) -> np.ndarray:
         """(B, H, W, 3) uint8 image and reference stacks -> (B, 6) float64 wrench, N and N*m."""
         self.eval()
-        out = [self(preprocess(images[i:i + batch], references[i:i + batch])) * self.label_std + self.label_mean
+        out = [self(preprocess(images[i:i + batch], references[i:i + batch], self.config.height_channel))
+               * self.label_std + self.label_mean
                for i in range(0, len(images), batch)]
         return torch.cat(out).double().numpy()
 
@@ -122,7 +151,8 @@ def save_checkpoint(path, model: WrenchCNN, metadata: dict) -> Path:
 
 
 def load_checkpoint(path) -> tuple[WrenchCNN, dict]:
-    """Read a checkpoint written by ``save_checkpoint``; ``ValueError`` when missing, corrupt or foreign."""
+    """Read a checkpoint written by ``save_checkpoint`` (format 2, or format 1: no height channel);
+    ``ValueError`` when missing, corrupt, foreign or of another format."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"checkpoint: no file at {str(path)!r}")
@@ -130,10 +160,16 @@ def load_checkpoint(path) -> tuple[WrenchCNN, dict]:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as error:  # torch raises many types for a damaged file
         raise ValueError(f"checkpoint: {str(path)!r} is not a readable torch checkpoint ({error})") from error
-    if not isinstance(payload, dict) or payload.get("kind") != KIND or payload.get("format_version") != FORMAT_VERSION:
-        raise ValueError(f"checkpoint: {str(path)!r} is not a {KIND} checkpoint of format {FORMAT_VERSION}")
+    if not isinstance(payload, dict) or payload.get("kind") != KIND:
+        raise ValueError(f"checkpoint: {str(path)!r} is not a {KIND} checkpoint")
+    version = payload.get("format_version")
+    if version not in READABLE_FORMATS:
+        raise ValueError(f"checkpoint: {str(path)!r} has format {version!r}; this code reads formats "
+                         f"{', '.join(map(str, READABLE_FORMATS))}")
     network = payload["network"]
-    model = WrenchCNN(NetworkConfig(tuple(network["channels"]), network["hidden"], tuple(network["image_shape"])))
+    height = bool(network.get("height_channel", False)) if version >= 2 else False
+    model = WrenchCNN(NetworkConfig(tuple(network["channels"]), network["hidden"], tuple(network["image_shape"]),
+                                    height))
     try:
         model.load_state_dict(payload["state_dict"])
     except (RuntimeError, KeyError) as error:

@@ -37,6 +37,7 @@ class TrainConfig:
         seed: seeds numpy, Python's random and torch.
         threads: torch CPU threads.
         network: layer sizes.
+        axis_weights: weight of each standardised wrench axis (Fx Fy Fz Tx Ty Tz) in the loss.
     """
 
     epochs: int = 24
@@ -47,6 +48,7 @@ class TrainConfig:
     seed: int = 0
     threads: int = 2
     network: NetworkConfig = field(default_factory=NetworkConfig)
+    axis_weights: tuple = (1.0, 1.0, 8.0, 1.0, 1.0, 1.0)
 
     def __post_init__(self):
         for name in ("epochs", "batch_size", "threads"):
@@ -55,13 +57,16 @@ class TrainConfig:
                 raise ValueError(f"{name}: expected a positive integer, got {value!r}")
         if not 0 < self.validation_fraction < 1:
             raise ValueError(f"validation_fraction: expected a number in (0, 1), got {self.validation_fraction!r}")
+        if len(self.axis_weights) != 6 or not all(np.isfinite(w) and w >= 0 for w in self.axis_weights):
+            raise ValueError(f"axis_weights: expected six non-negative numbers, got {self.axis_weights!r}")
         if not self.learning_rate > 0:
             raise ValueError(f"learning_rate: expected > 0, got {self.learning_rate!r}")
 
 
-def _inputs(data: Dataset, indices: np.ndarray) -> torch.Tensor:
-    """(len(indices), 3, H/2, W/2) float16 network inputs, built chunk by chunk."""
-    parts = [preprocess(data.images[chunk], data.references[chunk]).half()
+def _inputs(data: Dataset, indices: np.ndarray, config: TrainConfig) -> torch.Tensor:
+    """(len(indices), 3 or 4, H/2, W/2) float16 network inputs, built chunk by chunk."""
+    height = config.network.height_channel
+    parts = [preprocess(data.images[chunk], data.references[chunk], height).half()
              for chunk in np.array_split(np.sort(indices), max(1, len(indices) // CHUNK))]
     order = np.argsort(np.argsort(indices))  # back to the order of ``indices``
     return torch.cat(parts)[torch.from_numpy(order)]
@@ -94,7 +99,7 @@ def train(data: Dataset, config: TrainConfig, out_dir, command: str = "", progre
         raise ValueError(f"data: expected more than {n_val} samples for a validation split, got {len(data)}")
     val_idx, train_idx = order[:n_val], order[n_val:]
     labels = torch.from_numpy(np.asarray(data.wrenches, dtype=np.float32))
-    x_train, x_val = _inputs(data, train_idx), _inputs(data, val_idx)
+    x_train, x_val = _inputs(data, train_idx, config), _inputs(data, val_idx, config)
     y_train, y_val = labels[train_idx], labels[val_idx]
 
     model = WrenchCNN(config.network)
@@ -105,13 +110,14 @@ def train(data: Dataset, config: TrainConfig, out_dir, command: str = "", progre
     schedule = torch.optim.lr_scheduler.OneCycleLR(optimizer, config.learning_rate,
                                                    total_steps=config.epochs * steps_per_epoch, pct_start=0.1)
     generator = torch.Generator().manual_seed(config.seed)
+    weights = torch.tensor(config.axis_weights, dtype=torch.float32)
     history = []
     bar = tqdm(range(config.epochs), desc="epochs", disable=not progress)
     for epoch in bar:
         model.train()
         total = 0.0
         for batch in torch.randperm(len(train_idx), generator=generator).split(config.batch_size):
-            loss = model.loss(x_train[batch].float(), y_train[batch])
+            loss = model.loss(x_train[batch].float(), y_train[batch], weights)
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from tactile.gelsight.network import NetworkConfig, WrenchCNN, load_checkpoint, save_checkpoint
+from tactile.gelsight.network import HEIGHT_SCALE, NetworkConfig, WrenchCNN, load_checkpoint, preprocess, save_checkpoint
+from tactile.gelsight.contact import binned_surface_height
 from tactile.gelsight.pipeline import DEFAULT_ADJUSTMENT, DEFAULT_CHECKPOINT, GelSightPipeline
 from tactile.gelsight.reference import reference_inputs
 
@@ -48,6 +49,36 @@ def test_corrupt_or_foreign_checkpoints_are_rejected(tmp_path):
         load_checkpoint(path)
 
 
+def test_format_1_checkpoints_load_without_the_height_channel_and_unknown_formats_are_refused(tmp_path):
+    torch.manual_seed(0)
+    old = WrenchCNN(NetworkConfig(channels=(4, 8), hidden=8, height_channel=False))
+    path = save_checkpoint(tmp_path / "old.pt", old, {})
+    payload = torch.load(path, weights_only=True)
+    payload["format_version"] = 1
+    del payload["network"]["height_channel"]  # format 1 had no such field
+    torch.save(payload, path)
+    loaded, _ = load_checkpoint(path)
+    assert not loaded.config.height_channel and loaded.config.input_channels == 3
+    images, references = random_pair(np.random.default_rng(1))
+    np.testing.assert_array_equal(loaded.predict(images, references), old.predict(images, references))
+    payload["format_version"] = 3
+    torch.save(payload, path)
+    with pytest.raises(ValueError, match="has format 3; this code reads formats 1, 2"):
+        load_checkpoint(path)
+
+
+def test_preprocess_adds_the_reconstructed_height_as_a_fourth_channel():
+    images, references, _ = reference_inputs()
+    plain, full = preprocess(images, references, height=False), preprocess(images, references)
+    assert plain.shape == (3, 3, 120, 160) and full.shape == (3, 4, 120, 160)
+    np.testing.assert_array_equal(full[:, :3].numpy(), plain.numpy())
+    np.testing.assert_allclose(full[0, 3].numpy(), HEIGHT_SCALE * binned_surface_height(images[0], references[0]))
+    # the 3 N sphere press: a bump of order one at the press, the untouched gel near 0
+    relief = full[0, 3].numpy()
+    assert 0.3 < relief.max() < 5 and abs(np.median(relief)) < 0.05
+    assert preprocess(references[:1], references[:1])[0, 3].abs().max() < 1e-4
+
+
 def test_shipped_checkpoint_reproduces_its_reference_output():
     # Regenerate with `python -m tactile.gelsight.reference`. The inputs are re-rendered from
     # the MuJoCo presses, so tiny float differences (BLAS threads, library versions) can
@@ -73,3 +104,14 @@ def test_shipped_pipeline_reads_a_press():
     assert np.abs(reading.wrench[:2]).max() < 0.3
     with pytest.raises(ValueError, match="reference: missing"):
         pipeline.read(images[0], None, np.random.default_rng(0))
+
+
+def test_weighted_loss_reduces_to_the_plain_loss_and_weighs_the_axes():
+    torch.manual_seed(0)
+    model = WrenchCNN(NetworkConfig(channels=(4, 8), hidden=8))
+    x, wrenches = torch.randn(3, 4, 120, 160), torch.randn(3, 6)
+    plain = model.loss(x, wrenches)
+    assert torch.allclose(model.loss(x, wrenches, torch.full((6,), 3.0)), plain)
+    squared = ((model(x) - wrenches) ** 2).mean(0)
+    weights = torch.tensor([1.0, 1.0, 8.0, 1.0, 1.0, 1.0])
+    assert torch.allclose(model.loss(x, wrenches, weights), (squared * weights).sum() / weights.sum())
