@@ -27,12 +27,12 @@ from pathlib import Path
 
 import common  # noqa: F401  (sets single-threaded BLAS before numpy loads)
 import numpy as np
-import scipy.sparse as sp
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from fem import BubbleModel  # noqa: E402
+from fem.assembly import assemble  # noqa: E402
 from tactile.sim.bubble_recording import read_ground_truth  # noqa: E402
 
 POISSON_GRID = (0.0, 0.15, 0.3, 0.45, 0.5)
@@ -51,11 +51,8 @@ def surface_gradients(vertices, triangles):
 
 def assemble_blocks(blocks, triangles, n_vertices):
     """CSR (3M, 3M) from per-triangle (T, 3, 3, 3, 3) vertex-pair blocks [t, a, b, i, j]."""
-    rows = 3 * triangles[:, :, None, None, None] + np.arange(3)[None, None, None, :, None]
-    cols = 3 * triangles[:, None, :, None, None] + np.arange(3)[None, None, None, None, :]
-    shape = blocks.shape
-    return sp.csr_matrix((blocks.ravel(), (np.broadcast_to(rows, shape).ravel(), np.broadcast_to(cols, shape).ravel())),
-                         shape=(3 * n_vertices, 3 * n_vertices))
+    return assemble(np.ascontiguousarray(blocks.transpose(0, 1, 3, 2, 4)).reshape(len(triangles), 9, 9),
+                    triangles, n_vertices)
 
 
 def prestress_stiffness(rest, reference, triangles, stiffness, poisson, gauge, outward):
