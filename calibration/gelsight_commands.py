@@ -14,8 +14,10 @@ from tactile.gelsight.commands import command_line, default_checkpoint_dir
 
 
 def add_train_arguments(parser) -> None:
-    """``tars train gelsight --data DIR [--out DIR] [--epochs E] [--seed S] ...``."""
-    parser.add_argument("--data", type=Path, required=True, help="dataset written by `tars simulate gelsight`")
+    """``tars train gelsight --data DIR [DIR ...] [--out DIR] [--epochs E] [--seed S] ...``."""
+    parser.add_argument("--data", type=Path, nargs="+", required=True,
+                        help="one or more datasets written by `tars simulate gelsight` with the same pad and "
+                             "optics (for example training sets of different seeds), trained on together")
     parser.add_argument("--out", type=Path, default=default_checkpoint_dir(), help="output directory")
     parser.add_argument("--epochs", type=int, default=24)
     parser.add_argument("--batch-size", type=int, default=64)
@@ -34,7 +36,7 @@ def run_train(args) -> None:
     from tactile.gelsight import dataset, training
     from tactile.gelsight.adjustment import save_adjustment
 
-    data = dataset.load(args.data)
+    data = dataset.concatenate([dataset.load(directory) for directory in args.data])
     if args.limit is not None:
         if args.limit < 8:
             raise ValueError(f"limit: expected at least 8 samples, got {args.limit}")

@@ -179,3 +179,27 @@ def load(directory) -> Dataset:
         if len(arrays[name]) != meta["samples"]:
             raise ValueError(f"data: {name}.npy holds {len(arrays[name])} samples, meta.json says {meta['samples']}")
     return Dataset(families=tuple(meta["families"]), meta=meta, **arrays)
+
+
+def concatenate(datasets: list[Dataset]) -> Dataset:
+    """One in-memory dataset of several made with the same pad and optical model (for example
+    training sets of different seeds); ``meta`` lists the parts' configs and commands.
+    ``ValueError`` when the parts were made with different pads, optics or image sizes."""
+    if not datasets:
+        raise ValueError("data: expected at least one dataset, got none")
+    first = datasets[0]
+    for part in datasets[1:]:
+        for key in ("pad", "optics"):
+            if part.meta.get(key) != first.meta.get(key):
+                raise ValueError(f"data: the datasets were made with different {key} configurations "
+                                 f"(seeds {first.meta['config']['seed']} and {part.meta['config']['seed']}); "
+                                 f"train on datasets of one sensor model")
+    if len(datasets) == 1:
+        return first
+    arrays = {name: np.concatenate([getattr(part, name) for part in datasets]) for name in ARRAYS}
+    families = tuple(family for part in datasets for family in part.families)
+    meta = {"format_version": FORMAT_VERSION, "kind": "gelsight_dataset", "samples": len(families),
+            "config": [part.meta["config"] for part in datasets], "pad": first.meta["pad"],
+            "optics": first.meta["optics"], "families": list(families),
+            "command": [part.meta.get("command", "") for part in datasets]}
+    return Dataset(families=families, meta=meta, **arrays)

@@ -49,3 +49,24 @@ def test_simulate_records_the_gel_model(tmp_path):
         out = tmp_path / gel
         commands.run_simulate(parse(commands.add_simulate_arguments, ["--samples", 2, "--seed", 0, "--out", out, *argv]))
         assert json.loads((out / "meta.json").read_text())["pad"]["gel_model"] == gel
+
+
+def test_train_on_several_datasets(tmp_path, capsys):
+    # Two seeds are trained on together, in order; datasets of different pads are refused.
+    from tactile.gelsight import dataset
+
+    for seed in (5, 6):
+        commands.run_simulate(parse(commands.add_simulate_arguments,
+                                    ["--samples", 5, "--seed", seed, "--out", tmp_path / f"s{seed}"]))
+    parts = [dataset.load(tmp_path / f"s{seed}") for seed in (5, 6)]
+    joined = dataset.concatenate(parts)
+    assert len(joined) == 10 and joined.meta["samples"] == 10
+    assert (joined.wrenches[5:] == parts[1].wrenches).all() and joined.families[:5] == parts[0].families
+    gelsight_commands.run_train(parse(gelsight_commands.add_train_arguments,
+                                      ["--data", tmp_path / "s5", tmp_path / "s6", "--out", tmp_path / "m",
+                                       "--epochs", 1, "--threads", 1]))
+    assert "on 10 samples" in capsys.readouterr().out
+    commands.run_simulate(parse(commands.add_simulate_arguments,
+                                ["--samples", 2, "--seed", 7, "--gel", "box", "--out", tmp_path / "box"]))
+    with pytest.raises(ValueError, match="different pad"):
+        dataset.concatenate([parts[0], dataset.load(tmp_path / "box")])
