@@ -16,7 +16,7 @@ import torch
 from tactile.gelsight.contact import contact_mask
 from tactile.gelsight.network import load_checkpoint
 from tactile.gelsight.optics import OpticalConfig, render, render_reference
-from tactile.gelsight.pipeline import DEFAULT_CHECKPOINT
+from tactile.gelsight.pipeline import DEFAULT_CHECKPOINT, GelSightPipeline
 from tactile.sim.gelsight_pad import GelSightPad, GelSightPadConfig
 from tactile.sim.gelsight_press import PAD, PRESS_PAD, PressConfig, PressLoad, build_press_model, simulate_press
 from tactile.sim.indenters import Indenter, Part, random_indenter
@@ -67,6 +67,7 @@ def main() -> None:
         return step
 
     cnn, _ = load_checkpoint(DEFAULT_CHECKPOINT)
+    pipeline = GelSightPipeline.from_files()
     rays = geometry.grid_shape[0] * geometry.grid_shape[1]
 
     rows = [
@@ -81,6 +82,8 @@ def main() -> None:
         (f"pad simulation per step, taxel gel, 8x8 mm face ({fdata.ncon} contacts)",
          median_ms(lambda: fpad.frame(fdata, rng)), 1.0),
         ("contact mask from images (OpenCV)", median_ms(lambda: contact_mask(image, reference, geometry)), None),
+        ("whole reading: mask, 64 points, CNN, adjustment (one gel height)",
+         median_ms(lambda: pipeline.read(image, reference, rng)), None),
         ("mj_step of the pressed scene, box gel (for scale)", median_ms(step_pressed(model, data)), None),
         (f"mj_step of the pressed scene, taxel gel, sphere ({len(PRESS_PAD.taxel_centres())} taxels)",
          median_ms(step_pressed(tmodel, tdata)), None),

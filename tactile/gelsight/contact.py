@@ -25,7 +25,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from tactile.gelsight.geometry import PadGeometry, sample_mask_points
+from tactile.gelsight.geometry import PadGeometry, pick_mask_cells
 from tactile.gelsight.images import check_image
 
 
@@ -215,13 +215,15 @@ def _plateaus(filled: np.ndarray, contours, height: np.ndarray, fraction: float)
 
 
 def contact_mask(image, reference, geometry: PadGeometry | None = None,
-                 config: ContactConfig | None = None) -> np.ndarray:
+                 config: ContactConfig | None = None, binned_height: np.ndarray | None = None) -> np.ndarray:
     """(H, W) bool: pixels where the gel is in contact.
 
     Args:
         image, reference: (H, W, 3) uint8 RGB, the current and the untouched gel.
         geometry: expected image size (default: the GelSight Mini).
         config: detector parameters.
+        binned_height: ``binned_surface_height(image, reference, config)`` when the caller has
+            it already (the wrench CNN's input), so that it is not reconstructed twice.
     """
     geometry = geometry or PadGeometry()
     config = config or ContactConfig()
@@ -244,7 +246,10 @@ def contact_mask(image, reference, geometry: PadGeometry | None = None,
     cv2.drawContours(filled, kept, -1, 1, thickness=cv2.FILLED)
     if not kept:
         return filled > 0
-    height = _height(clean, clean_reference, config)
+    if binned_height is None:
+        height = _height(clean, clean_reference, config)
+    else:
+        height = cv2.resize(binned_height, (filled.shape[1], filled.shape[0]), interpolation=cv2.INTER_LINEAR)
     _fill_deeper_regions(filled, height, config.rim_band)
     plateaus = _plateaus(filled, kept, height, config.plateau_fraction)
     inside = cv2.distanceTransform(filled, cv2.DIST_L2, 5)  # (H, W) px to the region's edge
@@ -258,11 +263,11 @@ def contact_mask(image, reference, geometry: PadGeometry | None = None,
 
 def mask_points(mask: np.ndarray, geometry: PadGeometry, count: int, rng: np.random.Generator) -> np.ndarray:
     """(min(count, mask.sum()), 3) float64, m: contact pixels on the gel surface plane (z = 0,
-    as an image alone does not give the depth), sensor frame."""
-    rows, columns = np.mgrid[0:geometry.height_px, 0:geometry.width_px]
+    as an image alone does not give the depth), sensor frame; the pixels drawn by
+    `pick_mask_cells`."""
+    rows, columns = np.divmod(pick_mask_cells(mask, count, rng), geometry.width_px)
     xy = geometry.pixel_to_sensor(columns, rows)
-    xyz = np.concatenate([xy, np.zeros(xy.shape[:-1] + (1,))], axis=-1)
-    return sample_mask_points(mask, xyz, count, rng)
+    return np.column_stack([xy, np.zeros(len(xy))])
 
 
 def true_mask_image(mask: np.ndarray, geometry: PadGeometry) -> np.ndarray:

@@ -89,6 +89,15 @@ class PadGeometry:
                 & (points[:, 2] <= 1e-9) & (points[:, 2] >= -self.gel_thickness))
 
 
+def pick_mask_cells(mask: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
+    """(min(count, mask.sum()),) int: flat indices of up to ``count`` distinct cells of a boolean
+    ``mask``, drawn by ``rng`` without replacement, in row-major order."""
+    cells = np.flatnonzero(mask)
+    if cells.size > count:
+        cells = np.sort(rng.choice(cells, size=count, replace=False))
+    return cells
+
+
 def sample_mask_points(mask: np.ndarray, xy: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
     """Draw up to ``count`` distinct cells of a boolean ``mask`` without replacement.
 
@@ -96,12 +105,9 @@ def sample_mask_points(mask: np.ndarray, xy: np.ndarray, count: int, rng: np.ran
         mask: (R, C) bool.
         xy: (R, C, k) values to return for each cell (for example x, y, z in m).
         count: number of points wanted; fewer come back when the mask has fewer cells.
-        rng: the generator that picks the cells.
+        rng: the generator that picks the cells (`pick_mask_cells`).
 
     Returns:
         (min(count, mask.sum()), k) float64, in row-major cell order.
     """
-    cells = np.flatnonzero(mask)
-    if cells.size > count:
-        cells = np.sort(rng.choice(cells, size=count, replace=False))
-    return xy.reshape(-1, xy.shape[-1])[cells].astype(np.float64)
+    return xy.reshape(-1, xy.shape[-1])[pick_mask_cells(mask, count, rng)].astype(np.float64)

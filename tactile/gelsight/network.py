@@ -63,9 +63,12 @@ class NetworkConfig:
             raise ValueError(f"image_shape: expected (rows, columns) divisible by {POOL}, got {self.image_shape}")
 
 
-def preprocess(images: np.ndarray, references: np.ndarray, height: bool = True) -> torch.Tensor:
+def preprocess(images: np.ndarray, references: np.ndarray, height: bool = True,
+               binned_heights: np.ndarray | None = None) -> torch.Tensor:
     """(B, H, W, 3) uint8 pairs -> (B, 3, H/2, W/2) float32 scaled, pooled difference, and with
-    ``height`` the scaled reconstructed gel height as a fourth channel: (B, 4, H/2, W/2)."""
+    ``height`` the scaled reconstructed gel height as a fourth channel: (B, 4, H/2, W/2).
+    ``binned_heights`` (B, ...): the pairs' ``binned_surface_height`` (default `ContactConfig`)
+    when the caller has them already."""
     difference = images.astype(np.float32) - references.astype(np.float32)  # (B, H, W, 3)
     b, h, w, c = difference.shape
     pooled = difference.reshape(b, h // POOL, POOL, w // POOL, POOL, c).mean(axis=(2, 4))
@@ -73,7 +76,8 @@ def preprocess(images: np.ndarray, references: np.ndarray, height: bool = True) 
     out[:, :c] = pooled.transpose(0, 3, 1, 2) * DIFFERENCE_SCALE
     if height:
         for i in range(b):
-            relief = binned_surface_height(np.asarray(images[i]), np.asarray(references[i]))
+            relief = (binned_surface_height(np.asarray(images[i]), np.asarray(references[i]))
+                      if binned_heights is None else np.asarray(binned_heights[i], dtype=np.float32))
             if relief.shape != (h // POOL, w // POOL):  # images whose sides are not multiples of 4
                 relief = cv2.resize(relief, (w // POOL, h // POOL), interpolation=cv2.INTER_LINEAR)
             out[i, c] = relief * HEIGHT_SCALE
@@ -127,10 +131,13 @@ class WrenchCNN(nn.Module):
         return (squared * weights).mean() / weights.mean()
 
     @torch.no_grad()
-    def predict(self, images: np.ndarray, references: np.ndarray, batch: int = 64) -> np.ndarray:
-        """(B, H, W, 3) uint8 image and reference stacks -> (B, 6) float64 wrench, N and N*m."""
+    def predict(self, images: np.ndarray, references: np.ndarray, batch: int = 64,
+                binned_heights: np.ndarray | None = None) -> np.ndarray:
+        """(B, H, W, 3) uint8 image and reference stacks -> (B, 6) float64 wrench, N and N*m;
+        ``binned_heights`` as for `preprocess`."""
         self.eval()
-        out = [self(preprocess(images[i:i + batch], references[i:i + batch], self.config.height_channel))
+        out = [self(preprocess(images[i:i + batch], references[i:i + batch], self.config.height_channel,
+                               None if binned_heights is None else binned_heights[i:i + batch]))
                * self.label_std + self.label_mean
                for i in range(0, len(images), batch)]
         return torch.cat(out).double().numpy()
