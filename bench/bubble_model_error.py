@@ -19,6 +19,14 @@ force-weighted mean vertex normal). Three models:
   follower pressure load ``p0 d(a n)/dx``.
 
 RMSE is printed as % of the peak normal or shear force over all frames, per press phase.
+
+Last, the mesh: the net force of the linear membrane is the negative of the rim reactions
+(and ``dp a n``), so it depends on how the mesh resolves the strain next to the rim. The
+fitted model is applied to the same displacements interpolated (linearly) onto the
+project's elliptic domes of ``DOME_SIZES`` vertices, their heights put on the simulator's
+reference surface so that only the triangulation differs; printed is the least-squares
+gain (estimated / true) of the normal and of the shear force. A calibrated E*t therefore
+belongs to the mesh it was fitted with.
 """
 
 import json
@@ -31,12 +39,15 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from fem import BubbleModel  # noqa: E402
+from scipy.interpolate import LinearNDInterpolator  # noqa: E402
+
+from fem import BubbleModel, elliptic_dome  # noqa: E402
 from fem.assembly import assemble  # noqa: E402
 from tactile.sim.bubble_recording import read_ground_truth  # noqa: E402
 
 POISSON_GRID = (0.0, 0.15, 0.3, 0.45, 0.5)
 STIFFNESS_GRID = np.geomspace(100.0, 4000.0, 60)  # N/m
+DOME_SIZES = (390, 800)  # vertices of the re-meshed domes of the mesh comparison
 
 
 def surface_gradients(vertices, triangles):
@@ -129,6 +140,39 @@ def split(estimated, truth, normal):
         truth - t_n[:, None] * normal
 
 
+def remeshed_forces(press, n_vertices, stiffness, poisson, sparsity=0.0):
+    """(F, 3) N: net forces of the press (direct estimate, or group-sparse with ``sparsity`` > 0,
+    warm-started) on the simulator's mesh (``n_vertices`` None) or on the project's
+    ``n_vertices`` dome, its heights and the displacements interpolated from the simulator's."""
+    truth, parameters = press["truth"], press["truth"].parameters["config"]
+    if n_vertices is None:
+        vertices, triangles, rim = truth.reference_vertices, truth.triangles, truth.rim
+    else:
+        vertices, triangles, rim = elliptic_dome(n_vertices, semi_axes=tuple(parameters["semi_axes"]),
+                                                 height=parameters["dome_height"], bulge=parameters["bulge"],
+                                                 rim_z=parameters["rim_z"], centre=tuple(parameters["centre"]))
+    plan = truth.reference_vertices[:, :2]
+    interior = np.ones(len(vertices), bool)
+    interior[rim] = False
+    if n_vertices is not None:
+        vertices[interior, 2] = LinearNDInterpolator(plan, truth.reference_vertices[:, 2])(vertices[interior, :2])
+    model = BubbleModel(vertices, triangles, rim, stiffness, poisson)
+    forces, previous = [], None
+    for k in range(len(truth.displacements)):
+        U = np.zeros_like(vertices)
+        U[interior] = LinearNDInterpolator(plan, truth.displacements[k])(vertices[interior, :2])
+        previous = model.estimate(U, press["delta_p"][k], sparsity=sparsity, initial=previous)
+        forces.append(previous.net_force)
+    return np.array(forces)
+
+
+def gains(estimates, truth, normal):
+    """Least-squares gains (estimated / true) of the normal and of the shear force."""
+    e_n, t_n = np.einsum("ij,ij->i", estimates, normal), np.einsum("ij,ij->i", truth, normal)
+    e_s, t_s = estimates - e_n[:, None] * normal, truth - t_n[:, None] * normal
+    return float(e_n @ t_n / (t_n @ t_n)), float(np.sum(e_s * t_s) / np.sum(t_s * t_s))
+
+
 def main() -> int:
     directories = sorted(p for p in (ROOT / "data" / "recordings").glob("sim-*") if p.is_dir())
     presses = [press_data(d) for d in directories]
@@ -172,6 +216,19 @@ def main() -> int:
         e_n = np.einsum("ij,ij->i", estimates[hold], press["normal"][hold])
         t_n = np.einsum("ij,ij->i", press["force"][hold], press["normal"][hold])
         print(f"  {directory.name:>18s}: {np.mean(e_n / t_n):.2f}")
+    print(f"mesh comparison, all frames in contact, gain of the normal / shear force: direct estimate of the "
+          f"fitted model (E*t {stiffness:.0f} N/m, nu {poisson:.2f}); group-sparse estimate with the shipped "
+          f"calibration (E*t {shipped['stiffness_n_per_m']:.0f} N/m, nu {shipped['poisson']:.2f}, "
+          f"lambda {shipped['sparsity_m2_per_n']:.2e} m^2/N)")
+    for n in (None, *DOME_SIZES):
+        name = "simulator's mesh" if n is None else f"dome, {n} vertices"
+        cells = []
+        for parameters in ((stiffness, poisson), (shipped["stiffness_n_per_m"], shipped["poisson"],
+                                                  shipped["sparsity_m2_per_n"])):
+            estimates = [remeshed_forces(p, n, *parameters) for p in presses]
+            e = np.concatenate([x[p["in_contact"]] for x, p in zip(estimates, presses)])
+            cells.append("%.2f / %.2f" % gains(e, truth, normal))
+        print(f"  {name:>20s}: direct {cells[0]}   group-sparse {cells[1]}")
     return 0
 
 
