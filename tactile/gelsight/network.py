@@ -71,7 +71,9 @@ def preprocess(images: np.ndarray, references: np.ndarray, height: bool = True,
     when the caller has them already."""
     difference = images.astype(np.float32) - references.astype(np.float32)  # (B, H, W, 3)
     b, h, w, c = difference.shape
-    pooled = difference.reshape(b, h // POOL, POOL, w // POOL, POOL, c).mean(axis=(2, 4))
+    # The POOL x POOL block means as a sum of strided views (numpy's mean over the two block
+    # axes of a reshaped array is several times slower).
+    pooled = sum(difference[:, i::POOL, j::POOL] for i in range(POOL) for j in range(POOL)) * (1.0 / POOL**2)
     out = np.empty((b, c + int(height), h // POOL, w // POOL), dtype=np.float32)
     out[:, :c] = pooled.transpose(0, 3, 1, 2) * DIFFERENCE_SCALE
     if height:

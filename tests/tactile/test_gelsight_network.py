@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from tactile.gelsight.network import HEIGHT_SCALE, NetworkConfig, WrenchCNN, load_checkpoint, preprocess, save_checkpoint
+from tactile.gelsight.network import DIFFERENCE_SCALE, HEIGHT_SCALE, NetworkConfig, WrenchCNN, load_checkpoint, preprocess, save_checkpoint
 from tactile.gelsight.contact import binned_surface_height
 from tactile.gelsight.pipeline import DEFAULT_ADJUSTMENT, DEFAULT_CHECKPOINT, GelSightPipeline
 from tactile.gelsight.reference import reference_inputs
@@ -72,6 +72,10 @@ def test_preprocess_adds_the_reconstructed_height_as_a_fourth_channel():
     plain, full = preprocess(images, references, height=False), preprocess(images, references)
     assert plain.shape == (3, 3, 120, 160) and full.shape == (3, 4, 120, 160)
     np.testing.assert_array_equal(full[:, :3].numpy(), plain.numpy())
+    # the colour channels: 2 x 2 block means of the difference, scaled
+    difference = images.astype(np.float64) - references.astype(np.float64)
+    blocks = difference.reshape(3, 120, 2, 160, 2, 3).mean(axis=(2, 4)).transpose(0, 3, 1, 2)
+    np.testing.assert_allclose(plain.numpy(), blocks * DIFFERENCE_SCALE, rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(full[0, 3].numpy(), HEIGHT_SCALE * binned_surface_height(images[0], references[0]))
     # the 3 N sphere press: a bump of order one at the press, the untouched gel near 0
     relief = full[0, 3].numpy()
