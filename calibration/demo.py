@@ -9,6 +9,8 @@
    the simulator's own displacements (no camera) separates front-end from model error.
 3. Real press (when ``TARS_PUNYO_PRESS`` names the punyo-press dataset): the shipped
    calibration on the frames it was not fitted on, against the wrist F/T sensor.
+4. GelSight Mini: presses of the held-out indenter family, simulated and rendered afresh,
+   read by the shipped CNN and adjustment, against the simulator's wrench.
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ NOISE = 1e-4  # m, displacement noise added to the forward solve of the model ch
 SPARSITY = 3e-5  # m^2/N, lambda of the model check
 INDENTERS = ("sphere", "cylinder", "box_edge", "plate", "irregular")
 CALIBRATION_ROWS = "4:20:4"  # frames of each calibration press (5 presses x 4 = 20 frames)
+GELSIGHT_PRESSES = 40
+GELSIGHT_SEED = 11  # no training or test set uses it
 
 
 def add_demo_arguments(parser: argparse.ArgumentParser) -> None:
@@ -171,6 +175,32 @@ def run_real(out: Path, data: Path, dataset: Path) -> dict:
     return errors
 
 
+def run_gelsight(out: Path) -> dict:
+    """Fresh held-out-family presses through the shipped GelSight pipeline; prints the errors,
+    writes a picture of the firmest press."""
+    from tactile.gelsight import dataset
+    from tactile.gelsight.evaluation import AXES, axis_errors
+    from tactile.gelsight.pipeline import GelSightPipeline
+    from tactile.plots import plot_gelsight_reading
+
+    config = dataset.DatasetConfig(samples=GELSIGHT_PRESSES, seed=GELSIGHT_SEED, indenters="held-out")
+    print(f"4. GelSight Mini: {config.samples} presses of the held-out indenter family (seed {config.seed}), "
+          "the shipped CNN and adjustment")
+    presses = dataset.generate(config)
+    pipeline = GelSightPipeline.from_files()
+    rng = np.random.default_rng(0)
+    readings = [pipeline.read(image, reference, rng) for image, reference in zip(presses["images"],
+                                                                                 presses["references"])]
+    errors = axis_errors(np.array([r.wrench for r in readings]), presses["wrenches"])
+    print("   RMSE " + ", ".join(f"{axis} {errors[axis]['rmse']:.3g} ({100 * errors[axis]['rmse_fraction']:.1f}%)"
+                                 for axis in AXES) + "  (N, N*m; % of each label's range)")
+    firmest = int(np.argmin(presses["wrenches"][:, 2]))
+    picture = plot_gelsight_reading(out / "gelsight_press.png", presses["images"][firmest],
+                                    readings[firmest], pipeline.geometry, presses["wrenches"][firmest])
+    print(f"   tactile image of the firmest press with its contact points: {picture}")
+    return errors
+
+
 def run_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -182,5 +212,6 @@ def run_demo(args: argparse.Namespace) -> int:
         run_real(out, Path(args.data), Path(dataset))
     else:
         print("3. Real press: skipped (set TARS_PUNYO_PRESS to the punyo-press dataset folder to run it)")
+    run_gelsight(out)
     print(f"done in {time.perf_counter() - start:.0f} s; outputs in {out}")
     return 0

@@ -76,3 +76,38 @@ def plot_pressure_map(estimate, path: Path, title: str = "", true_net_force=None
     return plot_pressure_field(path, model.vertices, model.triangles, estimate.normal_pressure,
                                title=(title + "\n" if title else "") + caption,
                                contact=estimate.contact_mask, rim=model.rim)
+
+
+def plot_gelsight_reading(path: Path, image: np.ndarray, reading, geometry, true_wrench=None) -> Path:
+    """A GelSight tactile image with the reading's contact points and its force in the title.
+
+    Args:
+        path: PNG file to write.
+        image: (H, W, 3) uint8 RGB tactile image the reading came from.
+        reading: its `tactile.TactileReading` (points in the sensor frame, m, on the gel plane).
+        geometry: the pad's `tactile.gelsight.geometry.PadGeometry` (pixel scale).
+        true_wrench: optional (6,) N, N*m ground truth printed beside the estimate.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    force = reading.wrench[:3]
+    caption = f"estimated force [{force[0]:.2f}, {force[1]:.2f}, {force[2]:.2f}] N"
+    if true_wrench is not None:
+        caption += f"\ntrue [{true_wrench[0]:.2f}, {true_wrench[1]:.2f}, {true_wrench[2]:.2f}] N"
+    figure, axes = plt.subplots(figsize=(6.4, 5.0))
+    width_mm, height_mm = (1e3 * extent for extent in geometry.size)
+    axes.imshow(image, extent=(-width_mm / 2, width_mm / 2, height_mm / 2, -height_mm / 2))
+    if len(reading.points):
+        axes.plot(1e3 * reading.points[:, 0], 1e3 * reading.points[:, 1], "+", color="yellow", markersize=6,
+                  label=f"{len(reading.points)} contact points")
+        axes.legend(loc="upper right", fontsize=8)
+    axes.set_xlabel("x (mm)")
+    axes.set_ylabel("y (mm)")
+    axes.set_title(caption, fontsize=9)
+    try:
+        return save_figure_atomically(figure, path)
+    finally:
+        plt.close(figure)
