@@ -136,21 +136,6 @@ def _pixel_grid(geometry: PadGeometry) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return columns, rows, r2
 
 
-def _power(x: np.ndarray, exponent: float) -> np.ndarray:
-    """``x ** exponent`` for float32 ``x`` >= 0; a whole exponent by repeated squaring, several
-    times faster than numpy's float power."""
-    if exponent != int(exponent) or exponent < 1:
-        return x ** np.float32(exponent)
-    n, result, square = int(exponent), None, x
-    while n:
-        if n & 1:
-            result = square if result is None else result * square
-        n >>= 1
-        if n:
-            square = square * square
-    return result
-
-
 def render(height_map, load, geometry: PadGeometry, config: OpticalConfig,
            rng: np.random.Generator) -> np.ndarray:
     """Render the tactile image.
@@ -181,13 +166,12 @@ def render(height_map, load, geometry: PadGeometry, config: OpticalConfig,
     gx = cv2.Sobel(surface, cv2.CV_32F, 1, 0, ksize=3) / np.float32(8 * m)
     gy = cv2.Sobel(surface, cv2.CV_32F, 0, 1, ksize=3) / np.float32(8 * m)
     inverse_norm = 1.0 / np.sqrt(gx * gx + gy * gy + 1.0)
-    normals = np.stack([gx * inverse_norm, gy * inverse_norm, inverse_norm], axis=-1).reshape(-1, 3)  # (H W, 3)
+    normals = np.stack([gx * inverse_norm, gy * inverse_norm, inverse_norm], axis=-1)  # (H, W, 3)
     lights = config.light_directions()
-    shape = surface.shape + (3,)
-    diffuse = np.maximum(normals @ lights.T, 0.0).reshape(shape)  # (H, W, 3): one light per colour channel
+    diffuse = np.maximum(normals @ lights.T, 0.0)  # (H, W, 3): one light per colour channel
     halfway = lights + np.float32([0, 0, 1])
     halfway /= np.linalg.norm(halfway, axis=1, keepdims=True)
-    highlight = _power(np.maximum(normals @ halfway.T, 0.0), config.shininess).reshape(shape)
+    highlight = np.maximum(normals @ halfway.T, 0.0) ** np.float32(config.shininess)
     shade = np.float32(config.ambient) + diffuse * np.asarray(config.light_gain, dtype=np.float32)
     vignette = 1.0 - np.float32(config.vignetting / 2) * r2  # (H, W); 1 - vignetting at the corners
     base = np.asarray(config.background, dtype=np.float32) * vignette[..., None]

@@ -118,11 +118,3 @@ def test_bad_inputs_name_the_argument():
         OpticalConfig(spread=-1.0)
     with pytest.raises(ValueError, match="noise"):
         OpticalConfig(noise=-1.0)
-
-
-def test_specular_power_matches_numpy_for_whole_and_fractional_exponents():
-    from tactile.gelsight.optics import _power
-
-    x = np.random.default_rng(0).random(1000, dtype=np.float32)
-    for exponent in (1.0, 2.0, 5.0, 20.0, 7.5, 0.5):
-        np.testing.assert_allclose(_power(x, exponent), x.astype(np.float64) ** exponent, rtol=2e-5, atol=1e-12)
