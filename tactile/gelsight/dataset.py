@@ -184,15 +184,15 @@ def load(directory) -> Dataset:
 def concatenate(datasets: list[Dataset]) -> Dataset:
     """One in-memory dataset of several made with the same pad and optical model (for example
     training sets of different seeds); ``meta`` lists the parts' configs and commands.
-    ``ValueError`` when the parts were made with different pads, optics or image sizes."""
+    ``ValueError`` when the parts were made with different pads (which hold the image size) or
+    optics."""
     if not datasets:
         raise ValueError("data: expected at least one dataset, got none")
     first = datasets[0]
-    for part in datasets[1:]:
+    for number, part in enumerate(datasets[1:], start=2):
         for key in ("pad", "optics"):
             if part.meta.get(key) != first.meta.get(key):
-                raise ValueError(f"data: the datasets were made with different {key} configurations "
-                                 f"(seeds {first.meta['config']['seed']} and {part.meta['config']['seed']}); "
+                raise ValueError(f"data: datasets 1 and {number} were made with different {key} configurations; "
                                  f"train on datasets of one sensor model")
     if len(datasets) == 1:
         return first
