@@ -7,7 +7,8 @@ shipped ``data/recordings/sim-*``).
 other presses through the RGB-D front end. This script scores those same ten presses, the
 same way, for a grid of parameters instead of the calibrated ones: membrane stiffness E*t,
 and the sparsity as its scale ``lambda * E*t`` (m; the calibration searches this scale), at
-Poisson ratio 0.5 (the best on these presses at every stiffness tried). The shipped
+Poisson ratio 0.5 (in a scratch sweep at the 10 mm scale it beat 0.3 and 0.4 at every
+stiffness from 600 to 1100 N/m). The shipped
 calibration is scored first. The table shows how far the parameters a 20-frame calibration
 finds are from the best the pipeline could do with these presses, and which way the normal
 and the shear errors pull.
