@@ -202,11 +202,15 @@ class GroupSparseSolver:
                 # (norms > 0 there). Primal point: the displacements whose forces are exactly
                 # the thresholded z (zero off the contact); it costs a real solve, so once it
                 # has stopped improving against the gap it is refreshed only every
-                # PRIMAL_REFRESH sweeps. Any such pair brackets the optimum.
+                # PRIMAL_REFRESH sweeps. Any such pair brackets the optimum. The objective is
+                # never negative, so a dual <= 0 bounds nothing: the primal solve waits for a
+                # positive one (early sweeps of a warm start; a frame without contact has one
+                # at once).
                 best_dual = max(best_dual, self._dual(-root_rho * solved.imag, data_force, sparsity, norms > 0))
                 gap = best_objective - best_dual
                 refresh = not primal_settled or iteration - last_primal >= PRIMAL_REFRESH
-                if best_objective == np.inf or (gap > tolerance * best_objective and refresh):
+                informative = best_dual > 0.0 or iteration == max_iterations
+                if informative and (best_objective == np.inf or (gap > tolerance * best_objective and refresh)):
                     sparse_u = self._forward.solve(z_next + load)
                     primal = self.objective(sparse_u, observed, load, sparsity)
                     primal_settled = best_objective - primal < 0.1 * gap
@@ -214,15 +218,15 @@ class GroupSparseSolver:
                     if primal < best_objective:
                         best_u, best_objective = sparse_u, primal
                     gap = best_objective - best_dual
-                if gap <= tolerance * best_objective:
+                if best_objective < np.inf and gap <= tolerance * best_objective:
                     z, w = z_next, w_next
                     break
                 # Space the checks by how far the gap still is from the target.
-                excess = gap / (tolerance * best_objective)
-                next_check = iteration + next(step for bound, step in CHECK_SPACING if excess < bound)
+                excess = gap / (tolerance * best_objective) if best_objective < np.inf else np.inf
+                next_check = iteration + next(step for bound, step in CHECK_SPACING if excess <= bound)
             state_now = acceleration.extrapolate(state_now, image)
             z, w = state_now[:size], state_now[size:]
-        converged = gap <= tolerance * best_objective
+        converged = best_objective < np.inf and gap <= tolerance * best_objective
         if iteration <= QUICK_SOLVE:
             # Solved within a few sweeps (a frame without contact): it says nothing about
             # the penalty, so the warm start for the next frame stays what it was.

@@ -106,3 +106,20 @@ def test_forces_are_exactly_zero_off_the_contact(problem):
     magnitudes = np.linalg.norm(estimate.forces[model.interior], axis=1)
     zero = magnitudes <= 1e-9 * magnitudes.max()
     assert 0.3 * len(magnitudes) <= zero.sum() < len(magnitudes)
+
+
+@pytest.mark.parametrize("limit", [1, 2, 3])
+def test_a_solve_stopped_early_still_returns_a_bracketed_primal_point(problem, limit):
+    # Primal points wait for a positive dual bound, but the last sweep always makes one: an
+    # unconverged solve returns a finite objective with its honest (large) gap, never the data.
+    model, frames = problem
+    solver = model._sparse_solver
+    free = model.free_dofs
+    frame = frames[2]
+    observed = frame.observed.ravel()[free]
+    load = model.pressure_load(frame.delta_p).ravel()[free]
+    best = model.estimate(frame.observed, frame.delta_p, sparsity=1e-4, tolerance=1e-10).solve.objective
+    result = solver.solve(observed, load, 1e-4, max_iterations=limit)
+    assert result.iterations == limit and np.isfinite(result.objective) and np.isfinite(result.gap)
+    assert result.objective == pytest.approx(solver.objective(result.u, observed, load, 1e-4), rel=1e-12)
+    assert best <= result.objective * (1 + 1e-12) and result.objective - result.gap <= best * (1 + 1e-12)
