@@ -32,8 +32,10 @@ already holds, made feasible (on the thresholded forces' support put on the sphe
 each seen so far is kept. The solver stops when the gap is at most ``tolerance * P``: the
 returned objective is then within ``tolerance`` (relative) of the optimum. The primal
 point costs one real solve with K: gap checks are spaced by how far the last gap was from
-the target, and once the primal point stops improving against the gap it is refreshed
-only every ``PRIMAL_REFRESH`` sweeps (the dual point, nearly free, at every check).
+the target, the first primal point waits for a positive dual bound (the objective is never
+negative, so a lower bound <= 0 certifies nothing), and once the primal point stops
+improving against the gap it is refreshed only every ``PRIMAL_REFRESH`` sweeps (the dual
+point, nearly free, at every check).
 """
 
 from __future__ import annotations
