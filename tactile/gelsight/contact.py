@@ -56,11 +56,11 @@ class ContactConfig:
 
     marker_kernel: int = 11
     blur_sigma: float = 1.0
-    threshold: float = 10.0
+    threshold: float = 8.0
     relative_threshold: float = 0.3
-    morphology_kernel: int = 5
+    morphology_kernel: int = 3
     erode: float = 6.0
-    erode_fraction: float = 0.3
+    erode_fraction: float = 0.45
     min_area: int = 20
     light_azimuth: float = float(np.deg2rad(90.0))
     plateau_fraction: float = 0.5
