@@ -174,8 +174,29 @@ def binned_surface_height(image: np.ndarray, reference: np.ndarray, config: Cont
     """(2 * (H // 4), 2 * (W // 4)) float32, relative units: ``surface_height`` on the grid it is
     integrated on (about 2 x 2 pixels per cell; (120, 160) for the Mini), before upsampling.
     ``image`` and ``reference`` are (H, W, 3) uint8 of any size (no geometry check)."""
+    return prepare_pair(image, reference, config).binned_height
+
+
+@dataclass(frozen=True)
+class PreparedPair:
+    """An image pair with its markers closed and the gel height reconstructed from it: the work
+    the contact detector and the wrench CNN's input share (`prepare_pair`).
+
+    Attributes:
+        clean, clean_reference: (H, W, 3) uint8, the image and reference without markers.
+        binned_height: ``binned_surface_height`` of the pair.
+    """
+
+    clean: np.ndarray
+    clean_reference: np.ndarray
+    binned_height: np.ndarray
+
+
+def prepare_pair(image: np.ndarray, reference: np.ndarray, config: ContactConfig | None = None) -> PreparedPair:
+    """Close the markers of an (H, W, 3) uint8 pair and reconstruct its gel height, once."""
     config = config or ContactConfig()
-    return _half_height(*_clean(np.ascontiguousarray(image), np.ascontiguousarray(reference), config), config)
+    clean, clean_reference = _clean(np.ascontiguousarray(image), np.ascontiguousarray(reference), config)
+    return PreparedPair(clean, clean_reference, _half_height(clean, clean_reference, config))
 
 
 def _fill_deeper_regions(filled: np.ndarray, height: np.ndarray, band: int) -> None:
@@ -215,21 +236,25 @@ def _plateaus(filled: np.ndarray, contours, height: np.ndarray, fraction: float)
 
 
 def contact_mask(image, reference, geometry: PadGeometry | None = None,
-                 config: ContactConfig | None = None, binned_height: np.ndarray | None = None) -> np.ndarray:
+                 config: ContactConfig | None = None, prepared: PreparedPair | None = None) -> np.ndarray:
     """(H, W) bool: pixels where the gel is in contact.
 
     Args:
         image, reference: (H, W, 3) uint8 RGB, the current and the untouched gel.
         geometry: expected image size (default: the GelSight Mini).
         config: detector parameters.
-        binned_height: ``binned_surface_height(image, reference, config)`` when the caller has
-            it already (the wrench CNN's input), so that it is not reconstructed twice.
+        prepared: ``prepare_pair(image, reference, config)`` when the caller has it already (for
+            the wrench CNN's input), so that its work is not done twice; without it the gel
+            height is reconstructed only when a contact is found.
     """
     geometry = geometry or PadGeometry()
     config = config or ContactConfig()
     image = check_image("image", image, geometry)
     reference = check_image("reference", reference, geometry)
-    clean, clean_reference = _clean(image, reference, config)
+    if prepared is None:
+        clean, clean_reference = _clean(image, reference, config)
+    else:
+        clean, clean_reference = prepared.clean, prepared.clean_reference
     diff = _summed_difference(clean, clean_reference, config)
     count, labels = cv2.connectedComponents((diff > config.threshold).astype(np.uint8))
     peaks = np.zeros(count, dtype=np.float32)
@@ -246,10 +271,11 @@ def contact_mask(image, reference, geometry: PadGeometry | None = None,
     cv2.drawContours(filled, kept, -1, 1, thickness=cv2.FILLED)
     if not kept:
         return filled > 0
-    if binned_height is None:
+    if prepared is None:
         height = _height(clean, clean_reference, config)
     else:
-        height = cv2.resize(binned_height, (filled.shape[1], filled.shape[0]), interpolation=cv2.INTER_LINEAR)
+        height = cv2.resize(prepared.binned_height, (filled.shape[1], filled.shape[0]),
+                            interpolation=cv2.INTER_LINEAR)
     _fill_deeper_regions(filled, height, config.rim_band)
     plateaus = _plateaus(filled, kept, height, config.plateau_fraction)
     inside = cv2.distanceTransform(filled, cv2.DIST_L2, 5)  # (H, W) px to the region's edge

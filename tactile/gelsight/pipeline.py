@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from tactile.gelsight.adjustment import GelSightAdjustment, load_adjustment
-from tactile.gelsight.contact import ContactConfig, binned_surface_height, contact_mask, mask_points
+from tactile.gelsight.contact import ContactConfig, contact_mask, mask_points, prepare_pair
 from tactile.gelsight.geometry import PadGeometry
 from tactile.gelsight.images import check_image
 from tactile.gelsight.network import WrenchCNN, load_checkpoint
@@ -60,14 +60,14 @@ class GelSightPipeline:
         """
         image = check_image("image", image, self.geometry)
         reference = check_image("reference", reference, self.geometry)
-        # The gel height is reconstructed once for the detector and the CNN when they agree
-        # on its settings (the CNN was trained on the default ones).
+        # The markers are closed and the gel height reconstructed once for the detector and
+        # the CNN when they agree on the settings (the CNN was trained on the default ones).
         shared = None
         if self.model.config.height_channel and self.contact == ContactConfig():
-            shared = binned_surface_height(image, reference, self.contact)
+            shared = prepare_pair(image, reference, self.contact)
         mask = contact_mask(image, reference, self.geometry, self.contact, shared)
         points = mask_points(mask, self.geometry, self.num_points, rng)
         prediction = self.model.predict(image[None], reference[None],
-                                        binned_heights=None if shared is None else shared[None])
+                                        binned_heights=None if shared is None else shared.binned_height[None])
         wrench = self.adjustment.apply(prediction[0])
         return TactileReading(SENSOR, points, wrench, None, np.eye(4) if pose is None else pose, timestamp)
