@@ -82,7 +82,7 @@ def main() -> None:
         (f"pad simulation per step, taxel gel, 8x8 mm face ({fdata.ncon} contacts)",
          median_ms(lambda: fpad.frame(fdata, rng)), 1.0),
         ("contact mask from images (OpenCV)", median_ms(lambda: contact_mask(image, reference, geometry)), None),
-        ("whole reading: mask, 64 points, CNN, adjustment (one gel height)",
+        ("whole reading: mask, 64 points, CNN, adjustment (one prepared pair)",
          median_ms(lambda: pipeline.read(image, reference, rng)), None),
         ("mj_step of the pressed scene, box gel (for scale)", median_ms(step_pressed(model, data)), None),
         (f"mj_step of the pressed scene, taxel gel, sphere ({len(PRESS_PAD.taxel_centres())} taxels)",
