@@ -41,7 +41,7 @@ sys.path.insert(0, str(ROOT))
 
 from scipy.interpolate import LinearNDInterpolator  # noqa: E402
 
-from fem import BubbleModel, elliptic_dome  # noqa: E402
+from fem import BubbleModel, elliptic_dome, geometry  # noqa: E402
 from fem.assembly import assemble  # noqa: E402
 from tactile.sim.bubble_recording import read_ground_truth  # noqa: E402
 
@@ -53,8 +53,8 @@ DOME_SIZES = (390, 800)  # vertices of the re-meshed domes of the mesh compariso
 def surface_gradients(vertices, triangles):
     """(T, 3, 3) gradients in 3D of each triangle's three hat functions, (T,) areas, (T, 3) unit normals."""
     a, b, c = (vertices[triangles[:, k]] for k in range(3))
-    cross = np.cross(b - a, c - a)
-    double_area = np.linalg.norm(cross, axis=1)
+    cross = geometry.triangle_crosses(vertices, triangles)
+    double_area = 2.0 * geometry.triangle_areas(cross)
     normal = cross / double_area[:, None]
     opposite_edges = np.stack([c - b, a - c, b - a], axis=1)
     return np.cross(normal[:, None, :], opposite_edges) / double_area[:, None, None], double_area / 2, normal

@@ -66,6 +66,12 @@ class ContactConfig:
     plateau_fraction: float = 0.5
     rim_band: int = 5
 
+    @property
+    def height_settings(self) -> tuple:
+        """The settings that shape the reconstructed gel height (the marker closing and the
+        lights); the others only shape the mask."""
+        return self.marker_kernel, self.light_azimuth
+
     def __post_init__(self):
         for name in ("marker_kernel", "morphology_kernel", "min_area", "rim_band"):
             value = getattr(self, name)
@@ -154,9 +160,9 @@ def _half_height(clean: np.ndarray, clean_reference: np.ndarray, config: Contact
     return height
 
 
-def _height(clean: np.ndarray, clean_reference: np.ndarray, config: ContactConfig) -> np.ndarray:
-    rows, columns = clean.shape[:2]
-    return cv2.resize(_half_height(clean, clean_reference, config), (columns, rows), interpolation=cv2.INTER_LINEAR)
+def _upsampled(half_height: np.ndarray, shape: tuple) -> np.ndarray:
+    """The binned height (from `_half_height`) at image resolution ``shape`` (H, W, ...)."""
+    return cv2.resize(half_height, (shape[1], shape[0]), interpolation=cv2.INTER_LINEAR)
 
 
 def surface_height(image: np.ndarray, reference: np.ndarray, config: ContactConfig | None = None,
@@ -167,7 +173,7 @@ def surface_height(image: np.ndarray, reference: np.ndarray, config: ContactConf
     config = config or ContactConfig()
     image = check_image("image", image, geometry)
     reference = check_image("reference", reference, geometry)
-    return _height(*_clean(image, reference, config), config)
+    return _upsampled(_half_height(*_clean(image, reference, config), config), image.shape)
 
 
 def binned_surface_height(image: np.ndarray, reference: np.ndarray, config: ContactConfig | None = None) -> np.ndarray:
@@ -253,6 +259,8 @@ def contact_mask(image, reference, geometry: PadGeometry | None = None,
     reference = check_image("reference", reference, geometry)
     if prepared is None:
         clean, clean_reference = _clean(image, reference, config)
+    elif prepared.clean.shape != image.shape:
+        raise ValueError(f"prepared: made from images of shape {prepared.clean.shape}, the image is {image.shape}")
     else:
         clean, clean_reference = prepared.clean, prepared.clean_reference
     diff = _summed_difference(clean, clean_reference, config)
@@ -271,11 +279,8 @@ def contact_mask(image, reference, geometry: PadGeometry | None = None,
     cv2.drawContours(filled, kept, -1, 1, thickness=cv2.FILLED)
     if not kept:
         return filled > 0
-    if prepared is None:
-        height = _height(clean, clean_reference, config)
-    else:
-        height = cv2.resize(prepared.binned_height, (filled.shape[1], filled.shape[0]),
-                            interpolation=cv2.INTER_LINEAR)
+    half = _half_height(clean, clean_reference, config) if prepared is None else prepared.binned_height
+    height = _upsampled(half, filled.shape)
     _fill_deeper_regions(filled, height, config.rim_band)
     plateaus = _plateaus(filled, kept, height, config.plateau_fraction)
     inside = cv2.distanceTransform(filled, cv2.DIST_L2, 5)  # (H, W) px to the region's edge

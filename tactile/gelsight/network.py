@@ -27,7 +27,6 @@ import cv2
 import numpy as np
 import torch
 from torch import nn
-from torch.nn import functional as F
 
 from tactile.gelsight.contact import binned_surface_height
 from tactile.gelsight.geometry import METRES_PER_PIXEL

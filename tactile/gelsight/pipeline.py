@@ -61,9 +61,10 @@ class GelSightPipeline:
         image = check_image("image", image, self.geometry)
         reference = check_image("reference", reference, self.geometry)
         # The markers are closed and the gel height reconstructed once for the detector and
-        # the CNN when they agree on the settings (the CNN was trained on the default ones).
+        # the CNN when the detector's height settings are the CNN's (the defaults it was
+        # trained on); its mask settings may differ.
         shared = None
-        if self.model.config.height_channel and self.contact == ContactConfig():
+        if self.model.config.height_channel and self.contact.height_settings == ContactConfig().height_settings:
             shared = prepare_pair(image, reference, self.contact)
         mask = contact_mask(image, reference, self.geometry, self.contact, shared)
         points = mask_points(mask, self.geometry, self.num_points, rng)

@@ -110,20 +110,34 @@ def test_shipped_pipeline_reads_a_press():
         pipeline.read(images[0], None, np.random.default_rng(0))
 
 
-def test_pipeline_shares_the_gel_height_without_changing_the_reading():
-    # The pipeline reconstructs the gel height once for the detector and the CNN; the reading
-    # must equal the detector's and the CNN's own, each reconstructing it by itself.
-    from tactile.gelsight.contact import contact_mask, mask_points
+@pytest.mark.parametrize("threshold", [None, 12.0])
+def test_pipeline_shares_the_gel_height_without_changing_the_reading(threshold):
+    # The pipeline reconstructs the gel height once for the detector and the CNN (also with a
+    # detector whose mask settings differ from the defaults); the reading must equal the
+    # detector's and the CNN's own, each reconstructing it by itself.
+    from dataclasses import replace
 
+    from tactile.gelsight.contact import ContactConfig, contact_mask, mask_points
+
+    contact = ContactConfig() if threshold is None else replace(ContactConfig(), threshold=threshold)
     images, references, _ = reference_inputs()
-    pipeline = GelSightPipeline.from_files(DEFAULT_CHECKPOINT, DEFAULT_ADJUSTMENT)
+    pipeline = GelSightPipeline.from_files(DEFAULT_CHECKPOINT, DEFAULT_ADJUSTMENT, contact=contact)
     for image, reference in zip(images, references):
         reading = pipeline.read(image, reference, np.random.default_rng(1))
-        mask = contact_mask(image, reference)
+        mask = contact_mask(image, reference, config=contact)
         assert mask.any()
         np.testing.assert_array_equal(reading.points, mask_points(mask, pipeline.geometry, 64, np.random.default_rng(1)))
         alone = pipeline.adjustment.apply(pipeline.model.predict(image[None], reference[None])[0])
         np.testing.assert_allclose(reading.wrench, alone, rtol=1e-6, atol=1e-9)
+
+
+def test_a_prepared_pair_of_other_images_is_refused():
+    from tactile.gelsight.contact import contact_mask, prepare_pair
+
+    images, references, _ = reference_inputs()
+    small = prepare_pair(images[0][:120, :160], references[0][:120, :160])
+    with pytest.raises(ValueError, match="prepared"):
+        contact_mask(images[0], references[0], prepared=small)
 
 
 def test_weighted_loss_reduces_to_the_plain_loss_and_weighs_the_axes():
