@@ -10,32 +10,34 @@ with ``K`` the free-free block of the stiffness (N/m), ``U`` the observed displa
 ADMM on the split ``z = K u - b``: the u-step solves ``(I + rho K^2) u = U + rho K q``,
 which is the real part of ``(I + i sqrt(rho) K)^{-1} (U + i sqrt(rho) q)`` for the real
 symmetric K, so one complex sparse LU with K's own sparsity pattern (no fill from K^2)
-serves every frame. The matrix has a positive definite Hermitian part (I), so it is
-factorised without pivoting. The penalty rho lives on a ladder of powers of two, each
-level's factorisation cached on the solver: a cold start begins from zero force at a
-level fixed on K's softest mode, warm starts carry the previous frame's iterates and tune
-the level from frame to frame (see `GroupSparseSolver.solve`), both within the range that
-K's spectrum makes useful. The z-step is a group soft threshold. Anderson acceleration of
-the (z, w) fixed-point iteration about halves the number of sweeps.
+serves every frame; its imaginary rows also give ``K u`` without a product with K. The
+matrix has a positive definite Hermitian part (I), so it is factorised without pivoting. The
+penalty rho lives on a ladder of powers of two, each level's factorisation cached on the
+solver: a cold start begins from zero force at a level fixed on K's softest mode, warm
+starts carry the previous frame's iterates and search the level from frame to frame on the
+sweep counts each level took (`SolverState`), both within the range that K's spectrum makes
+useful. The z-step is a group soft threshold. Anderson acceleration of the (z, w)
+fixed-point iteration about halves the number of sweeps.
 
 Stopping rule: the duality gap. The dual of the problem is::
 
     maximise_y  y . (K U - b) - 1/2 |K y|^2    subject to  |y_i|_2 <= lam,
 
-so ``P(u) - D(y)`` for any ``y`` in the balls bounds the primal suboptimality. The
-primal point is ``K^-1 (z + b)``, the displacements whose forces are exactly the
-thresholded split variable (zero off the contact; it converges in far fewer sweeps than
-the u-step's iterate), and the dual point is ``K^-1 (U - u)`` (the optimality condition
-``u = U - K y`` read backwards), which the imaginary part of the u-step's complex solve
-already holds, made feasible (on the thresholded forces' support put on the sphere
-``|y_i| = lam`` where the optimum has it, elsewhere projected onto the ball). The best of
-each seen so far is kept. The solver stops when the gap is at most ``tolerance * P``: the
-returned objective is then within ``tolerance`` (relative) of the optimum. The primal
-point costs one real solve with K: gap checks are spaced by how far the last gap was from
-the target, the first primal point waits for a positive dual bound (the objective is never
-negative, so a lower bound <= 0 certifies nothing), and once the primal point stops
-improving against the gap it is refreshed only every ``PRIMAL_REFRESH`` sweeps (the dual
-point, nearly free, at every check).
+so ``P(u) - D(y)`` for any ``y`` in the balls bounds the primal suboptimality. The primal
+point is ``K^-1 (z + b)``, the displacements whose forces are exactly the thresholded split
+variable (zero off the contact; it converges in far fewer sweeps than the u-step's iterate),
+and the dual point is ``K^-1 (U - u)`` (the optimality condition ``u = U - K y`` read
+backwards), which the imaginary part of the u-step's complex solve already holds, made
+feasible (on the thresholded forces' support put on the sphere ``|y_i| = lam`` where the
+optimum has it, elsewhere projected onto the ball). The best primal point seen so far is
+kept, and the dual bound is the best point on the segment from the best dual point so far to
+the new one (`DualBound`; the feasible set is convex). The solver stops when the gap is at
+most ``tolerance * P``: the returned objective is then within ``tolerance`` (relative) of
+the optimum. The primal point costs one real solve with K: gap checks are spaced by how far
+the last gap was from the target, the first primal point waits for a positive dual bound
+(the objective is never negative, so a lower bound <= 0 certifies nothing), and once the
+primal point stops improving against the gap it is refreshed only every ``PRIMAL_REFRESH``
+sweeps (the dual point, nearly free, at every check).
 """
 
 from __future__ import annotations
@@ -51,7 +53,7 @@ DEFAULT_TOLERANCE = 1e-4  # relative duality gap at which the solver stops
 RELAXATION = 1.8  # ADMM over-relaxation factor (Boyd et al. 2011, sec. 3.4.3)
 CHECK_SPACING = ((10.0, 2), (1000.0, 4), (np.inf, 8))  # (gap / target below, sweeps to the next gap check)
 PRIMAL_REFRESH = 8  # sweeps between primal points once they stop improving against the gap
-SWEEP_NOISE = 4  # sweep-count changes within this band between frames do not move the penalty
+REPROBE_FRAMES = 16  # warm frames between re-probes of the penalty levels next to the best
 QUICK_SOLVE = 4  # a frame solved within this many sweeps leaves the warm-start penalty alone
 ANDERSON_MEMORY = 5  # past ADMM sweeps combined by Anderson acceleration (0 = plain ADMM)
 COLD_PENALTY = 2.0**-5.5  # cold-start rho = COLD_PENALTY / s_min^2; tuned on dome presses (bench/)
@@ -67,15 +69,40 @@ def spd_factor(matrix: sp.spmatrix) -> spla.SuperLU:
 @dataclass(frozen=True)
 class SolverState:
     """ADMM iterates kept for a warm start: split variable z (N), scaled multiplier w (N),
-    the penalty level (``rho = 2**level``) they belong to, and the penalty search: the
-    direction of the last level step and the sweep counts of this and the previous frame."""
+    the penalty level (``rho = 2**level``) they belong to, and the penalty search's record:
+    ``sweeps`` maps each warm-start level tried since the last re-probe to its mean sweep
+    count and number of frames, ``frames`` counts the warm frames recorded."""
 
     z: np.ndarray
     w: np.ndarray
     level: int
-    direction: int
-    iterations: int
-    previous_iterations: float
+    sweeps: dict[int, tuple[float, int]]
+    frames: int
+
+    def next_level(self, clamp) -> int:
+        """The level for the next warm frame: this state's level while nothing is recorded,
+        then an untried neighbour of the best level so far (upwards first), else the best.
+        ``clamp`` keeps a level in the useful range."""
+        if not self.sweeps:
+            return self.level
+        best = min(self.sweeps, key=lambda level: self.sweeps[level][0])
+        for neighbour in (clamp(best + 1), clamp(best - 1)):
+            if neighbour not in self.sweeps:
+                return neighbour
+        return best
+
+    def recorded(self, z: np.ndarray, w: np.ndarray, level: int, sweeps: int) -> "SolverState":
+        """The state after a warm frame solved at ``level`` in ``sweeps`` sweeps. Every
+        REPROBE_FRAMES frames the record keeps only its best level, so both neighbours are
+        tried again (the best penalty drifts as the contact changes)."""
+        record = dict(self.sweeps)
+        mean, count = record.get(level, (0.0, 0))
+        record[level] = (mean + (sweeps - mean) / (count + 1), count + 1)
+        frames = self.frames + 1
+        if frames % REPROBE_FRAMES == 0:
+            best = min(record, key=lambda key: record[key][0])
+            record = {best: record[best]}
+        return SolverState(z, w, level, record, frames)
 
 
 @dataclass(frozen=True)
@@ -135,7 +162,6 @@ class GroupSparseSolver:
         """Minimise the objective for observed free displacements ``U`` (n,) m and load ``b`` (n,) N."""
         K = self.K
         data_force = K @ observed - load  # K U - b, N
-        direction, previous_iterations = 1, np.inf
         if state is None:
             # A cold start begins from no force anywhere (the sparse prior), at a penalty fixed
             # on K's softest mode: rho s_min^2 = COLD_PENALTY, the best level measured on dome
@@ -144,23 +170,18 @@ class GroupSparseSolver:
             level = self.cold_level
             z, w = np.zeros_like(data_force), np.zeros_like(data_force)
         else:
-            # Warm starts tune the penalty across frames by hill climbing: keep stepping the
-            # level in one direction while the sweep count falls, turn back when it rises,
-            # stay while it holds within SWEEP_NOISE (a resting level probes upwards once the
-            # count rises). Rescaling w keeps the multiplier rho * w.
-            change = state.iterations - state.previous_iterations
-            if change < -SWEEP_NOISE:
-                direction = state.direction if state.direction else 1
-            elif change > SWEEP_NOISE:
-                direction = -state.direction if state.direction else 1
-            else:
-                direction = 0
-            level, previous_iterations = self._clamp(state.level + direction), state.iterations
+            # Warm starts search the penalty across frames: each level tried keeps its mean
+            # sweep count, and the next frame runs at an untried neighbour of the best level
+            # or at the best (`SolverState.next_level`). The best warm level is not the cold
+            # one: it sits one above it at 400 and 1,000 vertices, at it at 2,500. Rescaling
+            # w keeps the multiplier rho * w.
+            level = state.next_level(self._clamp)
             z, w = state.z.copy(), state.w * 2.0 ** (state.level - level)
         lu, rho = self._factor(level), 2.0**level
         root_rho = np.sqrt(rho)
         threshold = sparsity / rho
-        best_u, best_objective, best_dual, gap = observed, np.inf, -np.inf, np.inf
+        best_u, best_objective, gap = observed, np.inf, np.inf
+        dual = DualBound(K, data_force)
         size = len(z)
         state_now = np.concatenate([z, w])  # the fixed-point variable (z, w) of the sweeps
         z, w = state_now[:size], state_now[size:]
@@ -170,7 +191,6 @@ class GroupSparseSolver:
         primal_settled, last_primal = False, 0
         rhs = np.empty(size, dtype=np.complex128)
         rhs.real = observed
-        relaxed_load = RELAXATION * load
         mixed, scratch, norms = np.empty(size), np.empty(size), np.empty(size // 3)
         for iteration in range(1, max_iterations + 1):
             # Re[(I + i s K)^-1 (U + i s q)] = (I + rho K^2)^-1 (U + rho K q), q = z - w + b,
@@ -179,10 +199,13 @@ class GroupSparseSolver:
             scratch += load
             np.multiply(scratch, root_rho, out=rhs.imag)
             solved = lu.solve(rhs)
-            u = solved.real
+            # K u - b without a product with K: the imaginary rows of the complex system read
+            # Im(solved) + s K u = s q, so K u - b = q - b - Im(solved) / s = z - w - Im(solved) / s.
             # mixed = relaxation * (K u - b) + (1 - relaxation) * z
-            np.multiply(K @ u, RELAXATION, out=mixed)
-            mixed -= relaxed_load
+            np.multiply(solved.imag, -1.0 / root_rho, out=mixed)
+            mixed += z
+            mixed -= w
+            mixed *= RELAXATION
             np.multiply(z, 1.0 - RELAXATION, out=scratch)
             mixed += scratch
             # z-step: group soft threshold of mixed + w; then the multiplier step.
@@ -208,13 +231,15 @@ class GroupSparseSolver:
                 # never negative, so a dual <= 0 bounds nothing: the primal solve waits for a
                 # positive one (early sweeps of a warm start; a frame without contact has one
                 # at once).
-                best_dual = max(best_dual, self._dual(-root_rho * solved.imag, data_force, sparsity, norms > 0))
+                best_dual = dual.offer(feasible_multiplier(-root_rho * solved.imag, sparsity, norms > 0))
                 gap = best_objective - best_dual
                 refresh = not primal_settled or iteration - last_primal >= PRIMAL_REFRESH
                 informative = best_dual > 0.0 or iteration == max_iterations
                 if informative and (best_objective == np.inf or (gap > tolerance * best_objective and refresh)):
                     sparse_u = self._forward.solve(z_next + load)
-                    primal = self.objective(sparse_u, observed, load, sparsity)
+                    # Its forces K u - b are z itself (to the solve's round-off).
+                    penalty = sparsity * float(np.linalg.norm(z_next.reshape(-1, 3), axis=1).sum())
+                    primal = 0.5 * float(np.sum((sparse_u - observed) ** 2)) + penalty
                     primal_settled = best_objective - primal < 0.1 * gap
                     last_primal = iteration
                     if primal < best_objective:
@@ -233,21 +258,54 @@ class GroupSparseSolver:
             # Solved within a few sweeps (a frame without contact): it says nothing about
             # the penalty, so the warm start for the next frame stays what it was.
             next_state = state
+        elif state is None:
+            # A cold start's sweep count is not comparable with warm starts': no record yet.
+            next_state = SolverState(z, w, level, {}, 0)
         else:
-            next_state = SolverState(z, w, level, direction, iteration, previous_iterations)
+            next_state = state.recorded(z, w, level, iteration)
         return SolveResult(best_u, next_state, best_objective, gap, iteration, converged)
 
-    def _dual(self, y: np.ndarray, data_force: np.ndarray, sparsity: float, support: np.ndarray) -> float:
-        """Dual objective, m^2, at the multiplier ``y`` (m^2/N) made feasible: groups on the
-        primal's force ``support`` (M,) bool are put on their sphere |y_i| = lam (where the
-        optimum has them; a shortfall there costs the bound to first order), the others
-        projected onto their balls |y_i| <= lam."""
-        groups = y.reshape(-1, 3)
-        norms = np.maximum(np.linalg.norm(groups, axis=1), 1e-300)
-        scale = np.where(support, sparsity / norms, np.minimum(1.0, sparsity / norms))
-        y = (groups * scale[:, None]).ravel()
-        ky = self.K @ y
-        return float(y @ data_force) - 0.5 * float(ky @ ky)
+def feasible_multiplier(y: np.ndarray, sparsity: float, support: np.ndarray) -> np.ndarray:
+    """The multiplier ``y`` (n,) m^2/N made dual feasible: groups on the primal's force
+    ``support`` (M,) bool are put on their sphere |y_i| = lam (where the optimum has them; a
+    shortfall there costs the bound to first order), the others projected onto their balls
+    |y_i| <= lam."""
+    groups = y.reshape(-1, 3)
+    norms = np.maximum(np.linalg.norm(groups, axis=1), 1e-300)
+    scale = np.where(support, sparsity / norms, np.minimum(1.0, sparsity / norms))
+    return (groups * scale[:, None]).ravel()
+
+
+class DualBound:
+    """The best lower bound on the optimum from the dual feasible points offered so far.
+
+    The dual objective ``D(y) = y . (K U - b) - 1/2 |K y|^2`` is a concave quadratic and the
+    feasible set (every |y_i| <= lam) is convex, so the segment from the best point so far
+    to a new one is feasible too: each offer takes the best point on it (closed form, a
+    few dot products), which is never worse than either end.
+    """
+
+    def __init__(self, stiffness: sp.csr_matrix, data_force: np.ndarray):
+        self._K, self._data_force = stiffness, data_force
+        self._y: np.ndarray | None = None
+        self._ky: np.ndarray | None = None
+        self.value = -np.inf
+
+    def offer(self, y: np.ndarray) -> float:
+        """Offer a dual feasible ``y`` (n,) m^2/N; returns the bound after it, m^2."""
+        ky = self._K @ y
+        if self._y is None:
+            self._y, self._ky = y, ky
+            self.value = float(y @ self._data_force) - 0.5 * float(ky @ ky)
+            return self.value
+        step, image_step = y - self._y, ky - self._ky
+        slope = float(step @ self._data_force) - float(self._ky @ image_step)
+        curvature = float(image_step @ image_step)
+        t = min(max(slope / curvature, 0.0), 1.0) if curvature > 0.0 else float(slope > 0.0)
+        if t > 0.0:
+            self._y, self._ky = self._y + t * step, self._ky + t * image_step
+            self.value += t * slope - 0.5 * t * t * curvature
+        return self.value
 
 
 class AndersonAcceleration:

@@ -2,10 +2,12 @@
 
 import numpy as np
 import pytest
+from scipy.optimize import minimize_scalar
 
 cp = pytest.importorskip("cvxpy")
 
 from fem import BubbleModel, elliptic_dome  # noqa: E402
+from fem.sparse_solver import REPROBE_FRAMES, DualBound, SolverState, feasible_multiplier  # noqa: E402
 from fem.synthetic import moving_press  # noqa: E402
 
 # Documented accuracy of the ADMM solve: at the default tolerance the objective is within
@@ -123,3 +125,64 @@ def test_a_solve_stopped_early_still_returns_a_bracketed_primal_point(problem, l
     assert result.iterations == limit and np.isfinite(result.objective) and np.isfinite(result.gap)
     assert result.objective == pytest.approx(solver.objective(result.u, observed, load, 1e-4), rel=1e-12)
     assert best <= result.objective * (1 + 1e-12) and result.objective - result.gap <= best * (1 + 1e-12)
+
+
+def test_dual_bound_takes_the_best_point_on_each_segment(problem):
+    # D is concave on the segment from the best point so far to the offered one, and both
+    # are feasible, so the bound must match a dense search of the segment and never fall.
+    model, frames = problem
+    solver = model._sparse_solver
+    free = model.free_dofs
+    frame = frames[2]
+    data_force = solver.K @ frame.observed.ravel()[free] - model.pressure_load(frame.delta_p).ravel()[free]
+    sparsity = 1e-5
+    rng = np.random.default_rng(3)
+
+    def dual(y):
+        ky = solver.K @ y
+        return y @ data_force - 0.5 * ky @ ky
+
+    bound = DualBound(solver.K, data_force)
+    best_point = None
+    for _ in range(6):
+        raw = rng.normal(scale=sparsity, size=len(free))
+        y = feasible_multiplier(raw, sparsity, rng.random(len(free) // 3) < 0.5)
+        assert np.all(np.linalg.norm(y.reshape(-1, 3), axis=1) <= sparsity * (1 + 1e-12))
+        before = bound.value
+        after = bound.offer(y)
+        if best_point is None:
+            expected = dual(y)
+            best_point = y
+        else:
+            search = minimize_scalar(lambda t: -dual(best_point + t * (y - best_point)), bounds=(0.0, 1.0),
+                                     method="bounded", options={"xatol": 1e-12})
+            ends = {0.0: dual(best_point), 1.0: dual(y), search.x: -search.fun}
+            t = max(ends, key=ends.get)
+            expected = ends[t]
+            best_point = best_point + t * (y - best_point)
+            assert after >= max(before, dual(y)) - 1e-12 * abs(after)
+        assert after == pytest.approx(expected, rel=1e-9)
+
+
+def test_penalty_search_tries_both_neighbours_then_keeps_the_best():
+    clamp = lambda level: min(max(level, -10), 0)  # noqa: E731
+    z = w = np.zeros(3)
+    state = SolverState(z, w, -3, {}, 0)
+    assert state.next_level(clamp) == -3  # nothing recorded: stay (a cold start's count is not comparable)
+    state = state.recorded(z, w, -3, 18)
+    assert state.next_level(clamp) == -2  # upwards first
+    state = state.recorded(z, w, -2, 22)
+    assert state.next_level(clamp) == -4  # -2 was worse: the other side
+    state = state.recorded(z, w, -4, 25)
+    assert state.next_level(clamp) == -3  # both neighbours worse: the best
+    state = state.recorded(z, w, -3, 16)
+    assert state.sweeps[-3] == (17.0, 2)  # running mean over the frames at that level
+    # At the clamp's edge the missing neighbour is the edge itself, already tried.
+    edge = SolverState(z, w, 0, {0: (10.0, 3), -1: (12.0, 1)}, 4)
+    assert edge.next_level(clamp) == 0
+    # Every REPROBE_FRAMES frames only the best level's record survives, so both
+    # neighbours are tried again.
+    while state.frames % REPROBE_FRAMES != REPROBE_FRAMES - 1:
+        state = state.recorded(z, w, -3, 17)
+    state = state.recorded(z, w, -3, 17)
+    assert list(state.sweeps) == [-3] and state.next_level(clamp) == -2
