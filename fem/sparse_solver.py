@@ -35,9 +35,9 @@ the new one (`DualBound`; the feasible set is convex). The solver stops when the
 most ``tolerance * P``: the returned objective is then within ``tolerance`` (relative) of
 the optimum. The primal point costs one real solve with K: gap checks are spaced by how far
 the last gap was from the target, the first primal point waits for a positive dual bound
-(the objective is never negative, so a lower bound <= 0 certifies nothing), and once the
-primal point stops improving against the gap it is refreshed only every ``PRIMAL_REFRESH``
-sweeps (the dual point, nearly free, at every check).
+(the objective is never negative, so a lower bound <= 0 certifies nothing), and it is
+refreshed only every ``PRIMAL_REFRESH`` sweeps, since it converges well ahead of the dual
+point (which is nearly free, and taken at every check).
 """
 
 from __future__ import annotations
@@ -51,8 +51,8 @@ from scipy.linalg import lapack
 
 DEFAULT_TOLERANCE = 1e-4  # relative duality gap at which the solver stops
 RELAXATION = 1.8  # ADMM over-relaxation factor (Boyd et al. 2011, sec. 3.4.3)
-CHECK_SPACING = ((10.0, 2), (1000.0, 4), (np.inf, 8))  # (gap / target below, sweeps to the next gap check)
-PRIMAL_REFRESH = 8  # sweeps between primal points once they stop improving against the gap
+CHECK_SPACING = ((10.0, 1), (1000.0, 2), (np.inf, 8))  # (gap / target below, sweeps to the next gap check)
+PRIMAL_REFRESH = 8  # sweeps between primal points
 REPROBE_FRAMES = 16  # warm frames between re-probes of the penalty levels next to the best
 QUICK_SOLVE = 4  # a frame solved within this many sweeps leaves the warm-start penalty alone
 ANDERSON_MEMORY = 5  # past ADMM sweeps combined by Anderson acceleration (0 = plain ADMM)
@@ -188,7 +188,7 @@ class GroupSparseSolver:
         acceleration = AndersonAcceleration(ANDERSON_MEMORY)
         iteration = 0
         next_check = CHECK_SPACING[0][1]
-        primal_settled, last_primal = False, 0
+        last_primal = 0
         rhs = np.empty(size, dtype=np.complex128)
         rhs.real = observed
         mixed, scratch, norms = np.empty(size), np.empty(size), np.empty(size // 3)
@@ -225,22 +225,21 @@ class GroupSparseSolver:
             if iteration == next_check or iteration == max_iterations:
                 # Dual point: K^-1 (U - u) = -s Im(solved), made feasible on the support of z
                 # (norms > 0 there). Primal point: the displacements whose forces are exactly
-                # the thresholded z (zero off the contact); it costs a real solve, so once it
-                # has stopped improving against the gap it is refreshed only every
-                # PRIMAL_REFRESH sweeps. Any such pair brackets the optimum. The objective is
+                # the thresholded z (zero off the contact); it costs a real solve, so it is
+                # refreshed only every PRIMAL_REFRESH sweeps (it converges well ahead of the
+                # dual: the gap is the dual's to close). Any such pair brackets the optimum. The objective is
                 # never negative, so a dual <= 0 bounds nothing: the primal solve waits for a
                 # positive one (early sweeps of a warm start; a frame without contact has one
                 # at once).
                 best_dual = dual.offer(feasible_multiplier(-root_rho * solved.imag, sparsity, norms > 0))
                 gap = best_objective - best_dual
-                refresh = not primal_settled or iteration - last_primal >= PRIMAL_REFRESH
+                refresh = iteration - last_primal >= PRIMAL_REFRESH
                 informative = best_dual > 0.0 or iteration == max_iterations
                 if informative and (best_objective == np.inf or (gap > tolerance * best_objective and refresh)):
                     sparse_u = self._forward.solve(z_next + load)
                     # Its forces K u - b are z itself (to the solve's round-off).
                     penalty = sparsity * float(np.linalg.norm(z_next.reshape(-1, 3), axis=1).sum())
                     primal = 0.5 * float(np.sum((sparse_u - observed) ** 2)) + penalty
-                    primal_settled = best_objective - primal < 0.1 * gap
                     last_primal = iteration
                     if primal < best_objective:
                         best_u, best_objective = sparse_u, primal
