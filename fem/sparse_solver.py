@@ -227,10 +227,10 @@ class GroupSparseSolver:
                 # (norms > 0 there). Primal point: the displacements whose forces are exactly
                 # the thresholded z (zero off the contact); it costs a real solve, so it is
                 # refreshed only every PRIMAL_REFRESH sweeps (it converges well ahead of the
-                # dual: the gap is the dual's to close). Any such pair brackets the optimum. The objective is
-                # never negative, so a dual <= 0 bounds nothing: the primal solve waits for a
-                # positive one (early sweeps of a warm start; a frame without contact has one
-                # at once).
+                # dual: the gap is the dual's to close). Any such pair brackets the optimum.
+                # The objective is never negative, so a dual <= 0 bounds nothing: the primal
+                # solve waits for a positive one (early sweeps of a warm start; a frame
+                # without contact has one at once).
                 best_dual = dual.offer(feasible_multiplier(-root_rho * solved.imag, sparsity, norms > 0))
                 gap = best_objective - best_dual
                 refresh = iteration - last_primal >= PRIMAL_REFRESH
@@ -303,7 +303,7 @@ class DualBound:
         t = min(max(slope / curvature, 0.0), 1.0) if curvature > 0.0 else float(slope > 0.0)
         if t > 0.0:
             self._y, self._ky = self._y + t * step, self._ky + t * image_step
-            self.value += t * slope - 0.5 * t * t * curvature
+            self.value = float(self._y @ self._data_force) - 0.5 * float(self._ky @ self._ky)
         return self.value
 
 
