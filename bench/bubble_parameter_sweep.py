@@ -1,22 +1,27 @@
 """How the simulated bubble's held-out errors depend on the three calibrated parameters.
 
-Run: ``.venv/bin/python bench/bubble_parameter_sweep.py`` (about 5 minutes on two cores; the
-shipped ``data/recordings/sim-*``).
+Run: ``.venv/bin/python bench/bubble_parameter_sweep.py`` (about 11 minutes on two cores;
+the shipped ``data/recordings/sim-*``), or with ``--model-only`` (about 2 minutes).
 
 ``tars demo`` calibrates on 20 frames of the first press of each indenter and scores the ten
 other presses through the RGB-D front end. This script scores those same ten presses, the
 same way, for a grid of parameters instead of the calibrated ones: membrane stiffness E*t,
 and the sparsity as its scale ``lambda * E*t`` (m; the calibration searches this scale), at
-Poisson ratio 0.5 (in a scratch sweep at the 10 mm scale it beat 0.3 and 0.4 at every
-stiffness from 600 to 1100 N/m). The shipped
-calibration is scored first. The table shows how far the parameters a 20-frame calibration
-finds are from the best the pipeline could do with these presses, and which way the normal
-and the shear errors pull.
+Poisson ratio 0.5 (it beat 0.3 and 0.4 at every stiffness from 600 to 1100 N/m at the 10 mm
+scale, and 0.4 at the grid's best points). The shipped calibration is scored first.
+
+``--model-only`` feeds the FEM the simulator's own displacements and pressure on the
+simulator's mesh instead (the demo's "no camera" row), over a wider grid that includes the
+Poisson ratio and the direct estimate (scale 0): the best these presses allow the linear
+membrane model with perfect displacements. Both grids choose parameters on the held-out
+presses themselves, so their best points are optimistic bounds, not what a calibration
+can expect.
 
 Errors: RMSE of the net force split along the contact normal, as % of the peak normal or
 shear force over the frames (as ``tars demo`` prints them).
 """
 
+import argparse
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
@@ -30,14 +35,15 @@ sys.path.insert(0, str(ROOT))
 
 from calibration.bubble import Calibration  # noqa: E402
 from calibration.bubble_estimates import estimate_recording  # noqa: E402
-from calibration.demo import INDENTERS  # noqa: E402
+from calibration.demo import INDENTERS, model_only_errors  # noqa: E402
 from calibration.errors import error_table  # noqa: E402
 from tactile.bubble import load_sensor, open_recording  # noqa: E402
 
 DATA = ROOT / "data"
-STIFFNESSES = (600.0, 800.0, 1000.0, 1200.0)  # N/m
-SPARSITY_SCALES = (0.01, 0.02, 0.03, 0.05)  # m, lambda * E*t
-POISSON = 0.5
+CAMERA_GRID = {"poisson": (0.5,), "stiffness": (350.0, 450.0, 600.0, 800.0, 1000.0, 1200.0),  # N/m
+               "scale": (0.003, 0.005, 0.01, 0.02, 0.03, 0.05)}  # m, lambda * E*t
+MODEL_GRID = {"poisson": (0.3, 0.4, 0.5), "stiffness": (500.0, 700.0, 900.0, 1100.0, 1400.0, 1800.0),
+              "scale": (0.0, 0.001, 0.003, 0.01, 0.03, 0.1)}
 WORKERS = 2
 
 
@@ -47,43 +53,64 @@ def held_out_recordings() -> list:
     return sorted(p for p in (DATA / "recordings").glob("sim-*") if p.is_dir() and p.name not in fitting)
 
 
-def score(parameters: tuple) -> tuple:
-    """(normal %, shear %) of the held-out presses for (E*t N/m, Poisson, lambda m^2/N)."""
-    stiffness, poisson, sparsity = parameters
+def _percentages(errors: dict) -> tuple:
+    return (100.0 * errors["normal_rmse_n"] / errors["peak_normal_n"],
+            100.0 * errors["shear_rmse_n"] / errors["peak_shear_n"])
+
+
+def _calibration(stiffness: float, poisson: float, scale: float) -> Calibration:
+    shipped = Calibration.load(DATA / "calibrations" / "sim-bubble.json")
+    return replace(shipped, stiffness=stiffness, poisson=poisson, sparsity=scale / stiffness)
+
+
+def score_camera(parameters: tuple) -> tuple:
+    """(normal %, shear %) of the held-out presses through the RGB-D front end, for
+    (E*t N/m, Poisson, scale m)."""
     description = load_sensor(DATA / "sensors" / "sim-bubble.json")
-    calibration = replace(Calibration.load(DATA / "calibrations" / "sim-bubble.json"),
-                          stiffness=stiffness, poisson=poisson, sparsity=sparsity)
+    calibration = _calibration(*parameters)
     estimated, truth, normals = [], [], []
     for directory in held_out_recordings():
         table = estimate_recording(open_recording(directory), description, calibration, progress=False)
         estimated.append(table.wrench[:, :3])
         truth.append(table.truth)
         normals.append(table.contact_normal)
-    errors = error_table(np.concatenate(estimated), np.concatenate(truth), normals=np.concatenate(normals))
-    return (100.0 * errors["normal_rmse_n"] / errors["peak_normal_n"],
-            100.0 * errors["shear_rmse_n"] / errors["peak_shear_n"])
+    return _percentages(error_table(np.concatenate(estimated), np.concatenate(truth),
+                                    normals=np.concatenate(normals)))
+
+
+def score_model_only(parameters: tuple) -> tuple:
+    """(normal %, shear %) of the held-out presses from the simulator's own displacements."""
+    return _percentages(model_only_errors(held_out_recordings(), _calibration(*parameters)))
 
 
 def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model-only", action="store_true",
+                        help="the simulator's displacements instead of the RGB-D front end")
+    args = parser.parse_args()
+    grid, score = (MODEL_GRID, score_model_only) if args.model_only else (CAMERA_GRID, score_camera)
     print(common.machine_line())
     shipped = Calibration.load(DATA / "calibrations" / "sim-bubble.json")
-    grid = [(e, POISSON, scale / e) for e in STIFFNESSES for scale in SPARSITY_SCALES]
-    points = [(shipped.stiffness, shipped.poisson, shipped.sparsity)] + grid
+    points = [(e, nu, scale) for nu in grid["poisson"] for e in grid["stiffness"] for scale in grid["scale"]]
+    shipped_point = (shipped.stiffness, shipped.poisson, shipped.sparsity * shipped.stiffness)
     with ProcessPoolExecutor(WORKERS) as pool:
-        results = list(pool.map(score, points))
-    normal, shear = results[0]
-    print(f"{len(held_out_recordings())} held-out presses, RGB-D front end; normal / shear RMSE as % of peak")
+        results = list(pool.map(score, [shipped_point] + points))
+    source = "the simulator's displacements" if args.model_only else "RGB-D front end"
+    print(f"{len(held_out_recordings())} held-out presses, {source}; normal / shear RMSE as % of peak")
     print(f"shipped calibration (E*t {shipped.stiffness:.0f} N/m, Poisson {shipped.poisson:.2f}, "
-          f"scale {shipped.sparsity * shipped.stiffness * 1e3:.0f} mm): {normal:.1f}% / {shear:.1f}%")
-    print("grid at Poisson 0.5, rows E*t (N/m), columns sparsity scale lambda * E*t (mm):")
-    print("E*t    " + "".join(f"{scale * 1e3:>14.0f}" for scale in SPARSITY_SCALES))
-    for i, stiffness in enumerate(STIFFNESSES):
-        cells = results[1 + i * len(SPARSITY_SCALES):1 + (i + 1) * len(SPARSITY_SCALES)]
-        print(f"{stiffness:6.0f} " + "".join(f"{n:6.1f} / {s:5.1f}" for n, s in cells))
-    best = min(range(len(grid)), key=lambda k: max(results[1 + k][0] / 5.0, results[1 + k][1] / 10.0))
-    e, _, lam = grid[best]
-    print(f"closest to the 5% / 10% targets: E*t {e:.0f} N/m, scale {lam * e * 1e3:.0f} mm: "
-          f"{results[1 + best][0]:.1f}% / {results[1 + best][1]:.1f}%")
+          f"scale {shipped_point[2] * 1e3:.0f} mm): {results[0][0]:.1f}% / {results[0][1]:.1f}%")
+    cells = dict(zip(points, results[1:]))
+    for nu in grid["poisson"]:
+        print(f"Poisson {nu}: rows E*t (N/m), columns sparsity scale lambda * E*t (mm):")
+        print("E*t    " + "".join(f"{scale * 1e3:>14.0f}" for scale in grid["scale"]))
+        for e in grid["stiffness"]:
+            print(f"{e:6.0f} " + "".join(f"{cells[(e, nu, s)][0]:6.1f} / {cells[(e, nu, s)][1]:5.1f}"
+                                         for s in grid["scale"]))
+    least = min(points, key=lambda p: cells[p][0])
+    closest = min(points, key=lambda p: max(cells[p][0] / 5.0, cells[p][1] / 10.0))
+    for label, (e, nu, scale) in (("least normal error", least), ("closest to the 5% / 10% targets", closest)):
+        print(f"{label}: E*t {e:.0f} N/m, Poisson {nu}, scale {scale * 1e3:.0f} mm: "
+              f"{cells[(e, nu, scale)][0]:.1f}% / {cells[(e, nu, scale)][1]:.1f}%")
 
 
 if __name__ == "__main__":
