@@ -15,8 +15,9 @@ matrix has a positive definite Hermitian part (I), so it is factorised without p
 penalty rho lives on a ladder of powers of two, each level's factorisation cached on the
 solver: a cold start begins from zero force at a level fixed on K's softest mode, warm
 starts carry the previous frame's iterates and search the level from frame to frame on the
-sweep counts each level took (`SolverState`), both within the range that K's spectrum makes
-useful. The z-step is a group soft threshold. Anderson acceleration of the (z, w)
+sweep counts each level took, jumping where the residual balance points when a change of
+contact makes a frame take far more sweeps (`SolverState`), both within the range that K's
+spectrum makes useful. The z-step is a group soft threshold. Anderson acceleration of the (z, w)
 fixed-point iteration about halves the number of sweeps.
 
 Stopping rule: the duality gap. The dual of the problem is::
@@ -53,6 +54,8 @@ DEFAULT_TOLERANCE = 1e-4  # relative duality gap at which the solver stops
 RELAXATION = 1.8  # ADMM over-relaxation factor (Boyd et al. 2011, sec. 3.4.3)
 CHECK_SPACING = ((10.0, 1), (1000.0, 2), (np.inf, 8))  # (gap / target below, sweeps to the next gap check)
 PRIMAL_REFRESH = 8  # sweeps between primal points
+SURGE = 2.0  # a frame taking this many times its level's mean sweeps means the best level moved
+BALANCE_SLOPE = 0.4  # decades of primal / dual residual ratio lost per penalty level (0.3-0.5 measured)
 REPROBE_FRAMES = 16  # warm frames between re-probes of the penalty levels next to the best
 QUICK_SOLVE = 4  # a frame solved within this many sweeps leaves the warm-start penalty alone
 ANDERSON_MEMORY = 5  # past ADMM sweeps combined by Anderson acceleration (0 = plain ADMM)
@@ -68,41 +71,65 @@ def spd_factor(matrix: sp.spmatrix) -> spla.SuperLU:
 
 @dataclass(frozen=True)
 class SolverState:
-    """ADMM iterates kept for a warm start: split variable z (N), scaled multiplier w (N),
-    the penalty level (``rho = 2**level``) they belong to, and the penalty search's record:
-    ``sweeps`` maps each warm-start level tried since the last re-probe to its mean sweep
-    count and number of frames, ``frames`` counts the warm frames recorded."""
+    """ADMM iterates kept for a warm start and the penalty search's record.
+
+    Attributes:
+        z: split variable, N. w: scaled multiplier, N.
+        level: the penalty level (``rho = 2**level``) they belong to.
+        sweeps: each warm-start level tried since the last re-probe -> (mean sweep count,
+            frames).
+        frames: warm frames recorded.
+        balance: ``log10(primal residual / dual residual)`` at the end of this frame's solve
+            (nan if unknown). At a fixed level it falls about BALANCE_SLOPE per level of
+            the penalty, and it moves when the contact changes which level is best.
+        target: the level to restart the search from, after a surge (None: ``level``).
+    """
 
     z: np.ndarray
     w: np.ndarray
     level: int
     sweeps: dict[int, tuple[float, int]]
     frames: int
+    balance: float = np.nan
+    target: int | None = None
 
     def next_level(self, clamp) -> int:
-        """The level for the next warm frame: this state's level while nothing is recorded,
-        then an untried neighbour of the best level so far (upwards first), else the best.
-        ``clamp`` keeps a level in the useful range."""
+        """The level for the next warm frame: the target (or this state's level) while
+        nothing is recorded, then an untried neighbour of the best level so far (upwards
+        first), else the best. ``clamp`` keeps a level in the useful range."""
         if not self.sweeps:
-            return self.level
+            return clamp(self.level if self.target is None else self.target)
         best = min(self.sweeps, key=lambda level: self.sweeps[level][0])
         for neighbour in (clamp(best + 1), clamp(best - 1)):
             if neighbour not in self.sweeps:
                 return neighbour
         return best
 
-    def recorded(self, z: np.ndarray, w: np.ndarray, level: int, sweeps: int) -> "SolverState":
-        """The state after a warm frame solved at ``level`` in ``sweeps`` sweeps. Every
-        REPROBE_FRAMES frames the record keeps only its best level, so both neighbours are
-        tried again (the best penalty drifts as the contact changes)."""
+    def recorded(self, z: np.ndarray, w: np.ndarray, level: int, sweeps: int,
+                 balance: float = np.nan) -> "SolverState":
+        """The state after a warm frame solved at ``level`` in ``sweeps`` sweeps, ending with
+        residual ``balance``.
+
+        A surge (more than SURGE times the level's mean) at the level of the frame before
+        means the contact moved the best level (a press starting or ending: 30 sweeps can
+        become 400). The change of the residual balance since that frame says where to:
+        the search restarts at ``level + round(change / BALANCE_SLOPE)`` with an empty record.
+        Every REPROBE_FRAMES frames the record keeps only its best level, so both
+        neighbours are tried again (the best penalty drifts as the contact changes).
+        """
         record = dict(self.sweeps)
         mean, count = record.get(level, (0.0, 0))
-        record[level] = (mean + (sweeps - mean) / (count + 1), count + 1)
         frames = self.frames + 1
+        comparable = level == self.level and np.isfinite(balance) and np.isfinite(self.balance)
+        if count and sweeps > SURGE * mean and comparable:
+            shift = int(np.round((balance - self.balance) / BALANCE_SLOPE))
+            if shift:
+                return SolverState(z, w, level, {}, frames, balance, level + shift)
+        record[level] = (mean + (sweeps - mean) / (count + 1), count + 1)
         if frames % REPROBE_FRAMES == 0:
             best = min(record, key=lambda key: record[key][0])
             record = {best: record[best]}
-        return SolverState(z, w, level, record, frames)
+        return SolverState(z, w, level, record, frames, balance)
 
 
 @dataclass(frozen=True)
@@ -162,6 +189,10 @@ class GroupSparseSolver:
         """Minimise the objective for observed free displacements ``U`` (n,) m and load ``b`` (n,) N."""
         K = self.K
         data_force = K @ observed - load  # K U - b, N
+        if not np.any(data_force):
+            # The observation carries no force at all (a reference frame: U = 0, dp = 0): u = U
+            # is the optimum, objective 0, and no dual bound would ever be positive.
+            return SolveResult(observed.copy(), state, 0.0, 0.0, 0, True)
         if state is None:
             # A cold start begins from no force anywhere (the sparse prior), at a penalty fixed
             # on K's softest mode: rho s_min^2 = COLD_PENALTY, the best level measured on dome
@@ -172,7 +203,8 @@ class GroupSparseSolver:
         else:
             # Warm starts search the penalty across frames: each level tried keeps its mean
             # sweep count, and the next frame runs at an untried neighbour of the best level
-            # or at the best (`SolverState.next_level`). The best warm level is not the cold
+            # or at the best (`SolverState.next_level`); a surge of sweeps restarts the
+            # search where the residual balance points (`SolverState.recorded`). The best warm level is not the cold
             # one: it sits one above it at 400 and 1,000 vertices, at it at 2,500. Rescaling
             # w keeps the multiplier rho * w.
             level = state.next_level(self._clamp)
@@ -187,6 +219,7 @@ class GroupSparseSolver:
         z, w = state_now[:size], state_now[size:]
         acceleration = AndersonAcceleration(ANDERSON_MEMORY)
         iteration = 0
+        balance = np.nan
         next_check = CHECK_SPACING[0][1]
         last_primal = 0
         rhs = np.empty(size, dtype=np.complex128)
@@ -245,6 +278,12 @@ class GroupSparseSolver:
                         best_u, best_objective = sparse_u, primal
                     gap = best_objective - best_dual
                 if best_objective < np.inf and gap <= tolerance * best_objective:
+                    # Residual balance for the penalty search: primal residual K u - b - z
+                    # against the dual residual rho K (z_next - z) of this sweep.
+                    primal_residual = np.linalg.norm(z - w - solved.imag / root_rho - z_next)
+                    dual_residual = rho * np.linalg.norm(K @ (z_next - z))
+                    if primal_residual > 0.0 and dual_residual > 0.0:
+                        balance = float(np.log10(primal_residual / dual_residual))
                     z, w = z_next, w_next
                     break
                 # Space the checks by how far the gap still is from the target.
@@ -259,9 +298,9 @@ class GroupSparseSolver:
             next_state = state
         elif state is None:
             # A cold start's sweep count is not comparable with warm starts': no record yet.
-            next_state = SolverState(z, w, level, {}, 0)
+            next_state = SolverState(z, w, level, {}, 0, balance)
         else:
-            next_state = state.recorded(z, w, level, iteration)
+            next_state = state.recorded(z, w, level, iteration, balance)
         return SolveResult(best_u, next_state, best_objective, gap, iteration, converged)
 
 def feasible_multiplier(y: np.ndarray, sparsity: float, support: np.ndarray) -> np.ndarray:

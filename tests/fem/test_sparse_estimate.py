@@ -186,3 +186,35 @@ def test_penalty_search_tries_both_neighbours_then_keeps_the_best():
         state = state.recorded(z, w, -3, 17)
     state = state.recorded(z, w, -3, 17)
     assert list(state.sweeps) == [-3] and state.next_level(clamp) == -2
+
+
+def test_a_frame_without_any_force_is_solved_at_once(problem):
+    # A reference frame (U = 0, dp = 0) has the optimum u = 0 with objective 0; no dual
+    # bound can be positive there, so the solver must recognise it instead of sweeping to
+    # its iteration limit.
+    model, frames = problem
+    zero = np.zeros((model.n_vertices, 3))
+    previous = model.estimate(frames[2].observed, frames[2].delta_p, sparsity=1e-5)
+    estimate = model.estimate(zero, 0.0, sparsity=1e-5, initial=previous)
+    assert estimate.solve.converged and estimate.solve.iterations == 0
+    assert estimate.solve.objective == 0.0 and np.all(estimate.forces == 0.0)
+    assert estimate.solve.state is previous.solve.state  # the warm start carries over
+    # A pressure change alone is a force (dp a n) and is solved as usual.
+    pressed = model.estimate(zero, 50.0, sparsity=1e-5)
+    assert pressed.solve.iterations > 0 and pressed.solve.converged
+
+
+def test_a_surge_of_sweeps_restarts_the_penalty_search_where_the_residuals_point():
+    z = w = np.zeros(3)
+    state = SolverState(z, w, -12, {-12: (10.0, 6), -11: (14.0, 1), -13: (15.0, 1)}, 8, balance=0.5)
+    # Within SURGE of the mean: recorded as usual, whatever the balance does.
+    calm = state.recorded(z, w, -12, 15, balance=-0.7)
+    assert calm.sweeps[-12] == (pytest.approx(75.0 / 7), 7) and calm.target is None
+    # A surge with the balance down 1.2 decades: about three levels lower, record cleared.
+    surged = state.recorded(z, w, -12, 60, balance=-0.7)
+    assert surged.sweeps == {} and surged.target == -15
+    assert surged.next_level(lambda level: min(max(level, -30), -6)) == -15
+    assert surged.next_level(lambda level: min(max(level, -14), -6)) == -14  # clamped
+    # No balance to compare (a different level, or an unknown one): recorded as usual.
+    assert state.recorded(z, w, -11, 60, balance=-0.7).target is None
+    assert SolverState(z, w, -12, {-12: (10.0, 6)}, 8).recorded(z, w, -12, 60, balance=-0.7).target is None
