@@ -105,10 +105,10 @@ class SolverState:
                 return neighbour
         return best
 
-    def recorded(self, z: np.ndarray, w: np.ndarray, level: int, sweeps: int,
-                 balance: float = np.nan) -> "SolverState":
+    def recorded(self, z: np.ndarray, w: np.ndarray, level: int, sweeps: int, balance: float,
+                 clamp) -> "SolverState":
         """The state after a warm frame solved at ``level`` in ``sweeps`` sweeps, ending with
-        residual ``balance``.
+        residual ``balance`` (nan if unknown); ``clamp`` keeps a level in the useful range.
 
         A surge (more than SURGE times the level's mean) at the level of the frame before
         means the contact moved the best level (a press starting or ending: 30 sweeps can
@@ -122,9 +122,9 @@ class SolverState:
         frames = self.frames + 1
         comparable = level == self.level and np.isfinite(balance) and np.isfinite(self.balance)
         if count and sweeps > SURGE * mean and comparable:
-            shift = int(np.round((balance - self.balance) / BALANCE_SLOPE))
-            if shift:
-                return SolverState(z, w, level, {}, frames, balance, level + shift)
+            target = clamp(level + int(np.round((balance - self.balance) / BALANCE_SLOPE)))
+            if target != level:
+                return SolverState(z, w, level, {}, frames, balance, target)
         record[level] = (mean + (sweeps - mean) / (count + 1), count + 1)
         if frames % REPROBE_FRAMES == 0:
             best = min(record, key=lambda key: record[key][0])
@@ -204,9 +204,9 @@ class GroupSparseSolver:
             # Warm starts search the penalty across frames: each level tried keeps its mean
             # sweep count, and the next frame runs at an untried neighbour of the best level
             # or at the best (`SolverState.next_level`); a surge of sweeps restarts the
-            # search where the residual balance points (`SolverState.recorded`). The best warm level is not the cold
-            # one: it sits one above it at 400 and 1,000 vertices, at it at 2,500. Rescaling
-            # w keeps the multiplier rho * w.
+            # search where the residual balance points (`SolverState.recorded`). The best
+            # warm level is not the cold one: it sits one above it at 400 and 1,000
+            # vertices, at it at 2,500. Rescaling w keeps the multiplier rho * w.
             level = state.next_level(self._clamp)
             z, w = state.z.copy(), state.w * 2.0 ** (state.level - level)
         lu, rho = self._factor(level), 2.0**level
@@ -287,10 +287,14 @@ class GroupSparseSolver:
                     z, w = z_next, w_next
                     break
                 # Space the checks by how far the gap still is from the target.
-                excess = gap / (tolerance * best_objective) if best_objective < np.inf else np.inf
+                excess = gap / (tolerance * best_objective) if 0.0 < best_objective < np.inf else np.inf
                 next_check = iteration + next(step for bound, step in CHECK_SPACING if excess <= bound)
             state_now = acceleration.extrapolate(state_now, image)
             z, w = state_now[:size], state_now[size:]
+        if best_objective < np.inf:
+            # The loop took the primal point's forces from z; report its exact objective.
+            best_objective = self.objective(best_u, observed, load, sparsity)
+            gap = max(best_objective - dual.value, 0.0)
         converged = best_objective < np.inf and gap <= tolerance * best_objective
         if iteration <= QUICK_SOLVE:
             # Solved within a few sweeps (a frame without contact): it says nothing about
@@ -300,8 +304,9 @@ class GroupSparseSolver:
             # A cold start's sweep count is not comparable with warm starts': no record yet.
             next_state = SolverState(z, w, level, {}, 0, balance)
         else:
-            next_state = state.recorded(z, w, level, iteration, balance)
+            next_state = state.recorded(z, w, level, iteration, balance, self._clamp)
         return SolveResult(best_u, next_state, best_objective, gap, iteration, converged)
+
 
 def feasible_multiplier(y: np.ndarray, sparsity: float, support: np.ndarray) -> np.ndarray:
     """The multiplier ``y`` (n,) m^2/N made dual feasible: groups on the primal's force

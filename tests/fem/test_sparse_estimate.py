@@ -169,13 +169,13 @@ def test_penalty_search_tries_both_neighbours_then_keeps_the_best():
     z = w = np.zeros(3)
     state = SolverState(z, w, -3, {}, 0)
     assert state.next_level(clamp) == -3  # nothing recorded: stay (a cold start's count is not comparable)
-    state = state.recorded(z, w, -3, 18)
+    state = state.recorded(z, w, -3, 18, np.nan, clamp)
     assert state.next_level(clamp) == -2  # upwards first
-    state = state.recorded(z, w, -2, 22)
+    state = state.recorded(z, w, -2, 22, np.nan, clamp)
     assert state.next_level(clamp) == -4  # -2 was worse: the other side
-    state = state.recorded(z, w, -4, 25)
+    state = state.recorded(z, w, -4, 25, np.nan, clamp)
     assert state.next_level(clamp) == -3  # both neighbours worse: the best
-    state = state.recorded(z, w, -3, 16)
+    state = state.recorded(z, w, -3, 16, np.nan, clamp)
     assert state.sweeps[-3] == (17.0, 2)  # running mean over the frames at that level
     # At the clamp's edge the missing neighbour is the edge itself, already tried.
     edge = SolverState(z, w, 0, {0: (10.0, 3), -1: (12.0, 1)}, 4)
@@ -183,8 +183,8 @@ def test_penalty_search_tries_both_neighbours_then_keeps_the_best():
     # Every REPROBE_FRAMES frames only the best level's record survives, so both
     # neighbours are tried again.
     while state.frames % REPROBE_FRAMES != REPROBE_FRAMES - 1:
-        state = state.recorded(z, w, -3, 17)
-    state = state.recorded(z, w, -3, 17)
+        state = state.recorded(z, w, -3, 17, np.nan, clamp)
+    state = state.recorded(z, w, -3, 17, np.nan, clamp)
     assert list(state.sweeps) == [-3] and state.next_level(clamp) == -2
 
 
@@ -199,22 +199,33 @@ def test_a_frame_without_any_force_is_solved_at_once(problem):
     assert estimate.solve.converged and estimate.solve.iterations == 0
     assert estimate.solve.objective == 0.0 and np.all(estimate.forces == 0.0)
     assert estimate.solve.state is previous.solve.state  # the warm start carries over
-    # A pressure change alone is a force (dp a n) and is solved as usual.
+    # A pressure change alone is a force (dp a n), and so is a displacement of a nanometre:
+    # both are solved as usual.
     pressed = model.estimate(zero, 50.0, sparsity=1e-5)
     assert pressed.solve.iterations > 0 and pressed.solve.converged
+    nudged = zero.copy()
+    nudged[np.flatnonzero(model.interior)[0], 2] = 1e-9
+    tiny = model.estimate(nudged, 0.0, sparsity=1e-5)
+    assert tiny.solve.iterations > 0 and tiny.solve.converged
 
 
 def test_a_surge_of_sweeps_restarts_the_penalty_search_where_the_residuals_point():
+    clamp = lambda level: min(max(level, -30), -6)  # noqa: E731
     z = w = np.zeros(3)
     state = SolverState(z, w, -12, {-12: (10.0, 6), -11: (14.0, 1), -13: (15.0, 1)}, 8, balance=0.5)
     # Within SURGE of the mean: recorded as usual, whatever the balance does.
-    calm = state.recorded(z, w, -12, 15, balance=-0.7)
+    calm = state.recorded(z, w, -12, 15, -0.7, clamp)
     assert calm.sweeps[-12] == (pytest.approx(75.0 / 7), 7) and calm.target is None
     # A surge with the balance down 1.2 decades: about three levels lower, record cleared.
-    surged = state.recorded(z, w, -12, 60, balance=-0.7)
-    assert surged.sweeps == {} and surged.target == -15
-    assert surged.next_level(lambda level: min(max(level, -30), -6)) == -15
-    assert surged.next_level(lambda level: min(max(level, -14), -6)) == -14  # clamped
-    # No balance to compare (a different level, or an unknown one): recorded as usual.
-    assert state.recorded(z, w, -11, 60, balance=-0.7).target is None
-    assert SolverState(z, w, -12, {-12: (10.0, 6)}, 8).recorded(z, w, -12, 60, balance=-0.7).target is None
+    surged = state.recorded(z, w, -12, 60, -0.7, clamp)
+    assert surged.sweeps == {} and surged.target == -15 and surged.next_level(clamp) == -15
+    # Clamped to the useful range; a target that clamps back to the level is no restart.
+    assert state.recorded(z, w, -12, 60, -0.7, lambda level: min(max(level, -14), -6)).target == -14
+    edge = state.recorded(z, w, -12, 60, -0.7, lambda level: min(max(level, -12), -6))
+    assert edge.target is None and edge.sweeps[-12][1] == 7
+    # A surge whose balance has not moved (rounds to no shift), without a balance, or at
+    # another level than the frame before: recorded as usual.
+    assert state.recorded(z, w, -12, 60, 0.6, clamp).target is None
+    assert state.recorded(z, w, -12, 60, np.nan, clamp).target is None
+    assert state.recorded(z, w, -11, 60, -0.7, clamp).target is None
+    assert SolverState(z, w, -12, {-12: (10.0, 6)}, 8).recorded(z, w, -12, 60, -0.7, clamp).target is None
