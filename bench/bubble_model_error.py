@@ -41,8 +41,11 @@ sys.path.insert(0, str(ROOT))
 
 from scipy.interpolate import LinearNDInterpolator  # noqa: E402
 
+from calibration.errors import split_normal_shear  # noqa: E402
 from fem import BubbleModel, elliptic_dome, geometry  # noqa: E402
 from fem.assembly import assemble  # noqa: E402
+from fem.element import shape_function_gradients  # noqa: E402
+from fem.estimate import direct_forces  # noqa: E402
 from tactile.sim.bubble_recording import read_ground_truth  # noqa: E402
 
 POISSON_GRID = (0.0, 0.15, 0.3, 0.45, 0.5)
@@ -52,12 +55,10 @@ DOME_SIZES = (390, 800)  # vertices of the re-meshed domes of the mesh compariso
 
 def surface_gradients(vertices, triangles):
     """(T, 3, 3) gradients in 3D of each triangle's three hat functions, (T,) areas, (T, 3) unit normals."""
-    a, b, c = (vertices[triangles[:, k]] for k in range(3))
     cross = geometry.triangle_crosses(vertices, triangles)
-    double_area = 2.0 * geometry.triangle_areas(cross)
-    normal = cross / double_area[:, None]
-    opposite_edges = np.stack([c - b, a - c, b - a], axis=1)
-    return np.cross(normal[:, None, :], opposite_edges) / double_area[:, None, None], double_area / 2, normal
+    areas = geometry.triangle_areas(cross)
+    normals = cross / (2.0 * areas[:, None])
+    return shape_function_gradients(vertices, triangles, normals, areas), areas, normals
 
 
 def assemble_blocks(blocks, triangles, n_vertices):
@@ -115,9 +116,8 @@ def press_data(directory):
 def net_forces(press, K):
     """(F, 3) N, direct-estimate net force of every frame for stiffness matrix ``K``."""
     model, truth = press["model"], press["truth"]
-    U = truth.displacements.reshape(len(truth.displacements), -1)
-    forces = (K @ U.T).T.reshape(len(U), -1, 3) - press["delta_p"][:, None, None] * model.pressure_load(1.0)
-    return forces[:, model.interior].sum(axis=1)
+    load = press["delta_p"][:, None, None] * model.pressure_load(1.0)
+    return direct_forces(K, truth.displacements, load)[:, model.interior].sum(axis=1)
 
 
 def fit(presses, extra=None):
@@ -135,9 +135,9 @@ def fit(presses, extra=None):
 
 
 def split(estimated, truth, normal):
-    e_n, t_n = np.einsum("ij,ij->i", estimated, normal), np.einsum("ij,ij->i", truth, normal)
-    return e_n - t_n, (estimated - e_n[:, None] * normal) - (truth - t_n[:, None] * normal), t_n, \
-        truth - t_n[:, None] * normal
+    """Normal and shear errors (F,), (F, 3) N, and the true normal and shear parts."""
+    (e_n, e_s), (t_n, t_s) = split_normal_shear(estimated, normal), split_normal_shear(truth, normal)
+    return e_n - t_n, e_s - t_s, t_n, t_s
 
 
 def remeshed_forces(press, n_vertices, stiffness, poisson, sparsity=0.0):
@@ -168,8 +168,7 @@ def remeshed_forces(press, n_vertices, stiffness, poisson, sparsity=0.0):
 
 def gains(estimates, truth, normal):
     """Least-squares gains (estimated / true) of the normal and of the shear force."""
-    e_n, t_n = np.einsum("ij,ij->i", estimates, normal), np.einsum("ij,ij->i", truth, normal)
-    e_s, t_s = estimates - e_n[:, None] * normal, truth - t_n[:, None] * normal
+    (e_n, e_s), (t_n, t_s) = split_normal_shear(estimates, normal), split_normal_shear(truth, normal)
     return float(e_n @ t_n / (t_n @ t_n)), float(np.sum(e_s * t_s) / np.sum(t_s * t_s))
 
 
@@ -213,8 +212,8 @@ def main() -> int:
     print("hold frames, fitted model, estimated / true normal force by indenter:")
     for directory, press, estimates in zip(directories, presses, fitted):
         hold = press["truth"].phase == names.index("hold")
-        e_n = np.einsum("ij,ij->i", estimates[hold], press["normal"][hold])
-        t_n = np.einsum("ij,ij->i", press["force"][hold], press["normal"][hold])
+        e_n = split_normal_shear(estimates[hold], press["normal"][hold])[0]
+        t_n = split_normal_shear(press["force"][hold], press["normal"][hold])[0]
         print(f"  {directory.name:>18s}: {np.mean(e_n / t_n):.2f}")
     print(f"mesh comparison, all frames in contact, gain of the normal / shear force: direct estimate of the "
           f"fitted model (E*t {stiffness:.0f} N/m, nu {poisson:.2f}); group-sparse estimate with the shipped "

@@ -28,15 +28,13 @@ from dataclasses import replace
 from pathlib import Path
 
 import common  # noqa: F401  (sets single-threaded BLAS before numpy loads)
-import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from calibration.bubble import Calibration  # noqa: E402
-from calibration.bubble_estimates import estimate_recording  # noqa: E402
-from calibration.demo import INDENTERS, model_only_errors  # noqa: E402
-from calibration.errors import error_table  # noqa: E402
+from calibration.bubble_estimates import (estimate_recording, model_only_errors, pooled_errors,  # noqa: E402
+                                          simulated_split)
 from tactile.bubble import load_sensor, open_recording  # noqa: E402
 
 DATA = ROOT / "data"
@@ -48,9 +46,8 @@ WORKERS = 2
 
 
 def held_out_recordings() -> list:
-    """The presses ``tars demo`` does not calibrate on (all but ``sim-<indenter>-0``)."""
-    fitting = {f"sim-{name}-0" for name in INDENTERS}
-    return sorted(p for p in (DATA / "recordings").glob("sim-*") if p.is_dir() and p.name not in fitting)
+    """The presses ``tars demo`` does not calibrate on."""
+    return simulated_split(DATA / "recordings")[1]
 
 
 def _percentages(errors: dict) -> tuple:
@@ -68,14 +65,8 @@ def score_camera(parameters: tuple) -> tuple:
     (E*t N/m, Poisson, scale m)."""
     description = load_sensor(DATA / "sensors" / "sim-bubble.json")
     calibration = _calibration(*parameters)
-    estimated, truth, normals = [], [], []
-    for directory in held_out_recordings():
-        table = estimate_recording(open_recording(directory), description, calibration, progress=False)
-        estimated.append(table.wrench[:, :3])
-        truth.append(table.truth)
-        normals.append(table.contact_normal)
-    return _percentages(error_table(np.concatenate(estimated), np.concatenate(truth),
-                                    normals=np.concatenate(normals)))
+    return _percentages(pooled_errors([estimate_recording(open_recording(directory), description, calibration,
+                                                          progress=False) for directory in held_out_recordings()]))
 
 
 def score_model_only(parameters: tuple) -> tuple:

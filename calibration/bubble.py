@@ -26,6 +26,7 @@ import numpy as np
 from calibration.errors import error_table
 from calibration.io import read_json
 from tactile.files import portable_path, write_json_atomic
+from tactile.progress import progress_bar
 
 FORMAT_VERSION = 1
 KIND = "bubble_calibration"
@@ -339,7 +340,7 @@ def fit_parameters(measured: list, mount, config: CalibrationConfig, progress: b
         for poisson in config.poisson_grid:
             candidates += [(objective(e, poisson, 0.0), e, poisson, 0.0) for e in grid]
     best_poisson = min(candidates)[2] if candidates else config.poisson_grid[-1]
-    for scale in tqdm_iter(sparse_scales, progress, "sparsity grid"):
+    for scale in progress_bar(sparse_scales, desc="sparsity grid", disable=not progress):
         candidates += [(objective(e, best_poisson, scale), e, best_poisson, scale) for e in grid]
     _, stiffness, poisson, scale = min(candidates)
     index = int(np.argmin(np.abs(np.log(grid) - math.log(stiffness))))
@@ -359,7 +360,7 @@ def calibrate(sources, description, config: CalibrationConfig = CalibrationConfi
             frames.csv rows of each used for fitting (at most ``config.max_frames`` in all).
         description: the `tactile.bubble.SensorDescription` (must have a force_torque section).
         config: the search's settings. front_end: a `tactile.bubble.FrontEndConfig` (default one).
-        progress: show tqdm progress bars. command: the command line, stored with the result.
+        progress: show progress bars. command: the command line, stored with the result.
     Returns:
         the `Calibration`, whose report holds the fitting-frame errors and the fit time.
     Raises:
@@ -383,9 +384,7 @@ def calibrate(sources, description, config: CalibrationConfig = CalibrationConfi
     start = time.perf_counter()
     bar = None
     if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=sum(int(rows.max()) + 1 for _, rows in sources), desc="measuring", unit="frame")
+        bar = progress_bar(total=sum(int(rows.max()) + 1 for _, rows in sources), desc="measuring", unit="frame")
     measured = [_measure(recording, description, rows, config.reference_frames, front_end, bar)
                 for recording, rows in sources]
     if bar is not None:
@@ -412,12 +411,3 @@ def calibrate(sources, description, config: CalibrationConfig = CalibrationConfi
                        sparsity=float(scale / stiffness), mount=fitted if mount.calibrate else mount,
                        mount_fitted=mount.calibrate, config=config, front_end=front_end.to_dict(), data=data,
                        report=report, command=command or "calibration.bubble.calibrate (Python call)")
-
-
-def tqdm_iter(items, progress: bool, description: str):
-    """``items``, wrapped in a tqdm progress bar when ``progress``."""
-    if not progress:
-        return items
-    from tqdm import tqdm
-
-    return tqdm(items, desc=description)

@@ -1,13 +1,22 @@
-"""Running a calibrated soft bubble over a whole recording: per-frame wrenches and pressures."""
+"""Running a calibrated soft bubble over whole recordings: per-frame wrenches and pressures, and
+the pooled errors against ground truth that the demo and the benchmarks report.
+
+The shipped simulated presses (``data/recordings/sim-<indenter>-<k>``) are split one way
+everywhere (`simulated_split`): the first press of each indenter calibrates, the others are
+held out.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from calibration.bubble import Calibration
 from calibration.errors import error_table
+
+SIM_INDENTERS = ("sphere", "cylinder", "box_edge", "plate", "irregular")  # the shipped presses' indenters
 
 
 @dataclass(frozen=True)
@@ -45,7 +54,7 @@ def estimate_recording(recording, description, calibration: Calibration, progres
         recording: an opened `tactile.bubble.Recording` (any number of frames).
         description: the `SensorDescription` (its F/T mount is replaced by the calibration's).
         calibration: the `Calibration`.
-        progress: show a tqdm progress bar.
+        progress: show a progress bar.
     """
     from tactile.bubble.sensor import BubbleSensor
 
@@ -60,9 +69,9 @@ def estimate_recording(recording, description, calibration: Calibration, progres
     normals = np.zeros((n, 3))
     rows = range(n)
     if progress:
-        from tqdm import tqdm
+        from tactile.progress import progress_bar
 
-        rows = tqdm(rows, desc=f"estimating {recording.directory.name}", unit="frame")
+        rows = progress_bar(rows, desc=f"estimating {recording.directory.name}", unit="frame")
     for row in rows:
         frame = recording.frames[row]
         estimate = sensor.estimate(recording.color(frame), recording.depth(frame, description.depth_unit_m),
@@ -76,3 +85,42 @@ def estimate_recording(recording, description, calibration: Calibration, progres
     return EstimateTable(frames=recording.frames.copy(), t_s=recording.times.copy(), wrench=wrench,
                          contact_area=area, normal_pressure=pressure, contact_normal=normals, truth=truth,
                          vertices=np.asarray(sensor.model.vertices), triangles=np.asarray(sensor.model.triangles))
+
+
+def simulated_split(recordings_dir) -> tuple[list[Path], list[Path]]:
+    """The shipped simulated presses under ``recordings_dir``: the calibration presses (the
+    first of each indenter, ``SIM_INDENTERS`` order) and the held-out others (sorted)."""
+    recordings_dir = Path(recordings_dir)
+    fitting = [recordings_dir / f"sim-{name}-0" for name in SIM_INDENTERS]
+    held_out = sorted(p for p in recordings_dir.glob("sim-*") if p.is_dir() and p not in fitting)
+    return fitting, held_out
+
+
+def pooled_errors(tables) -> dict:
+    """`error_table` of the net force over all frames of several `EstimateTable`s together,
+    split along each frame's estimated contact normal (requires ground truth)."""
+    return error_table(np.concatenate([t.wrench[:, :3] for t in tables]), np.concatenate([t.truth for t in tables]),
+                       normals=np.concatenate([t.contact_normal for t in tables]))
+
+
+def model_only_errors(recording_dirs, calibration: Calibration) -> dict:
+    """Errors of the calibrated FEM fed the simulator's own displacements and pressure (no
+    camera) on the simulator's mesh, over simulated recordings; as `pooled_errors`."""
+    from fem import BubbleModel
+    from tactile.sim.bubble_recording import read_ground_truth
+
+    estimated, truth, normals = [], [], []
+    for directory in recording_dirs:
+        ground = read_ground_truth(directory)
+        model = BubbleModel(ground.reference_vertices, ground.triangles, ground.rim,
+                            stiffness=calibration.stiffness, poisson=calibration.poisson)
+        previous, estimates = None, []
+        for k in range(len(ground.t_s)):
+            delta_p = float(ground.pressure_pa[k] - ground.reference_pressure_pa)
+            previous = model.estimate(ground.displacements[k], delta_p, sparsity=calibration.sparsity,
+                                      initial=previous)
+            estimates.append(previous)
+        estimated.append(np.array([e.net_force for e in estimates]))
+        truth.append(ground.net_wrench[:, :3])
+        normals.append(np.array([e.contact_normal for e in estimates]))
+    return error_table(np.concatenate(estimated), np.concatenate(truth), normals=np.concatenate(normals))

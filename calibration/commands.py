@@ -5,11 +5,11 @@ from __future__ import annotations
 import argparse
 import csv
 import io
-import shlex
-import sys
 from pathlib import Path
 
 import numpy as np
+
+from tactile.commands import add_config_arguments, command_line, config_from_arguments
 
 ESTIMATE_COLUMNS = ("frame", "t_s", "fx_n", "fy_n", "fz_n", "tx_nm", "ty_nm", "tz_nm", "contact_area_m2")
 TRUTH_COLUMNS = ("gt_fx_n", "gt_fy_n", "gt_fz_n")
@@ -46,7 +46,11 @@ def default_rows(n_frames: int, count: int, reference_frames) -> list[int]:
 
 
 def add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of ``tars calibrate``."""
+    """Arguments of ``tars calibrate``; the fit's and the flow's settings are the fields of
+    `calibration.bubble.CalibrationConfig` and `tactile.bubble.FlowConfig`."""
+    from calibration.bubble import CalibrationConfig
+    from tactile.bubble import FlowConfig
+
     parser.add_argument("recordings", nargs="+", type=Path, help="recording directories (punyo-press layout)")
     parser.add_argument("--sensor", required=True, type=Path, help="sensor description JSON")
     parser.add_argument("--out", required=True, type=Path, help="calibration JSON to write")
@@ -55,26 +59,26 @@ def add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
                              "recording); default: evenly spread, 20 frames in all")
     parser.add_argument("--reference-frames", default="0",
                         help="contact-free rows averaged as the reference, e.g. '0:5' (default '0')")
-    parser.add_argument("--max-frames", type=int, default=20, help="most fitting frames allowed (default 20)")
-    parser.add_argument("--flow-scale", type=float, default=0.5,
-                        help="image scale of the optical flow (default 0.5: 640x480 -> 320x240; use 1 for "
-                             "small images)")
+    add_config_arguments(parser.add_argument_group("fit (CalibrationConfig)"), CalibrationConfig,
+                         exclude=("reference_frames",))
+    add_config_arguments(parser.add_argument_group("optical flow (FlowConfig)"), FlowConfig, prefix="flow-")
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
     """Fit a bubble calibration, write it, print the fit report."""
     from calibration.bubble import CalibrationConfig, calibrate
     from calibration.bubble_estimates import estimate_recording
-    from tactile.bubble import load_sensor, open_recording
+    from tactile.bubble import FlowConfig, FrontEndConfig, load_sensor, open_recording
 
     description = load_sensor(args.sensor)
     recordings = [open_recording(path) for path in args.recordings]
     for recording in recordings:
         recording.check_fits(description)
     reference = tuple(parse_rows(args.reference_frames))
-    config = CalibrationConfig(reference_frames=reference, max_frames=args.max_frames)
+    config = config_from_arguments(CalibrationConfig, args, reference_frames=reference)
+    front_end = FrontEndConfig(flow=config_from_arguments(FlowConfig, args, prefix="flow-"))
     if args.frames is None:
-        share = max(args.max_frames // len(recordings), 1)
+        share = max(config.max_frames // len(recordings), 1)
         rows = [default_rows(r.n_frames, share, reference) for r in recordings]
     elif len(args.frames) == 1:
         rows = [parse_rows(args.frames[0], r.n_frames) for r in recordings]
@@ -83,11 +87,8 @@ def run_calibrate(args: argparse.Namespace) -> int:
     else:
         raise ValueError(f"--frames: given {len(args.frames)} times for {len(recordings)} recordings "
                          "(give it once, or once per recording)")
-    from tactile.bubble import FlowConfig, FrontEndConfig
-
-    front_end = FrontEndConfig(flow=FlowConfig(scale=args.flow_scale))
     calibration = calibrate(list(zip(recordings, rows)), description, config, front_end=front_end, progress=True,
-                            command="tars " + shlex.join(sys.argv[1:]))
+                            command=command_line())
     others = []
     for recording, used in zip(recordings, rows):
         table = estimate_recording(recording, description, calibration, progress=True)

@@ -26,7 +26,6 @@ DEFAULT_OUT = Path("out/demo")
 DATA = Path(__file__).resolve().parent.parent / "data"
 NOISE = 1e-4  # m, displacement noise added to the forward solve of the model check
 SPARSITY = 3e-5  # m^2/N, lambda of the model check
-INDENTERS = ("sphere", "cylinder", "box_edge", "plate", "irregular")
 CALIBRATION_ROWS = "4:20:4"  # frames of each calibration press (5 presses x 4 = 20 frames)
 GELSIGHT_PRESSES = 40
 GELSIGHT_SEED = 11  # no training or test set uses it
@@ -75,29 +74,6 @@ def run_model_check(out: Path, rng: np.random.Generator) -> dict:
     return {"true": true_force, "direct": direct.net_force, "sparse": sparse.net_force}
 
 
-def model_only_errors(recording_dirs, calibration) -> dict:
-    """Errors of the calibrated FEM fed the simulator's own displacements (no camera)."""
-    from calibration.errors import error_table
-    from fem import BubbleModel
-    from tactile.sim.bubble_recording import read_ground_truth
-
-    estimated, truth, normals = [], [], []
-    for directory in recording_dirs:
-        ground = read_ground_truth(directory)
-        model = BubbleModel(ground.reference_vertices, ground.triangles, ground.rim,
-                            stiffness=calibration.stiffness, poisson=calibration.poisson)
-        previous, estimates = None, []
-        for k in range(len(ground.t_s)):
-            delta_p = float(ground.pressure_pa[k] - ground.reference_pressure_pa)
-            previous = model.estimate(ground.displacements[k], delta_p, sparsity=calibration.sparsity,
-                                      initial=previous)
-            estimates.append(previous)
-        estimated.append(np.array([e.net_force for e in estimates]))
-        truth.append(ground.net_wrench[:, :3])
-        normals.append(np.array([e.contact_normal for e in estimates]))
-    return error_table(np.concatenate(estimated), np.concatenate(truth), normals=np.concatenate(normals))
-
-
 def print_error_table(title: str, table: dict) -> None:
     """Per-axis RMSE and correlation, normal and shear RMSE, each beside the peak it compares to."""
     rmse, corr = table["rmse_n"], table["corr"]
@@ -116,14 +92,13 @@ def print_error_table(title: str, table: dict) -> None:
 def run_simulated(out: Path, data: Path) -> dict:
     """Calibrate on the first press of each indenter, estimate the others, print the tables."""
     from calibration.bubble import CalibrationConfig, calibrate
-    from calibration.bubble_estimates import estimate_recording
-    from calibration.errors import error_table
+    from calibration.bubble_estimates import (estimate_recording, model_only_errors, pooled_errors,
+                                              simulated_split)
     from calibration.commands import parse_rows, write_estimates
     from tactile.bubble import FlowConfig, FrontEndConfig, load_sensor, open_recording
 
     description = load_sensor(data / "sensors" / "sim-bubble.json")
-    fitting = [data / "recordings" / f"sim-{name}-0" for name in INDENTERS]
-    held_out = sorted(p for p in (data / "recordings").glob("sim-*") if p.is_dir() and p not in fitting)
+    fitting, held_out = simulated_split(data / "recordings")
     print(f"2. Simulated soft bubble: calibrating on {len(fitting)} presses ({CALIBRATION_ROWS} of each), "
           f"estimating {len(held_out)} others")
     front_end = FrontEndConfig(flow=FlowConfig(scale=1.0))  # the shipped recordings are 160 x 120
@@ -136,15 +111,10 @@ def run_simulated(out: Path, data: Path) -> dict:
     calibration.save(out / "sim-bubble-calibration.json")
     print(f"   calibrated: E*t {calibration.stiffness:.0f} N/m, Poisson {calibration.poisson:.2f}, "
           f"sparsity {calibration.sparsity:.2e} m^2/N ({calibration.report['fit_seconds']:.0f} s)")
-    estimated, truth, normals = [], [], []
-    for directory in held_out:
-        table = estimate_recording(open_recording(directory), description, calibration, progress=True)
-        estimated.append(table.wrench[:, :3])
-        truth.append(table.truth)
-        normals.append(table.contact_normal)
-        if directory.name == held_out[0].name:
-            write_estimates(table, out / directory.name, title=f"{directory.name} (held out)")
-    camera = error_table(np.concatenate(estimated), np.concatenate(truth), normals=np.concatenate(normals))
+    tables = [estimate_recording(open_recording(directory), description, calibration, progress=True)
+              for directory in held_out]
+    write_estimates(tables[0], out / held_out[0].name, title=f"{held_out[0].name} (held out)")
+    camera = pooled_errors(tables)
     print_error_table("held-out presses, RGB-D front end", camera)
     model_only = model_only_errors(held_out, calibration)
     print_error_table("held-out presses, the simulator's displacements (no camera)", model_only)

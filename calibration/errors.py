@@ -5,6 +5,17 @@ from __future__ import annotations
 import numpy as np
 
 
+def split_normal_shear(forces, normals) -> tuple[np.ndarray, np.ndarray]:
+    """Each force split along its normal: (F,) N normal components and (F, 3) N shear parts.
+
+    Args:
+        forces: (F, 3) N. normals: (F, 3) unit vectors.
+    """
+    forces, normals = np.asarray(forces, dtype=float), np.asarray(normals, dtype=float)
+    normal = np.einsum("ij,ij->i", forces, normals)
+    return normal, forces - normal[:, None] * normals
+
+
 def error_table(estimated, truth, rows=None, normals=None) -> dict:
     """Errors of net forces against ground truth over some rows.
 
@@ -32,8 +43,7 @@ def error_table(estimated, truth, rows=None, normals=None) -> dict:
              "peak_n": float(np.max(np.linalg.norm(t, axis=1))) if len(t) else 0.0}
     if normals is not None:
         n = np.asarray(normals, dtype=float)[rows]
-        normal_e, normal_t = np.einsum("ij,ij->i", e, n), np.einsum("ij,ij->i", t, n)
-        shear_e, shear_t = e - normal_e[:, None] * n, t - normal_t[:, None] * n
+        (normal_e, shear_e), (normal_t, shear_t) = split_normal_shear(e, n), split_normal_shear(t, n)
         table.update(normal_rmse_n=float(np.sqrt(np.mean((normal_e - normal_t) ** 2))),
                      shear_rmse_n=float(np.sqrt(np.mean(np.sum((shear_e - shear_t) ** 2, axis=1)))),
                      peak_normal_n=float(np.max(np.abs(normal_t))) if len(t) else 0.0,

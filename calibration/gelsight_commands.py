@@ -10,21 +10,20 @@ from pathlib import Path
 
 import numpy as np
 
-from tactile.gelsight.commands import command_line, default_checkpoint_dir
+from tactile.commands import add_config_arguments, command_line, config_from_arguments, default_checkpoint_dir
 
 
 def add_train_arguments(parser) -> None:
-    """``tars train gelsight --data DIR [DIR ...] [--out DIR] [--epochs E] [--seed S] ...``."""
+    """``tars train gelsight --data DIR [DIR ...] [--out DIR] [--epochs E] [--seed S] ...``; the
+    hyper-parameters are `tactile.gelsight.training.TrainConfig`'s fields."""
+    from tactile.gelsight.training import TrainConfig
+
     parser.add_argument("--data", type=Path, nargs="+", required=True,
                         help="one or more datasets written by `tars simulate gelsight` with the same pad and "
                              "optics (for example training sets of different seeds), trained on together")
     parser.add_argument("--out", type=Path, default=default_checkpoint_dir(), help="output directory")
-    parser.add_argument("--epochs", type=int, default=24)
-    parser.add_argument("--batch-size", type=int, default=64)
-    parser.add_argument("--learning-rate", type=float, default=2e-3)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     parser.add_argument("--limit", type=int, default=None, help="use only the first N samples")
+    add_config_arguments(parser.add_argument_group("training (TrainConfig)"), TrainConfig)
 
 
 def run_train(args) -> None:
@@ -42,8 +41,7 @@ def run_train(args) -> None:
             raise ValueError(f"limit: expected at least 8 samples, got {args.limit}")
         data = replace(data, **{name: getattr(data, name)[:args.limit] for name in dataset.ARRAYS},
                        families=data.families[:args.limit])
-    config = training.TrainConfig(epochs=args.epochs, batch_size=args.batch_size, learning_rate=args.learning_rate,
-                                  seed=args.seed, threads=args.threads)
+    config = config_from_arguments(training.TrainConfig, args)
     summary = training.train(data, config, args.out, command=command_line())
     print(f"trained {summary['parameters']} parameters on {len(data)} samples for {config.epochs} epochs; "
           f"final validation loss {summary['history'][-1]['val_loss']:.4f}")

@@ -24,20 +24,34 @@ def plane_stress_matrix(stiffness: float, poisson: float) -> np.ndarray:
     )
 
 
+def shape_function_gradients(vertices: np.ndarray, triangles: np.ndarray, normals: np.ndarray,
+                             areas: np.ndarray) -> np.ndarray:
+    """(T, 3, 3) 1/m: the 3D gradient of each triangle's three linear shape functions.
+
+    Node a's gradient is ``k x e_a / (2 A)``, ``e_a`` its opposite edge run counter-clockwise
+    about the unit normal ``k``; it lies in the triangle's plane.
+
+    Args:
+        vertices: (M, 3) m. triangles: (T, 3) int. normals: (T, 3) unit triangle normals.
+        areas: (T,) m^2.
+    """
+    corners = [vertices[triangles[:, a]] for a in range(3)]
+    return np.stack([np.cross(normals, corners[(a + 2) % 3] - corners[(a + 1) % 3]) / (2.0 * areas[:, None])
+                     for a in range(3)], axis=1)
+
+
 def strain_displacement(vertices: np.ndarray, triangles: np.ndarray, frames: np.ndarray,
                         areas: np.ndarray) -> np.ndarray:
     """(T, 3, 9) 1/m: maps a triangle's nodal 3D displacements to its in-plane strain.
 
     Rows are ``[exx, eyy, gxy]`` in the triangle's (i, j) axes; columns are
-    ``(x0, y0, z0, x1, ..., z2)``. The gradient of node a's shape function is
-    ``k x e_a / (2 A)`` with ``e_a`` the opposite edge, run counter-clockwise about ``k``.
+    ``(x0, y0, z0, x1, ..., z2)``, from `shape_function_gradients`.
     """
     i_axis, j_axis, k_axis = frames[:, 0], frames[:, 1], frames[:, 2]
-    corners = [vertices[triangles[:, a]] for a in range(3)]
+    gradients = shape_function_gradients(vertices, triangles, k_axis, areas)
     strain = np.empty((len(triangles), 3, 9))
     for a in range(3):  # the three local nodes of every triangle at once
-        opposite_edge = corners[(a + 2) % 3] - corners[(a + 1) % 3]
-        gradient = np.cross(k_axis, opposite_edge) / (2.0 * areas[:, None])  # (T, 3) 1/m
+        gradient = gradients[:, a]  # (T, 3) 1/m
         gx = np.einsum("ij,ij->i", gradient, i_axis)[:, None]
         gy = np.einsum("ij,ij->i", gradient, j_axis)[:, None]
         columns = slice(3 * a, 3 * a + 3)

@@ -21,8 +21,14 @@ def pressure_load(delta_p: float, vertex_areas: np.ndarray, vertex_normals: np.n
 
 def direct_forces(stiffness, displacements: np.ndarray, load: np.ndarray) -> np.ndarray:
     """(M, 3) N: force on the membrane ``F = K U - dp a n``; ``stiffness`` the (3M, 3M) sparse K, N/m,
-    ``displacements`` (M, 3) m, ``load`` the (M, 3) N pressure load."""
-    return (stiffness @ displacements.ravel()).reshape(-1, 3) - load
+    ``displacements`` (M, 3) m, ``load`` the (M, 3) N pressure load.
+
+    Also for F frames at once: ``displacements`` (F, M, 3) and ``load`` (F, M, 3) or (M, 3)
+    give (F, M, 3)."""
+    if displacements.ndim == 2:
+        return (stiffness @ displacements.ravel()).reshape(-1, 3) - load
+    frames = displacements.reshape(len(displacements), -1)
+    return (stiffness @ frames.T).T.reshape(displacements.shape) - load
 
 
 @dataclass(frozen=True, eq=False)

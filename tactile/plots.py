@@ -6,14 +6,12 @@ from pathlib import Path
 
 import numpy as np
 
-from tactile.files import atomic_path
+from tactile.files import save_figure_atomic
 
 
 def save_figure_atomically(figure, path: Path) -> Path:
-    """Write a matplotlib figure to ``path`` (PNG) through a temporary file and a rename."""
-    with atomic_path(path) as temporary:
-        figure.savefig(temporary, dpi=120, bbox_inches="tight")
-    return Path(path)
+    """Write a matplotlib figure to ``path`` (PNG) atomically, at the project's picture settings."""
+    return save_figure_atomic(figure, path, dpi=120, bbox_inches="tight")
 
 
 def plot_pressure_field(path: Path, vertices: np.ndarray, triangles: np.ndarray, normal_pressure: np.ndarray,

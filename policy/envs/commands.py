@@ -26,7 +26,8 @@ def run_render(args) -> int:
     import numpy as np
 
     from policy.envs import env_id, scripted_policy
-    from policy.envs.render import frame_strip, render_scene, write_png
+    from policy.envs.render import frame_strip, render_scene
+    from tactile.files import write_png_atomic
 
     if args.frames < 2:
         raise ValueError(f"frames: expected at least 2, got {args.frames}")
@@ -49,10 +50,10 @@ def run_render(args) -> int:
         done = terminated or truncated
     chosen = np.unique(np.linspace(0, len(frames) - 1, args.frames).round().astype(int))
     strip = frame_strip([frames[i] for i in chosen], [f"step {i}" for i in chosen])
-    path = write_png(Path(args.out) / f"{args.task}_seed{args.seed}.png", strip)
+    path = write_png_atomic(Path(args.out) / f"{args.task}_seed{args.seed}.png", strip)
     if args.all_frames:
         for i, frame in enumerate(frames):
-            write_png(Path(args.out) / f"frame_{i:04d}.png", frame)
+            write_png_atomic(Path(args.out) / f"frame_{i:04d}.png", frame)
     outcome = "succeeded" if info["is_success"] else "did not succeed"
     print(f"{args.task} seed {args.seed}: scripted controller {outcome} after {len(frames) - 1} steps")
     print(f"wrote {len(chosen)}-frame strip to {path}")

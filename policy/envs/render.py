@@ -7,10 +7,6 @@ background. Used by ``Env.render()`` and the ``tars render`` command.
 
 from __future__ import annotations
 
-import os
-import tempfile
-from pathlib import Path
-
 import mujoco
 import numpy as np
 
@@ -51,24 +47,3 @@ def frame_strip(frames: list[np.ndarray], labels: list[str]) -> np.ndarray:
         cv2.putText(tile, label, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
         tiles.append(np.pad(tile, ((0, 0), (0, 2), (0, 0)), constant_values=255))
     return np.concatenate(tiles, axis=1)
-
-
-def write_png(path: Path, image: np.ndarray) -> Path:
-    """Write an (H, W, 3) uint8 RGB image as PNG atomically (temporary file + rename)."""
-    import cv2
-
-    ok, encoded = cv2.imencode(".png", image[..., ::-1])
-    if not ok:
-        raise ValueError(f"image: could not encode an array of shape {image.shape} as PNG")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, suffix=".png.tmp")
-    try:
-        with os.fdopen(handle, "wb") as file:
-            file.write(encoded.tobytes())
-        os.chmod(temporary, 0o644)  # mkstemp makes owner-only files
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    return path

@@ -203,16 +203,39 @@ class SensorDescription:
             SensorDescriptionError: naming ``source`` when a value is NaN or out of range
                 (typically a unit mismatch, e.g. Pa recorded where hPa is described).
         """
-        pa = np.asarray(values, dtype=np.float64) * self.pressure_to_pa
-        low, high = self.pressure_range_pa
-        bad = ~np.isfinite(pa) | (pa < low) | (pa > high)
-        if np.any(bad):
-            k = int(np.flatnonzero(bad)[0])
+        values = np.asarray(values, dtype=np.float64)
+        pa = values * self.pressure_to_pa
+        k = self._first_implausible(pa)
+        if k is not None:
             raise SensorDescriptionError(
-                f"{source}: pressure {np.asarray(values).ravel()[k]!r} (x {self.pressure_to_pa} = {pa.ravel()[k]:.6g} Pa) "
-                f"outside the plausible range [{low:.6g}, {high:.6g}] Pa of sensor {self.name!r}; "
+                f"{source}: pressure {values.ravel()[k]!r} (x {self.pressure_to_pa} = {pa.ravel()[k]:.6g} Pa) "
+                f"outside the plausible range {self._range_text()} of sensor {self.name!r}; "
                 f"wrong unit in the recording or the description?")
         return pa
+
+    def check_pressure_pa(self, pa, source: str = "pressure_pa") -> np.ndarray:
+        """(F,) float64 absolute pressures already in Pa, checked against the plausible range.
+
+        Raises:
+            SensorDescriptionError: naming ``source`` when a value is NaN or out of range
+                (e.g. a value in hPa, or a pressure change where an absolute pressure is wanted).
+        """
+        pa = np.asarray(pa, dtype=np.float64)
+        k = self._first_implausible(pa)
+        if k is not None:
+            raise SensorDescriptionError(
+                f"{source}: absolute pressure {pa.ravel()[k]:.6g} Pa outside the plausible range "
+                f"{self._range_text()} of sensor {self.name!r}; wrong unit?")
+        return pa
+
+    def _first_implausible(self, pa: np.ndarray) -> int | None:
+        low, high = self.pressure_range_pa
+        bad = ~np.isfinite(pa) | (pa < low) | (pa > high)
+        return int(np.flatnonzero(bad.ravel())[0]) if np.any(bad) else None
+
+    def _range_text(self) -> str:
+        low, high = self.pressure_range_pa
+        return f"[{low:.6g}, {high:.6g}] Pa"
 
 
 def load_sensor(path: str | os.PathLike) -> SensorDescription:

@@ -84,6 +84,12 @@ class Recording:
         """(H, W) float64 depth of ``frame``, m (0 = no depth), for counts of ``unit_m`` m."""
         return self.depth_counts(frame).astype(np.float64) * unit_m
 
+    def points(self, frame: int, unit_m: float) -> np.ndarray:
+        """(H, W, 3) float64 organised point cloud of ``frame`` in the camera frame, m
+        (``(ray_x z, ray_y z, z)``; pixels without depth are at the origin)."""
+        z = self.depth(frame, unit_m)
+        return np.stack([self.ray_x * z, self.ray_y * z, z], axis=-1)
+
     def column(self, name: str) -> np.ndarray:
         """(F,) float64 values of a frames.csv column."""
         if name not in self.table:

@@ -36,6 +36,16 @@ class FrontEndConfig:
     lift: LiftConfig = field(default_factory=LiftConfig)
     contact_threshold_pa: float = 2000.0
 
+    def __post_init__(self):
+        if not isinstance(self.flow, FlowConfig):
+            raise ValueError(f"flow: expected a FlowConfig, got {type(self.flow).__name__}")
+        if not isinstance(self.lift, LiftConfig):
+            raise ValueError(f"lift: expected a LiftConfig, got {type(self.lift).__name__}")
+        threshold = self.contact_threshold_pa
+        if isinstance(threshold, bool) or not isinstance(threshold, (int, float)) or not (
+                np.isfinite(threshold) and threshold >= 0):
+            raise ValueError(f"contact_threshold_pa: expected a finite pressure >= 0 Pa, got {threshold!r}")
+
     def to_dict(self) -> dict:
         from dataclasses import asdict
 
@@ -46,8 +56,8 @@ class FrontEndConfig:
         lift = dict(data.get("lift", {}))
         if "depth_range_m" in lift:
             lift["depth_range_m"] = tuple(lift["depth_range_m"])
-        return cls(flow=FlowConfig(**data.get("flow", {})), lift=LiftConfig(**lift),
-                   contact_threshold_pa=float(data.get("contact_threshold_pa", 2000.0)))
+        given = {"contact_threshold_pa": float(data["contact_threshold_pa"])} if "contact_threshold_pa" in data else {}
+        return cls(flow=FlowConfig(**data.get("flow", {})), lift=LiftConfig(**lift), **given)
 
 
 def check_color(color, shape: tuple[int, int], name: str = "color") -> np.ndarray:
@@ -120,8 +130,7 @@ class BubbleSensor:
         shape = (description.height, description.width)
         colors = [check_color(c, shape, f"colors[{k}]") for k, c in enumerate(colors)]
         depths = [check_depth(d, shape, f"depths[{k}]") for k, d in enumerate(depths)]
-        pressures = description.pressure_pa(np.asarray(pressures_pa, dtype=np.float64) / description.pressure_to_pa,
-                                            source="pressures_pa")
+        pressures = description.check_pressure_pa(pressures_pa, source="pressures_pa")
         if not colors or len(colors) != len(depths) or len(colors) != len(pressures):
             raise ValueError(f"colors, depths, pressures_pa: expected as many (>= 1) of each, got "
                              f"{len(colors)}, {len(depths)}, {len(pressures)}")
@@ -188,7 +197,7 @@ class BubbleSensor:
 
     def delta_p(self, pressure_pa: float) -> float:
         """Pa: the pressure change from the reference, after checking the absolute pressure's range."""
-        pressure = self.description.pressure_pa([pressure_pa / self.description.pressure_to_pa], "pressure_pa")
+        pressure = self.description.check_pressure_pa([pressure_pa], "pressure_pa")
         return float(pressure[0] - self.reference_pressure_pa)
 
     def estimate(self, color, depth, pressure_pa: float) -> Estimate:

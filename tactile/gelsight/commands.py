@@ -7,23 +7,18 @@ None (exit status 0); errors are raised as ``ValueError``.
 
 from __future__ import annotations
 
-import shlex
-import sys
 from pathlib import Path
 
-from tactile.files import portable_path
-
-
-def command_line() -> str:
-    return shlex.join(["tars", *sys.argv[1:]]) if sys.argv and sys.argv[0].endswith("tars") else shlex.join(sys.argv)
+from tactile.commands import add_config_arguments, command_line, config_from_arguments, default_checkpoint_dir
+from tactile.files import portable_path, write_json_atomic
 
 
 def add_simulate_arguments(parser) -> None:
-    """``tars simulate gelsight --samples N --seed S [--indenters held-out] [--gel box] --out DIR``."""
-    parser.add_argument("--samples", type=int, required=True, help="number of presses")
-    parser.add_argument("--seed", type=int, required=True, help="seed of the dataset's generator")
-    parser.add_argument("--indenters", choices=("train", "held-out"), default="train",
-                        help="indenter family set: the training families or the held-out one")
+    """``tars simulate gelsight --samples N --seed S [--indenters held-out] [--gel box] --out DIR``; the
+    dataset's options are `tactile.gelsight.dataset.DatasetConfig`'s fields."""
+    from tactile.gelsight.dataset import DatasetConfig
+
+    add_config_arguments(parser, DatasetConfig)
     parser.add_argument("--gel", choices=("taxels", "box"), default="taxels",
                         help="gel contact model of the pad (tactile.sim.gelsight_pad): the taxel grid "
                              "(normal force follows the indented area; the default) or the single gel box")
@@ -40,7 +35,7 @@ def run_simulate(args) -> None:
     from tactile.gelsight.optics import OpticalConfig
     from tactile.sim.gelsight_press import PRESS_PAD
 
-    config = dataset.DatasetConfig(samples=args.samples, seed=args.seed, indenters=args.indenters)
+    config = config_from_arguments(dataset.DatasetConfig, args)
     pad, optics = replace(PRESS_PAD, gel_model=getattr(args, "gel", "taxels")), OpticalConfig()
     arrays = dataset.generate(config, pad, optics)
     out = dataset.save(args.out, arrays, config, pad, optics, command=command_line())
@@ -51,11 +46,6 @@ def run_simulate(args) -> None:
     print(f"  |F| max N: {np.round(forces[:, :3].max(0), 3).tolist()}   "
           f"|T| max N*m: {np.round(forces[:, 3:].max(0), 4).tolist()}")
     print(f"  contact area fraction: median {np.median(contact):.4f}, max {contact.max():.4f}")
-
-
-def default_checkpoint_dir() -> Path:
-    """``data/gelsight`` of the source tree: the shipped checkpoint and adjustment."""
-    return Path(__file__).resolve().parents[2] / "data" / "gelsight"
 
 
 def add_evaluate_arguments(parser) -> None:
@@ -69,9 +59,6 @@ def add_evaluate_arguments(parser) -> None:
 
 def run_evaluate(args) -> None:
     """Score the checkpoint, adjustment and baseline on a dataset; print the table, write DIR/metrics.json."""
-    import json
-    import os
-
     from tactile.gelsight.adjustment import load_adjustment
     from tactile.gelsight import dataset, evaluation
     from tactile.gelsight.network import load_checkpoint
@@ -86,8 +73,5 @@ def run_evaluate(args) -> None:
                     "adjustment": portable_path(args.adjustment), "indenters": data.meta["config"]["indenters"],
                     "seed": data.meta["config"]["seed"], "command": command_line()})
     print(evaluation.table(metrics))
-    path = Path(args.data) / "metrics.json"
-    temporary = path.with_name(".metrics.json.tmp")
-    temporary.write_text(json.dumps(metrics, indent=1))
-    os.replace(temporary, path)
+    path = write_json_atomic(Path(args.data) / "metrics.json", metrics, indent=1)
     print(f"wrote {path}")

@@ -8,14 +8,14 @@ and renamed into place; ``meta.json`` goes last, so a directory without it is in
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
+from tactile.files import write_json_atomic, write_npy_atomic
 from tactile.gelsight.geometry import PadGeometry
+from tactile.progress import progress_bar
 from tactile.gelsight.optics import OpticalConfig, Randomization, render, render_reference
 from tactile.sim.gelsight_pad import GelSightPadConfig
 from tactile.sim.gelsight_press import PRESS_PAD, PressLoad, simulate_press
@@ -56,12 +56,19 @@ class LoadRanges:
 
 @dataclass(frozen=True)
 class DatasetConfig:
-    """What a generated dataset contains: sample count, seed, indenter family set
-    (``"train"`` or ``"held-out"``), load ranges and domain randomisation."""
+    """What a generated dataset contains.
+
+    Attributes:
+        samples: number of presses.
+        seed: seed of the dataset's generator.
+        indenters: indenter family set: the training families or the held-out one.
+        loads: ranges of the press loads.
+        randomization: domain randomisation of the optics.
+    """
 
     samples: int
     seed: int
-    indenters: str = "train"
+    indenters: str = field(default="train", metadata={"choices": tuple(FAMILY_SETS)})
     loads: LoadRanges = field(default_factory=LoadRanges)
     randomization: Randomization = field(default_factory=Randomization)
 
@@ -120,7 +127,7 @@ def generate(config: DatasetConfig, pad: GelSightPadConfig | None = None, optics
         "families": [],
     }
     seeds = np.random.SeedSequence(config.seed).spawn(config.samples)
-    for i in tqdm(range(config.samples), desc="presses", disable=not progress):
+    for i in progress_bar(range(config.samples), desc="presses", disable=not progress):
         rng = np.random.default_rng(seeds[i])
         family = families[int(rng.integers(len(families)))]
         frame = simulate_press(random_indenter(family, rng), config.loads.sample(rng, geometry), rng, pad)
@@ -134,26 +141,17 @@ def generate(config: DatasetConfig, pad: GelSightPadConfig | None = None, optics
     return out
 
 
-def _atomic_save(path: Path, array: np.ndarray) -> None:
-    temporary = path.with_name(f".{path.name}.tmp")
-    with open(temporary, "wb") as handle:
-        np.save(handle, array)
-    os.replace(temporary, path)
-
-
 def save(directory, arrays: dict, config: DatasetConfig, pad: GelSightPadConfig, optics: OpticalConfig,
          command: str = "") -> Path:
     """Write ``arrays`` (from ``generate``) to ``directory`` atomically, file by file, ``meta.json`` last."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     for name in ARRAYS:
-        _atomic_save(directory / f"{name}.npy", arrays[name])
+        write_npy_atomic(directory / f"{name}.npy", arrays[name])
     meta = {"format_version": FORMAT_VERSION, "kind": "gelsight_dataset", "samples": len(arrays["wrenches"]),
             "config": asdict(config), "pad": asdict(pad), "optics": asdict(optics),
             "families": list(arrays["families"]), "command": command}
-    temporary = directory / ".meta.json.tmp"
-    temporary.write_text(json.dumps(meta, indent=1, default=float))
-    os.replace(temporary, directory / "meta.json")
+    write_json_atomic(directory / "meta.json", meta, indent=1, default=float)
     return directory
 
 

@@ -9,10 +9,10 @@ exceeds ``force_threshold``.
 from __future__ import annotations
 
 import numpy as np
-from tqdm import tqdm
 
 from tactile.gelsight.adjustment import GelSightAdjustment
 from tactile.gelsight import baseline
+from tactile.progress import progress_bar
 from tactile.gelsight.contact import ContactConfig, contact_mask, iou, true_mask_image
 from tactile.gelsight.dataset import Dataset
 from tactile.gelsight.geometry import PadGeometry
@@ -45,7 +45,7 @@ def evaluate(model: WrenchCNN, adjustment: GelSightAdjustment, baseline_coeffici
     labels = np.asarray(data.wrenches, dtype=np.float64)
     predictions, features, ious = [], [], []
     intersection = union = 0
-    for start in tqdm(range(0, len(data), BATCH), desc="evaluate", disable=not progress):
+    for start in progress_bar(range(0, len(data), BATCH), desc="evaluate", disable=not progress):
         images = np.asarray(data.images[start:start + BATCH])
         references = np.asarray(data.references[start:start + BATCH])
         predictions.append(model.predict(images, references))

@@ -18,8 +18,6 @@ without the height channel.
 
 from __future__ import annotations
 
-import io
-import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -28,6 +26,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from tactile.files import write_torch_atomic
 from tactile.gelsight.contact import binned_surface_height
 from tactile.gelsight.geometry import METRES_PER_PIXEL
 
@@ -146,16 +145,9 @@ class WrenchCNN(nn.Module):
 
 def save_checkpoint(path, model: WrenchCNN, metadata: dict) -> Path:
     """Write weights, network config and ``metadata`` (training config, metrics, command) atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     payload = {"format_version": FORMAT_VERSION, "kind": KIND, "network": asdict(model.config),
                "state_dict": {k: v.detach().clone() for k, v in model.state_dict().items()}, "metadata": metadata}
-    buffer = io.BytesIO()
-    torch.save(payload, buffer)
-    temporary = path.with_name(f".{path.name}.tmp")
-    temporary.write_bytes(buffer.getvalue())
-    os.replace(temporary, path)
-    return path
+    return write_torch_atomic(path, payload)
 
 
 def load_checkpoint(path) -> tuple[WrenchCNN, dict]:

@@ -7,14 +7,13 @@ checkpoint and adjustment in ``DIR`` (default ``data/gelsight``) on them and wri
 
 from __future__ import annotations
 
-import json
-import os
 import sys
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
+from tactile.files import write_json_atomic
 from tactile.gelsight.optics import OpticalConfig, render, render_reference
 from tactile.sim.gelsight_press import PRESS_PAD, PressLoad, simulate_press
 from tactile.sim.indenters import Indenter, Part
@@ -55,14 +54,10 @@ def main(directory: Path) -> Path:
     payload = {"format_version": 1, "cases": [name for name, _, _ in CASES], "simulator_wrench": wrenches.tolist(),
                "cnn_output": raw.tolist(), "adjusted_output": adjustment.apply(raw).tolist(),
                "command": "python -m tactile.gelsight.reference " + str(directory)}
-    path = directory / "reference_output.json"
-    temporary = path.with_name(".reference_output.json.tmp")
-    temporary.write_text(json.dumps(payload, indent=1))
-    os.replace(temporary, path)
-    return path
+    return write_json_atomic(directory / "reference_output.json", payload, indent=1)
 
 
 if __name__ == "__main__":
-    from tactile.gelsight.commands import default_checkpoint_dir
+    from tactile.commands import default_checkpoint_dir
 
     print(main(Path(sys.argv[1]) if len(sys.argv) > 1 else default_checkpoint_dir()))

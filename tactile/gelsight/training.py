@@ -14,12 +14,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
+from tactile.files import save_figure_atomic
 from tactile.gelsight import baseline
 from tactile.gelsight.dataset import Dataset
 from tactile.gelsight.geometry import PadGeometry
 from tactile.gelsight.network import NetworkConfig, WrenchCNN, preprocess, save_checkpoint
+from tactile.progress import progress_bar
 
 CHUNK = 256  # samples preprocessed at once (bounds the float32 memory of a full-resolution chunk)
 
@@ -112,7 +113,7 @@ def train(data: Dataset, config: TrainConfig, out_dir, command: str = "", progre
     generator = torch.Generator().manual_seed(config.seed)
     weights = torch.tensor(config.axis_weights, dtype=torch.float32)
     history = []
-    bar = tqdm(range(config.epochs), desc="epochs", disable=not progress)
+    bar = progress_bar(range(config.epochs), desc="epochs", disable=not progress)
     for epoch in bar:
         model.train()
         total = 0.0
@@ -159,9 +160,7 @@ def _plot_curve(history: list, path: Path) -> Path:
     axis.set_ylabel("MSE of standardised wrench")
     axis.legend()
     figure.tight_layout()
-    temporary = path.with_name(f".{path.stem}.tmp.png")
-    figure.savefig(temporary, dpi=100)
-    plt.close(figure)
-    path.unlink(missing_ok=True)
-    temporary.replace(path)
-    return path
+    try:
+        return save_figure_atomic(figure, path, dpi=100)
+    finally:
+        plt.close(figure)

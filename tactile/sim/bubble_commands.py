@@ -28,18 +28,17 @@ def simulate_recordings(out: str | Path, presses: int = 3, seed: int = 0, width:
         width, height: camera image size, px. indenters: kinds to simulate.
         frame_every: simulation steps (1 ms each) per recorded frame.
         sensor_json: where to write the sensor description too (default ``out/sim-bubble.json``).
-        progress: show a tqdm progress bar over simulation steps.
+        progress: show a progress bar over simulation steps.
 
     Returns:
         One summary dict per recording (name, frames, peak forces, pressure rise,
         penetration and deflection).
     """
-    from tqdm import tqdm
-
     from tactile.sim.bubble import (INDENTER_KINDS, BubbleSimConfig, BubbleSimulation, Indenter,
                                     PressPlan, random_plans, simulate_press, parked_pose)
     from tactile.sim.bubble_camera import BubbleCamera, membrane_texcoords, pattern_texture, render_rgbd
     from tactile.files import write_json_atomic
+    from tactile.progress import progress_bar
     from tactile.sim.bubble_recording import sensor_description, write_recording
 
     if int(presses) != presses or presses < 1:
@@ -62,7 +61,7 @@ def simulate_recordings(out: str | Path, presses: int = 3, seed: int = 0, width:
     jobs = [(kind, k, PressPlan(**{**plan.__dict__, "frame_every": frame_every})) for kind, k, plan in jobs]
     summaries = []
     total = sum(len(plan.servo_targets()) for _, _, plan in jobs)
-    with tqdm(total=total, desc="simulate bubble", unit="step", disable=not progress) as bar:
+    with progress_bar(total=total, desc="simulate bubble", unit="step", disable=not progress) as bar:
         for kind, k, plan in jobs:
             indenter = Indenter(kind, INDENTER_SIZES[kind], seed=int(rng.integers(2**31)))
             _, result = simulate_press(config, indenter, plan, reference, progress=bar.update)

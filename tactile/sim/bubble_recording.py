@@ -9,14 +9,15 @@ A recording directory holds::
     ground_truth.npz    per-frame vertices, per-vertex contact forces, net wrench, ...
     sensor.json         the sensor description (also shipped as data/sensors/sim-bubble.json)
 
-Column meanings for the simulation: ``pressure_hpa`` is the absolute air pressure; there is
+Read a recording with `tactile.bubble.open_recording` (the same reader as the real one) and
+its simulator's ground truth with `read_ground_truth`. Column meanings for the simulation: ``pressure_hpa`` is the absolute air pressure; there is
 no arm, so ``q1_rad``..``q6_rad`` are 0; the ``ft_*`` columns hold the ground-truth contact
 wrench on the membrane (the force the indenter applies to the sensor, torque about the mesh
 origin) expressed directly in the sensor's mesh frame, so the sensor description maps them
 with an identity rotation and zero bias.
 
-A recording is written into a temporary sibling directory and moved into place with
-``os.replace``, so a reader never sees a half-written one.
+A recording is written into a staging folder beside it and moved into place whole
+(`tactile.files.atomic_directory`), so a reader never sees a half-written one.
 """
 
 from __future__ import annotations
@@ -24,12 +25,12 @@ from __future__ import annotations
 import csv
 import json
 import os
-import shutil
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from tactile.files import atomic_directory, write_json_atomic
 
 FORMAT_VERSION = 1
 DEPTH_UNIT_M = 1.0e-4  # m per depth PNG count (0.1 mm), as in punyo-press
@@ -117,9 +118,7 @@ def write_recording(directory: str | os.PathLike, colours: list, depths: list, r
     n = len(result.t)
     if len(colours) != n or len(depths) != n:
         raise ValueError(f"colours, depths: expected {n} images each, got {len(colours)} and {len(depths)}")
-    directory.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(dir=directory.parent, prefix=f".{directory.name}."))
-    try:
+    with atomic_directory(directory) as staging:
         (staging / "frames").mkdir()
         for k in range(n):
             if not cv2.imwrite(str(staging / "frames" / f"color_{k:03d}.png"), colours[k]):
@@ -147,19 +146,7 @@ def write_recording(directory: str | os.PathLike, colours: list, depths: list, r
             indenter_pose=result.indenter_pose, penetration_m=result.penetration,
             n_contacts=result.n_contacts, max_speed=result.max_speed,
             parameters=np.array(json.dumps(parameters)))
-        with open(staging / "sensor.json", "w") as stream:
-            json.dump(description, stream, indent=2)
-            stream.write("\n")
-        if directory.exists():
-            retired = Path(tempfile.mkdtemp(dir=directory.parent, prefix=f".{directory.name}.old."))
-            os.replace(directory, retired / directory.name)
-            os.replace(staging, directory)
-            shutil.rmtree(retired)
-        else:
-            os.replace(staging, directory)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
+        write_json_atomic(staging / "sensor.json", description)
     return directory
 
 
@@ -233,72 +220,3 @@ def read_ground_truth(directory: str | os.PathLike) -> GroundTruth:
     data["reference_pressure_pa"] = float(data["reference_pressure_pa"])
     data["parameters"] = json.loads(str(data["parameters"]))
     return GroundTruth(**data)
-
-
-@dataclass(frozen=True)
-class SimRecording:
-    """A recording in the punyo-press layout.
-
-    Attributes:
-        directory: the recording directory.
-        table: column name -> (F,) float64 array, from frames.csv.
-        ray_x, ray_y: (H, W) float32 camera rays. pinhole: (4,) fx, fy, cx, cy px.
-        sensor: the sensor description dict (sensor.json).
-    """
-
-    directory: Path
-    table: dict
-    ray_x: np.ndarray
-    ray_y: np.ndarray
-    pinhole: np.ndarray
-    sensor: dict
-
-    @property
-    def n_frames(self) -> int:
-        return len(self.table["frame"])
-
-    def color(self, frame: int) -> np.ndarray:
-        """(H, W, 3) uint8 BGR image of ``frame``."""
-        return self._image(f"color_{frame:03d}.png", 3)
-
-    def depth(self, frame: int) -> np.ndarray:
-        """(H, W) float64 depth of ``frame``, m (0 = no depth)."""
-        return self._image(f"depth_{frame:03d}.png", 2).astype(np.float64) * DEPTH_UNIT_M
-
-    def points(self, frame: int) -> np.ndarray:
-        """(H, W, 3) float64 organised point cloud of ``frame`` in the camera frame, m."""
-        z = self.depth(frame)
-        return np.stack([self.ray_x * z, self.ray_y * z, z], axis=-1)
-
-    def _image(self, name: str, ndim: int) -> np.ndarray:
-        import cv2
-
-        path = _require(self.directory / "frames" / name)
-        image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-        if image is None or image.ndim != ndim or image.shape[:2] != self.ray_x.shape:
-            raise ValueError(f"{path}: expected a {self.ray_x.shape} image with {ndim} dims, "
-                             f"got {None if image is None else image.shape}")
-        return image
-
-
-def read_recording(directory: str | os.PathLike) -> SimRecording:
-    """Open a recording: frames.csv, camera.npz and sensor.json (images load per frame)."""
-    directory = Path(directory)
-    with open(_require(directory / "frames.csv"), newline="") as stream:
-        rows = list(csv.reader(stream))
-    if not rows or tuple(rows[0]) != CSV_COLUMNS:
-        raise ValueError(f"{directory / 'frames.csv'}: expected the columns {CSV_COLUMNS}")
-    try:
-        values = np.array(rows[1:], dtype=np.float64).reshape(-1, len(CSV_COLUMNS))
-    except ValueError as error:
-        raise ValueError(f"{directory / 'frames.csv'}: non-numeric or ragged rows ({error})") from error
-    table = {name: values[:, k] for k, name in enumerate(CSV_COLUMNS)}
-    with np.load(_require(directory / "camera.npz")) as camera:
-        ray_x, ray_y, pinhole = camera["ray_x"], camera["ray_y"], camera["pinhole_fx_fy_cx_cy"]
-    with open(_require(directory / "sensor.json")) as stream:
-        sensor = json.load(stream)
-    if sensor.get("format_version") != FORMAT_VERSION:
-        raise ValueError(f"{directory / 'sensor.json'}: format_version {sensor.get('format_version')}, "
-                         f"expected {FORMAT_VERSION}")
-    return SimRecording(directory=directory, table=table, ray_x=ray_x, ray_y=ray_y, pinhole=pinhole,
-                        sensor=sensor)

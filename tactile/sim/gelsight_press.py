@@ -52,8 +52,16 @@ class PressLoad:
 
 @dataclass(frozen=True)
 class PressConfig:
-    """Simulation settings of a press: timestep s, ramp and hold times s, indenter mass kg,
-    joint damping N*s/m (and N*m*s/rad for the hinge), start gap above the gel m."""
+    """Simulation settings of a press.
+
+    Attributes:
+        timestep: s, physics step.
+        ramp_time: s, the load ramps linearly to its full value over this time.
+        duration: s, simulated time of the whole press (ramp and hold), at least ``ramp_time``.
+        mass: kg, indenter mass.
+        damping: N*s/m of the slide joints (1e-4 of it, N*m*s/rad, on the twist hinge).
+        gap: m, start gap of the indenter above the gel (>= 0).
+    """
 
     timestep: float = 5e-4
     ramp_time: float = 0.03
@@ -61,6 +69,19 @@ class PressConfig:
     mass: float = 0.02
     damping: float = 2.0
     gap: float = 1e-4
+
+    def __post_init__(self):
+        for name in ("timestep", "ramp_time", "duration", "mass"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"{name}: expected a finite number > 0, got {value!r}")
+        for name in ("damping", "gap"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"{name}: expected a finite number >= 0, got {value!r}")
+        if self.duration < self.ramp_time or self.timestep > self.ramp_time:
+            raise ValueError(f"press timing: expected timestep <= ramp_time <= duration s, got timestep "
+                             f"{self.timestep!r}, ramp_time {self.ramp_time!r}, duration {self.duration!r}")
 
 
 @functools.lru_cache(maxsize=4)

@@ -242,3 +242,31 @@ def test_estimate_command_writes_nothing_on_a_corrupt_frame(tmp_path):
         run_estimate(args)
     assert not out.exists()
     shutil.rmtree(directory)
+
+
+def test_reference_pressures_are_checked_in_pa_once(tmp_path):
+    """`from_reference` takes absolute Pa and checks them as such: hPa values are refused by name,
+    and the reference pressure is the Pa values' mean, untouched by a unit round trip."""
+    rng = np.random.default_rng(5)
+    description = SensorDescription.from_dict(description_dict(), source="tiny.json")
+    ray_x, ray_y = camera_rays()
+    depth = np.full((H, W), 0.07)
+    with pytest.raises(SensorDescriptionError, match="pressures_pa: absolute pressure 1013 Pa"):
+        BubbleSensor.from_reference(description, [texture(rng)], [depth], [1013.0], ray_x, ray_y)
+    sensor = BubbleSensor.from_reference(description, [texture(rng)] * 2, [depth] * 2, [101300.0, 101301.0],
+                                         ray_x, ray_y)
+    assert sensor.reference_pressure_pa == 101300.5
+    assert sensor.delta_p(101310.5) == 10.0
+
+
+def test_front_end_config_is_validated():
+    from tactile.bubble import FrontEndConfig
+
+    for bad in (-1.0, float("nan"), "2000"):
+        with pytest.raises(ValueError, match="contact_threshold_pa"):
+            FrontEndConfig(contact_threshold_pa=bad)
+    with pytest.raises(ValueError, match="flow: expected a FlowConfig"):
+        FrontEndConfig(flow={"scale": 0.5})
+    config = FrontEndConfig(flow=FlowConfig(scale=1.0), contact_threshold_pa=500.0)
+    assert FrontEndConfig.from_dict(config.to_dict()) == config
+    assert FrontEndConfig.from_dict({}) == FrontEndConfig()

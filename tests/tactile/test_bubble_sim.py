@@ -12,7 +12,8 @@ from tactile.sim.bubble import (BubbleSimConfig, BubbleSimulation, Indenter, Pre
                                 simulate_press)
 from tactile.sim.bubble_camera import (BubbleCamera, membrane_texcoords, pattern_texture,  # noqa: E402
                                        render_rgbd)
-from tactile.sim.bubble_recording import (CSV_COLUMNS, read_ground_truth, read_recording,  # noqa: E402
+from tactile.bubble.recording import RecordingError, open_recording  # noqa: E402
+from tactile.sim.bubble_recording import (CSV_COLUMNS, DEPTH_UNIT_M, read_ground_truth,  # noqa: E402
                                           sensor_description, write_recording)
 
 # A short press: settle, press, long hold (to reach equilibrium), small slide and twist, hold, release.
@@ -143,14 +144,14 @@ def test_depth_images_reproduce_the_vertices(tmp_path, config, reference, press)
     directory = write_recording(tmp_path / "sim-sphere-0", [c for c, _ in images], [d for _, d in images],
                                 result, reference, camera, sensor_description(config, camera, rim),
                                 {"triangles": triangles, "rim": rim, "texcoords": texcoords}, {"seed": 1})
-    recording = read_recording(directory)
+    recording = open_recording(directory)
     frame = int(np.argmax(np.linalg.norm(result.net_wrench[:, :3], axis=1)))
-    points = recording.points(frame)  # (H, W, 3) camera frame
+    points = recording.points(frame, DEPTH_UNIT_M)  # (H, W, 3) camera frame
     vertices = result.vertices[frame] @ camera.rotation.T
     u = camera.fx * vertices[:, 0] / vertices[:, 2] + camera.cx
     v = camera.fy * vertices[:, 1] / vertices[:, 2] + camera.cy
     inside = (u > 1) & (u < camera.width - 2) & (v > 1) & (v < camera.height - 2)
-    depth = recording.depth(frame)
+    depth = recording.depth(frame, DEPTH_UNIT_M)
     valid = np.ones(len(u), bool)
     for di in (0, 1):
         for dj in (0, 1):
@@ -219,9 +220,9 @@ def test_reader_rejects_missing_and_corrupt_files(tmp_path):
     (tmp_path / "ground_truth.npz").write_bytes(b"not an archive")
     with pytest.raises(ValueError, match="ground_truth.npz"):
         read_ground_truth(tmp_path)
-    (tmp_path / "frames.csv").write_text("frame,t_s\n0,0\n")
-    with pytest.raises(ValueError, match="frames.csv"):
-        read_recording(tmp_path)
+    (tmp_path / "frames.csv").write_text("frame,t_s\n")
+    with pytest.raises(RecordingError, match="frames.csv"):
+        open_recording(tmp_path)
 
 
 def test_fem_estimate_with_the_true_parameters_agrees_with_the_simulator(config, reference, press):
@@ -257,7 +258,7 @@ def test_simulate_bubble_command_writes_a_recording(tmp_path, capsys):
                               "--width", "40", "--height", "30", "--frame-every", "100"])
     assert run_simulate_bubble(args) == 0
     assert "sim-sphere-0" in capsys.readouterr().out
-    recording = read_recording(tmp_path / "sim-sphere-0")
+    recording = open_recording(tmp_path / "sim-sphere-0")
     assert recording.n_frames == 8 and recording.color(0).shape == (30, 40, 3)
     assert (tmp_path / "sim-bubble.json").is_file()
     with pytest.raises(ValueError, match="presses"):
@@ -273,7 +274,7 @@ def test_shipped_recordings_are_consistent():
     kinds = {d.name.rsplit("-", 1)[0] for d in directories}
     assert kinds == {f"sim-{kind}" for kind in ("sphere", "cylinder", "box_edge", "plate", "irregular")}
     for directory in directories:
-        recording, truth = read_recording(directory), read_ground_truth(directory)
+        recording, truth = open_recording(directory), read_ground_truth(directory)
         assert recording.n_frames == len(truth.t_s)
         np.testing.assert_array_equal(truth.net_wrench[[0, -1]], 0.0)
         rest = (truth.phase == 2) & (truth.max_speed < 0.01) & (truth.n_contacts > 0)  # m/s

@@ -193,3 +193,14 @@ def test_presses_share_the_cached_pad_scene_without_leaking_between_them():
     np.testing.assert_array_equal(first.wrench, again.wrench)
     np.testing.assert_array_equal(first.height_map, again.height_map)
     assert [body.name for body in _pad_scene(TAXELS, PressConfig()).bodies] == ["world", "pad"]
+
+
+def test_bad_press_settings_name_the_field():
+    from tactile.sim.gelsight_press import PressConfig
+
+    for field, value in (("timestep", 0.0), ("mass", -0.01), ("duration", float("nan")), ("damping", -1.0),
+                         ("gap", float("inf"))):
+        with pytest.raises(ValueError, match=field):
+            PressConfig(**{field: value})
+    with pytest.raises(ValueError, match="ramp_time <= duration"):
+        PressConfig(ramp_time=0.1, duration=0.05)

@@ -1,6 +1,6 @@
 """How well the simulated geometry alone determines Fz: a ridge fit on height-map features.
 
-``python -m tactile.gelsight.fz_diagnostic TRAIN TEST [TEST ...]`` fits ``Fz`` by ridge
+``.venv/bin/python bench/gelsight_fz_diagnostic.py TRAIN TEST [TEST ...]`` fits ``Fz`` by ridge
 regression on features of each press's true (simulated) height map: indented volume (sum of
 the indentation), largest depth, contact area (cells over the contact threshold), and their
 products and powers that a Winkler layer (force ~ volume) or a Hertz-like contact (force ~
@@ -10,14 +10,16 @@ force follows the indented geometry scores low; one whose force depends on somet
 geometry does not show (the box gel's contact-point count) cannot.
 """
 
-from __future__ import annotations
-
 import sys
+from pathlib import Path
 
+import common  # noqa: F401  (sets single-threaded BLAS before numpy loads)
 import numpy as np
 
-from tactile.gelsight.dataset import load
-from tactile.sim.gelsight_pad import GelSightPadConfig
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from tactile.gelsight.dataset import load  # noqa: E402
+from tactile.sim.gelsight_pad import GelSightPadConfig  # noqa: E402
 
 
 def features(height_maps: np.ndarray, threshold: float = GelSightPadConfig().contact_threshold) -> np.ndarray:
@@ -54,5 +56,5 @@ def main(train: str, tests: list[str]) -> None:
 
 if __name__ == "__main__":
     if len(sys.argv) < 3:
-        raise SystemExit("usage: python -m tactile.gelsight.fz_diagnostic TRAIN TEST [TEST ...]")
+        raise SystemExit("usage: bench/gelsight_fz_diagnostic.py TRAIN TEST [TEST ...]")
     main(sys.argv[1], sys.argv[2:])
