@@ -33,6 +33,10 @@ COMMANDS = [
      "train the GelSight wrench CNN"),
     (("evaluate", "gelsight"), "tactile.gelsight.commands", "add_evaluate_arguments", "run_evaluate",
      "evaluate the GelSight pipeline on a dataset"),
+    (("train", "teacher"), "policy.commands", "add_train_teacher_arguments", "run_train_teacher",
+     "train a SAC teacher on a task's privileged state (resumable)"),
+    (("evaluate", "policy"), "policy.commands", "add_evaluate_policy_arguments", "run_evaluate_policy",
+     "evaluate a policy (scripted or a teacher) on seeded episodes"),
     (("render",), "policy.envs.commands", "add_render_arguments", "run_render",
      "render an episode of a manipulation task (scripted controller) to PNG frames"),
 ]
@@ -49,7 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
         else:
             if words[0] not in groups:
                 targets = "/".join(w[1] for w, *_ in COMMANDS if w[0] == words[0] and len(w) > 1)
-                group = top.add_parser(words[0], help=f"{words[0]} a sensor ({targets})")
+                group = top.add_parser(words[0], help=f"{words[0]} ({targets})")
                 groups[words[0]] = group.add_subparsers(dest="target", metavar="TARGET", required=True)
             sub = groups[words[0]].add_parser(words[1], help=help_text, description=help_text)
         sub.set_defaults(_module=module, _run=run_name)

@@ -1,0 +1,74 @@
+"""``tars train teacher`` and ``tars evaluate policy`` (argparse handlers).
+
+Hyper-parameters are `policy.learn.teacher.TeacherConfig`'s fields (`tactile.commands`), so a
+default is written once, in the dataclass.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from tactile.commands import add_config_arguments, command_line, config_from_arguments
+
+
+def _task_choices():
+    from policy.envs import TASKS
+
+    return sorted(TASKS)
+
+
+def add_train_teacher_arguments(parser: argparse.ArgumentParser) -> None:
+    """``tars train teacher --task T [--steps N] [--seed S] [--out DIR] [--resume] ...``."""
+    from policy.learn.teacher import TeacherConfig
+
+    parser.add_argument("--task", choices=_task_choices(), required=True, help="which TARS task")
+    parser.add_argument("--out", type=Path, default=None, help="output folder (default: out/teachers/TASK)")
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    add_config_arguments(parser.add_argument_group("training (TeacherConfig)"), TeacherConfig)
+
+
+def run_train_teacher(args: argparse.Namespace) -> int:
+    """Train or resume a teacher; print where the best policy is and what it reached."""
+    from policy.learn.teacher import TeacherConfig, train_teacher
+
+    config = config_from_arguments(TeacherConfig, args)
+    out = args.out or Path("out/teachers") / args.task
+    state = train_teacher(args.task, config, out, resume=args.resume, command=command_line())
+    best = state["best"]
+    print(f"{args.task} teacher: {state['steps']} environment steps, {state['wall_s'] / 60:.1f} min of training; "
+          f"best evaluation {100 * best['eval_success']:.0f}% success ({config.eval_episodes} episodes) at "
+          f"{best['steps']} steps, {best['wall_s'] / 60:.1f} min")
+    print(f"wrote {out / 'teacher.zip'}, {out / 'training.csv'}, {out / 'learning_curve.png'}")
+    return 0
+
+
+def add_evaluate_policy_arguments(parser: argparse.ArgumentParser) -> None:
+    """``tars evaluate policy --task T --policy PATH|scripted --episodes N --seed S --out DIR``."""
+    parser.add_argument("--task", choices=_task_choices(), required=True, help="which TARS task")
+    parser.add_argument("--policy", required=True,
+                        help="'scripted' (the task's scripted controller) or a teacher folder or zip")
+    parser.add_argument("--episodes", type=int, default=100, help="episodes to run (default: 100)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="first episode seed; episodes use seed, seed+1, ... (evaluation seeds lie below "
+                             "10,000,000: training uses the blocks above, see policy.seeds)")
+    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--sample", action="store_true", help="sample actions instead of acting deterministically")
+    parser.add_argument("--ray", default=None, metavar="ADDRESS",
+                        help="run the episodes on Ray: 'auto' (a running cluster), 'local' (start one here) "
+                             "or a cluster address")
+
+
+def run_evaluate_policy(args: argparse.Namespace) -> int:
+    """Evaluate a policy; print the table, write the files."""
+    from policy.evaluation import evaluate, markdown_table, write_evaluation
+    from policy.rollout.episodes import PolicySpec
+
+    name = args.policy if args.policy == "scripted" else str(Path(args.policy))
+    summary, episodes = evaluate(args.task, PolicySpec(name, deterministic=not args.sample), args.episodes,
+                                 args.seed, ray_address=args.ray)
+    written = write_evaluation(args.out, summary, episodes, command=command_line())
+    print(markdown_table(summary), end="")
+    for path in written:
+        print(f"wrote {path}")
+    return 0

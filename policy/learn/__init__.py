@@ -1,0 +1,1 @@
+"""Training loops of the learning stack, one module per stage (teachers first)."""

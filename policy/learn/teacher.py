@@ -1,0 +1,341 @@
+"""Training a SAC teacher on a task's privileged state (stable-baselines3), resumably.
+
+Reads top to bottom: the environment seen by the learner (the flattened ``state``, episodes on
+the teacher seed block), the scripted demonstrations put beside the online replay (sampled
+50/50, LayerNorm critics: RLPD's recipe for learning from demonstrations), then SB3's SAC,
+trained in chunks between which the run evaluates itself on fixed seeds, logs, checkpoints
+and keeps its best policy. A run stopped at any point resumes from its last checkpoint
+(model, replay buffer, episode counter, log) and reaches the same total.
+
+Output folder::
+
+    teacher.zip          the best policy so far (SB3 SAC, no replay): what `TeacherPolicy` loads
+    config.json          task, TeacherConfig, command, steps and wall time at the best policy
+    training.csv         one row per evaluation: steps, episodes, wall time, success rates, returns
+    learning_curve.png   success against environment steps
+    checkpoint/          model.zip, replay.pkl, state.json: what --resume needs (not shipped)
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+from policy import seeds as seed_ranges
+from tactile.files import atomic_path, save_figure_atomic, write_bytes_atomic, write_json_atomic, write_text_atomic
+
+LOG_COLUMNS = ("steps", "episodes", "wall_s", "updates_per_s", "train_success", "eval_success",
+               "eval_return", "eval_length")
+
+
+@dataclass(frozen=True)
+class TeacherConfig:
+    """Hyper-parameters of a teacher run (saved with it).
+
+    Attributes:
+        steps: environment steps of online training (the run stops earlier once an evaluation
+            reaches ``stop_success``).
+        seed: seeds the learner and picks the block of training episode seeds.
+        demonstrations: scripted episodes in the demonstration buffer (0: plain SAC).
+        demo_noise: standard deviation of the action noise on every second demonstration.
+        demo_fraction: share of every batch drawn from the demonstrations.
+        learning_rate: Adam learning rate of actor, critics and entropy coefficient.
+        batch_size: transitions per gradient step.
+        gamma: discount factor.
+        tau: Polyak coefficient of the target critics.
+        hidden: widths of the hidden layers of the actor and of each critic.
+        layer_norm: LayerNorm after each hidden layer of the critics.
+        learning_starts: online steps collected before the first update.
+        buffer_size: online transitions kept.
+        eval_every: environment steps between evaluations (and checkpoints).
+        eval_episodes: deterministic episodes per evaluation, on fixed seeds.
+        stop_success: an evaluation success rate at which training stops (above 1: never).
+        threads: torch CPU threads.
+    """
+
+    steps: int = 150_000
+    seed: int = 0
+    demonstrations: int = 50
+    demo_noise: float = 0.3
+    demo_fraction: float = 0.5
+    learning_rate: float = 3e-4
+    batch_size: int = 256
+    gamma: float = 0.99
+    tau: float = 0.005
+    hidden: tuple = (256, 256)
+    layer_norm: bool = True
+    learning_starts: int = 1_000
+    buffer_size: int = 300_000
+    eval_every: int = 5_000
+    eval_episodes: int = 30
+    stop_success: float = 1.0
+    threads: int = 1
+
+    def __post_init__(self):
+        for name in ("steps", "batch_size", "learning_starts", "buffer_size", "eval_every", "eval_episodes",
+                     "threads"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"{name}: expected a positive integer, got {value!r}")
+        if isinstance(self.demonstrations, bool) or not isinstance(self.demonstrations, int) or self.demonstrations < 0:
+            raise ValueError(f"demonstrations: expected an integer >= 0, got {self.demonstrations!r}")
+        if not 0 <= self.seed < 100:
+            raise ValueError(f"seed: expected an integer in [0, 100) (each picks a seed block), got {self.seed!r}")
+        if not 0.0 <= self.demo_fraction < 1.0 or (self.demonstrations == 0 and self.demo_fraction > 0):
+            raise ValueError(f"demo_fraction: expected a share in [0, 1), 0 without demonstrations; got "
+                             f"{self.demo_fraction!r} with {self.demonstrations} demonstrations")
+        if not (self.learning_rate > 0 and 0 < self.gamma < 1 and 0 < self.tau <= 1 and self.demo_noise >= 0):
+            raise ValueError(f"learning_rate > 0, 0 < gamma < 1, 0 < tau <= 1, demo_noise >= 0 expected; got "
+                             f"{self.learning_rate!r}, {self.gamma!r}, {self.tau!r}, {self.demo_noise!r}")
+        if not self.hidden or any(int(h) != h or h < 1 for h in self.hidden):
+            raise ValueError(f"hidden: expected positive layer widths, got {self.hidden!r}")
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "TeacherConfig":
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
+
+
+class StateObservation(gym.ObservationWrapper):
+    """The privileged ``state`` alone, as a float32 Box (what the teacher's networks read)."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        size = env.observation_space["state"].shape
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, size, dtype=np.float32)
+
+    def observation(self, observation):
+        return np.asarray(observation["state"], dtype=np.float32)
+
+
+class SeededResets(gym.Wrapper):
+    """Resets every episode with the next seed of a teacher run's block, whatever seed the
+    learner asks for, so training episodes never meet the evaluation seeds."""
+
+    def __init__(self, env, run_seed: int, episodes_started: int = 0):
+        super().__init__(env)
+        self.run_seed = run_seed
+        self.episodes_started = episodes_started
+
+    def reset(self, *, seed=None, options=None):
+        episode_seed = seed_ranges.teacher_episode_seed(self.run_seed, self.episodes_started)
+        self.episodes_started += 1
+        return self.env.reset(seed=episode_seed, options=options)
+
+
+def learner_env(task: str, run_seed: int, episodes_started: int = 0):
+    """The training environment: state mode, seeded resets, flattened state, SB3's Monitor."""
+    from stable_baselines3.common.monitor import Monitor
+
+    from policy.rollout.episodes import make_env
+
+    return Monitor(StateObservation(SeededResets(make_env(task, "state"), run_seed, episodes_started)))
+
+
+def evaluate_model(model, task: str, episodes: int) -> dict:
+    """Deterministic episodes of ``model`` on the teacher-evaluation seeds: success rate, mean
+    return and mean length."""
+    from policy.rollout.episodes import make_env
+
+    env = make_env(task, "state")
+    successes, returns, lengths = [], [], []
+    for k in range(episodes):
+        observation, info = env.reset(seed=seed_ranges.TEACHER_EVALUATION + k)
+        total, steps, done = 0.0, 0, False
+        while not done:
+            action, _ = model.predict(observation["state"].astype(np.float32), deterministic=True)
+            observation, reward, terminated, truncated, info = env.step(action)
+            total, steps, done = total + reward, steps + 1, terminated or truncated
+        successes.append(bool(info["is_success"]))
+        returns.append(total)
+        lengths.append(steps)
+    env.close()
+    return {"success": float(np.mean(successes)), "return": float(np.mean(returns)),
+            "length": float(np.mean(lengths))}
+
+
+def build_model(task: str, config: TeacherConfig, env, demonstrations: dict | None):
+    """A fresh SB3 SAC for ``env`` with ``config``'s settings (and the demonstration buffer)."""
+    from stable_baselines3 import SAC
+    from torch import nn
+
+    from policy.learn.buffers import DemoMixReplayBuffer
+    from policy.networks.sac import LayerNormSACPolicy
+
+    buffer = {}
+    if demonstrations is not None:
+        buffer = {"replay_buffer_class": DemoMixReplayBuffer,
+                  "replay_buffer_kwargs": {"demonstrations": demonstrations, "demo_fraction": config.demo_fraction,
+                                           "seed": config.seed}}
+    policy_class = LayerNormSACPolicy if config.layer_norm else "MlpPolicy"
+    return SAC(policy_class, env, learning_rate=config.learning_rate, buffer_size=config.buffer_size,
+               learning_starts=config.learning_starts, batch_size=config.batch_size, tau=config.tau,
+               gamma=config.gamma, train_freq=1, gradient_steps=1, ent_coef="auto", seed=config.seed,
+               device="cpu", policy_kwargs={"net_arch": list(config.hidden), "activation_fn": nn.ReLU}, **buffer)
+
+
+def _save_model(model, path: Path) -> None:
+    buffer = io.BytesIO()
+    model.save(buffer, exclude=["replay_buffer"])
+    write_bytes_atomic(path, buffer.getvalue())
+
+
+def _save_checkpoint(model, directory: Path, state: dict) -> None:
+    """Model, replay buffer and run state; state.json last, so a checkpoint without it is partial."""
+    _save_model(model, directory / "model.zip")
+    with atomic_path(directory / "replay.pkl") as temporary:
+        model.save_replay_buffer(temporary)
+    write_json_atomic(directory / "state.json", state)
+
+
+def train_teacher(task: str, config: TeacherConfig, out, resume: bool = False, command: str = "",
+                  progress: bool = True) -> dict:
+    """Train (or resume) a teacher for ``task`` into ``out``; returns the final state.
+
+    Raises:
+        ValueError: ``out`` holds a run and ``resume`` is False, or ``resume`` is True and there
+            is no checkpoint, or the checkpoint's task or settings differ (``steps`` may grow).
+    """
+    import torch
+    from stable_baselines3 import SAC
+
+    from tactile.progress import progress_bar
+
+    out = Path(out)
+    checkpoint = out / "checkpoint"
+    torch.set_num_threads(config.threads)
+    if resume:
+        state = _resumable_state(checkpoint, task, config)
+        env = learner_env(task, config.seed, state["episodes"])
+        model = SAC.load(checkpoint / "model.zip", env=env, device="cpu")
+        model.load_replay_buffer(checkpoint / "replay.pkl")
+    else:
+        if (checkpoint / "state.json").exists() or (out / "teacher.zip").exists():
+            raise ValueError(f"out: {str(out)!r} already holds a teacher run; pass --resume to continue it "
+                             "or choose another folder")
+        demonstrations = None
+        if config.demonstrations:
+            demonstrations = _demonstrations(task, config, progress)
+        env = learner_env(task, config.seed)
+        model = build_model(task, config, env, demonstrations)
+        state = {"task": task, "config": asdict(config), "steps": 0, "episodes": 0, "wall_s": 0.0, "log": [],
+                 "best": None, "command": command,
+                 "demonstrations_success": None if demonstrations is None
+                 else float(np.mean(demonstrations["successes"]))}
+    bar = progress_bar(total=config.steps, initial=state["steps"], desc=f"{task} teacher", unit="step",
+                       disable=not progress)
+    while state["steps"] < config.steps:
+        chunk = min(config.eval_every, config.steps - state["steps"])
+        start, updates_before = time.perf_counter(), model._n_updates
+        model.learn(total_timesteps=chunk, reset_num_timesteps=False, progress_bar=False)
+        seconds = time.perf_counter() - start
+        evaluation = evaluate_model(model, task, config.eval_episodes)
+        state["wall_s"] += time.perf_counter() - start
+        state["steps"] = int(model.num_timesteps)
+        state["episodes"] = _episodes(env)
+        recent = [float(s) for s in model.ep_success_buffer]
+        row = {"steps": state["steps"], "episodes": state["episodes"], "wall_s": round(state["wall_s"], 1),
+               "updates_per_s": round((model._n_updates - updates_before) / max(seconds, 1e-9), 1),
+               "train_success": round(float(np.mean(recent)), 3) if recent else 0.0,
+               "eval_success": evaluation["success"], "eval_return": round(evaluation["return"], 3),
+               "eval_length": evaluation["length"]}
+        state["log"].append(row)
+        if state["best"] is None or evaluation["success"] > state["best"]["eval_success"] or (
+                evaluation["success"] == state["best"]["eval_success"]
+                and evaluation["return"] > state["best"]["eval_return"]):
+            state["best"] = row
+            _save_model(model, out / "teacher.zip")
+            _write_config(out, task, config, state)
+        _save_checkpoint(model, checkpoint, state)
+        _write_log(out, state["log"], task)
+        bar.update(chunk)
+        bar.set_postfix(train=f"{row['train_success']:.2f}", eval=f"{row['eval_success']:.2f}",
+                        ups=f"{row['updates_per_s']:.0f}")
+        if evaluation["success"] >= config.stop_success:
+            break
+    bar.close()
+    env.close()
+    return state
+
+
+def _episodes(env) -> int:
+    """Episodes started by the learner's `SeededResets` under SB3's wrappers."""
+    inner = env
+    while not isinstance(inner, SeededResets):
+        inner = inner.env
+    return inner.episodes_started
+
+
+def _demonstrations(task: str, config: TeacherConfig, progress: bool) -> dict:
+    from policy.learn.demonstrations import scripted_transitions
+
+    demonstrations = scripted_transitions(task, config.demonstrations, config.demo_noise, progress)
+    if not demonstrations["successes"].any():
+        raise ValueError(f"demonstrations: none of the {config.demonstrations} scripted {task} episodes "
+                         "succeeded; the scripted controller or the task is broken")
+    return demonstrations
+
+
+def _resumable_state(checkpoint: Path, task: str, config: TeacherConfig) -> dict:
+    try:
+        state = json.loads((checkpoint / "state.json").read_text())
+    except (OSError, json.JSONDecodeError) as error:
+        raise ValueError(f"resume: no complete checkpoint in {str(checkpoint)!r} ({error})") from error
+    if state["task"] != task:
+        raise ValueError(f"resume: the checkpoint in {str(checkpoint)!r} is of task {state['task']!r}, not {task!r}")
+    stored = {k: v for k, v in TeacherConfig.from_dict(state["config"]).__dict__.items() if k != "steps"}
+    given = {k: v for k, v in config.__dict__.items() if k != "steps"}
+    if stored != given:
+        changed = sorted(k for k in given if given[k] != stored[k])
+        raise ValueError(f"resume: settings {changed} differ from the checkpoint's; only steps may change")
+    state["config"] = asdict(config)
+    return state
+
+
+def _write_config(out: Path, task: str, config: TeacherConfig, state: dict) -> None:
+    write_json_atomic(out / "config.json", {
+        "format_version": 1, "kind": "sac_teacher", "task": task, "config": asdict(config),
+        "command": state["command"], "observation": "privileged state (policy.envs.base.STATE_LAYOUT), float32",
+        "best": state["best"], "demonstrations_success": state["demonstrations_success"]})
+
+
+def _write_log(out: Path, log: list, task: str) -> None:
+    stream = io.StringIO()
+    writer = csv.DictWriter(stream, LOG_COLUMNS, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(log)
+    write_text_atomic(out / "training.csv", stream.getvalue())
+    plot_learning_curve(out / "learning_curve.png", {"this run": log}, f"{task} teacher")
+
+
+def plot_learning_curve(path: Path, runs: dict, title: str) -> Path:
+    """Evaluation success (solid) and recent training-episode success (dotted) against steps,
+    one colour per run (``runs``: label -> log rows)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    figure, axes = plt.subplots(figsize=(6, 3.6))
+    for k, (label, log) in enumerate(runs.items()):
+        steps = [row["steps"] / 1e3 for row in log]
+        colour = f"C{k}"
+        axes.plot(steps, [row["eval_success"] for row in log], "-o", color=colour, markersize=3,
+                  label=f"{label}: evaluation")
+        axes.plot(steps, [row["train_success"] for row in log], ":", color=colour, label=f"{label}: training episodes")
+    axes.set_xlabel("environment steps (thousands)")
+    axes.set_ylabel("success rate")
+    axes.set_ylim(-0.03, 1.03)
+    axes.set_title(title)
+    axes.grid(alpha=0.3)
+    axes.legend(fontsize=7, loc="lower right")
+    try:
+        return save_figure_atomic(figure, path, dpi=110, bbox_inches="tight")
+    finally:
+        plt.close(figure)

@@ -1,0 +1,1 @@
+"""Torch modules of the learning stack (imported only by the training and inference code)."""

@@ -1,0 +1,75 @@
+"""One policy type for every controller: the scripted experts, the SAC teachers, the students.
+
+A policy is any callable ``policy(observation) -> action`` on one environment's observation
+dict (an (ACTION_DIM,) float array in [-1, 1]); one that keeps state across steps also has
+``reset()``, which the collector calls at the start of every episode. Teachers read only
+``observation["state"]``; students read only the cloud and proprioception.
+
+`load_policy` turns a command-line name into a policy: ``scripted`` (the task's scripted
+controller) or the path of a teacher folder (``teacher.zip`` inside) or zip file.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+
+class Policy(Protocol):
+    def __call__(self, observation: dict) -> np.ndarray: ...
+
+
+class ScriptedPolicy:
+    """A task's scripted controller (`policy.envs.scripted`) as a policy."""
+
+    name = "scripted"
+
+    def __init__(self, env):
+        from policy.envs import scripted_policy
+
+        self._controller = scripted_policy(env)
+
+    def __call__(self, observation: dict) -> np.ndarray:
+        return np.asarray(self._controller(observation), dtype=np.float64)
+
+
+class TeacherPolicy:
+    """A trained SAC teacher on the privileged state.
+
+    Args:
+        path: the teacher's ``teacher.zip`` (stable-baselines3 SAC) or the folder holding it.
+        deterministic: act with the mean of the squashed Gaussian (the default), else sample.
+    """
+
+    def __init__(self, path, deterministic: bool = True):
+        from stable_baselines3 import SAC
+
+        path = Path(path)
+        file = path / "teacher.zip" if path.is_dir() else path
+        if not file.is_file():
+            raise ValueError(f"policy: no teacher checkpoint at {str(file)!r}")
+        try:
+            self.model = SAC.load(file, device="cpu")
+        except Exception as error:  # SB3 raises many types for a damaged or foreign zip
+            raise ValueError(f"policy: {str(file)!r} is not a readable SAC teacher ({error})") from error
+        self.name = str(path)
+        self.deterministic = deterministic
+
+    def __call__(self, observation: dict) -> np.ndarray:
+        action, _ = self.model.predict(np.asarray(observation["state"], dtype=np.float32),
+                                       deterministic=self.deterministic)
+        return action.astype(np.float64)
+
+    def actions(self, states: np.ndarray) -> np.ndarray:
+        """(N, ACTION_DIM) actions for (N, STATE_DIM) states, batched."""
+        action, _ = self.model.predict(np.asarray(states, dtype=np.float32), deterministic=self.deterministic)
+        return action.astype(np.float64)
+
+
+def load_policy(name: str, env, deterministic: bool = True):
+    """``"scripted"`` or a teacher path -> a policy for ``env`` (a `policy.envs` task)."""
+    if name == "scripted":
+        return ScriptedPolicy(env)
+    return TeacherPolicy(name, deterministic=deterministic)
