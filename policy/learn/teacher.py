@@ -11,6 +11,7 @@ Output folder::
 
     teacher.zip          the best policy so far (SB3 SAC, no replay): what `TeacherPolicy` loads
     config.json          task, TeacherConfig, command, steps and wall time at the best policy
+    reference.json       a stored state and the best policy's deterministic action on it (a test checks it)
     training.csv         one row per evaluation: steps, episodes, wall time, success rates, returns
     learning_curve.png   success against environment steps
     checkpoint/          model.zip, replay.pkl, state.json: what --resume needs (not shipped)
@@ -212,6 +213,7 @@ def train_teacher(task: str, config: TeacherConfig, out, resume: bool = False, c
     torch.set_num_threads(config.threads)
     if resume:
         state = _resumable_state(checkpoint, task, config)
+        state.setdefault("resumed_with", []).append(command)
         env = learner_env(task, config.seed, state["episodes"])
         model = SAC.load(checkpoint / "model.zip", env=env, device="cpu")
         model.load_replay_buffer(checkpoint / "replay.pkl")
@@ -252,6 +254,7 @@ def train_teacher(task: str, config: TeacherConfig, out, resume: bool = False, c
             state["best"] = row
             _save_model(model, out / "teacher.zip")
             _write_config(out, task, config, state)
+            _write_reference(out, task, model)
         _save_checkpoint(model, checkpoint, state)
         _write_log(out, state["log"], task)
         bar.update(chunk)
@@ -301,8 +304,20 @@ def _resumable_state(checkpoint: Path, task: str, config: TeacherConfig) -> dict
 def _write_config(out: Path, task: str, config: TeacherConfig, state: dict) -> None:
     write_json_atomic(out / "config.json", {
         "format_version": 1, "kind": "sac_teacher", "task": task, "config": asdict(config),
-        "command": state["command"], "observation": "privileged state (policy.envs.base.STATE_LAYOUT), float32",
+        "command": state["command"], "resumed_with": state.get("resumed_with", []),
+        "observation": "privileged state (policy.envs.base.STATE_LAYOUT), float32",
         "best": state["best"], "demonstrations_success": state["demonstrations_success"]})
+
+
+def _write_reference(out: Path, task: str, model) -> None:
+    """The first state of evaluation episode 0 and the policy's deterministic action on it."""
+    from policy.rollout.episodes import make_env
+
+    observation, _ = make_env(task, "state").reset(seed=0)
+    state = observation["state"].astype(np.float32)
+    action, _ = model.predict(state, deterministic=True)
+    write_json_atomic(out / "reference.json", {"task": task, "seed": 0, "state": state.tolist(),
+                                               "action": np.asarray(action, dtype=float).tolist()})
 
 
 def _write_log(out: Path, log: list, task: str) -> None:
