@@ -1,4 +1,4 @@
-"""``tars demo``: the main job on shipped data, no arguments needed.
+"""The sensing half of ``tars demo`` (the command itself, with the policies, is `policy.demo`).
 
 1. Model check: a generated bubble, a simulated indentation (forces put on the membrane,
    displacements from a forward solve plus camera-like noise) and the direct and
@@ -171,10 +171,10 @@ def run_gelsight(out: Path) -> dict:
     return errors
 
 
-def run_demo(args: argparse.Namespace) -> int:
+def run_sensing(args: argparse.Namespace) -> None:
+    """Parts 1-4 of the demo (the sensing half) into ``args.out``."""
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    start = time.perf_counter()
     run_model_check(out, np.random.default_rng(args.seed))
     run_simulated(out, Path(args.data))
     dataset = os.environ.get("TARS_PUNYO_PRESS")
@@ -183,5 +183,3 @@ def run_demo(args: argparse.Namespace) -> int:
     else:
         print("3. Real press: skipped (set TARS_PUNYO_PRESS to the punyo-press dataset folder to run it)")
     run_gelsight(out)
-    print(f"done in {time.perf_counter() - start:.0f} s; outputs in {out}")
-    return 0

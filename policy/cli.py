@@ -19,7 +19,7 @@ for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 
 # (command words, module, add-arguments function, run function, help)
 COMMANDS = [
-    (("demo",), "calibration.demo", "add_demo_arguments", "run_demo",
+    (("demo",), "policy.demo", "add_demo_arguments", "run_demo",
      "the main job on shipped data: calibrate, estimate, compare with ground truth"),
     (("simulate", "bubble"), "tactile.sim.bubble_commands", "add_simulate_bubble_arguments",
      "run_simulate_bubble", "simulate soft-bubble presses in MuJoCo and write recordings"),
