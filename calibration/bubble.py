@@ -16,7 +16,9 @@ grid. Displacements are measured once per frame; only the FEM estimate is repeat
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -25,12 +27,15 @@ import numpy as np
 
 from calibration.errors import error_table
 from calibration.io import read_json
+from tactile import fields
 from tactile.files import portable_path, write_json_atomic
 from tactile.progress import progress_bar
 
 FORMAT_VERSION = 1
 KIND = "bubble_calibration"
 GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+STIFFNESS_RANGE = (1.0, 1.0e6)  # N/m, E*t of any membrane a soft bubble is made of (latex: ~800)
+MAX_SPARSITY_SCALE_M = 0.1  # m: lambda * E*t beyond the bubble's own size thresholds every force away
 
 
 @dataclass(frozen=True)
@@ -66,6 +71,9 @@ class CalibrationConfig:
     contact_vertices: int = 3
 
     def __post_init__(self):
+        if not self.reference_frames or not all(
+                isinstance(r, (int, np.integer)) and not isinstance(r, bool) and r >= 0 for r in self.reference_frames):
+            raise ValueError(f"reference_frames: expected one or more rows >= 0, got {self.reference_frames!r}")
         low, high = self.stiffness_bounds
         if not 0 < low < high:
             raise ValueError(f"stiffness_bounds: expected 0 < low < high N/m, got {self.stiffness_bounds}")
@@ -78,8 +86,14 @@ class CalibrationConfig:
                              f"1 <= min_frames <= max_frames; got {self}")
 
     @classmethod
-    def from_dict(cls, data: dict) -> "CalibrationConfig":
-        return cls(**{key: tuple(value) if isinstance(value, list) else value for key, value in data.items()})
+    def from_dict(cls, data: dict, source: str = "<dict>", name: str = "config") -> "CalibrationConfig":
+        """Validate a saved config section; ``ValueError`` naming ``source`` and the field."""
+        data = fields.mapping(source, name, data)
+        fields.known_keys(source, name, data, [f.name for f in dataclasses.fields(cls)])
+        try:
+            return cls(**{key: tuple(value) if isinstance(value, list) else value for key, value in data.items()})
+        except (TypeError, ValueError) as error:
+            raise fields.FieldError(f"{source}: {name}: {error}") from error
 
 
 @dataclass(frozen=True)
@@ -92,9 +106,11 @@ class Calibration:
         mount: the F/T mount used for ground truth (fitted when ``mount_fitted``), or None.
         mount_fitted: whether rotation and bias were calibrated here.
         config: the `CalibrationConfig`. front_end: the front end's settings (dict).
-        data: the recordings and frame rows it was fitted on.
+        data: the recordings and frame rows it was fitted on (with the frame numbers of those
+            rows, and of the reference rows: ``reference_frames``).
         report: fit report (per-axis errors on fitting and other frames, timings, mesh fit).
         command: the command line that produced it.
+        source: the file it was read from (for messages).
     """
 
     sensor: str
@@ -108,6 +124,43 @@ class Calibration:
     data: list
     report: dict = field(default_factory=dict)
     command: str = ""
+    source: str = field(default="<calibration>", compare=False)
+
+    def reference_frame_numbers(self) -> list[int] | None:
+        """The frame numbers of the reference frames, which a recording estimated with this
+        calibration must hold; None when the file does not tell them (then the reference rows
+        ``config.reference_frames`` are taken as rows of any recording).
+
+        Calibrations record them (``data[k]["reference_frames"]``); for older files they follow
+        from the fitting recordings when their rows were their frame numbers."""
+        recorded = [entry.get("reference_frames") for entry in self.data]
+        if self.data and all(r is not None for r in recorded) and all(r == recorded[0] for r in recorded):
+            return [int(r) for r in recorded[0]]
+        if self.data and all(entry.get("rows") == entry.get("frames") for entry in self.data):
+            return [int(r) for r in self.config.reference_frames]
+        return None
+
+    def reference_rows(self, recording) -> list[int]:
+        """The rows of ``recording`` that hold this calibration's reference frames.
+
+        Raises:
+            ValueError: naming the calibration file and the frames it wants that the recording
+                lacks (a trimmed recording: estimate it with a calibration whose reference is in it).
+        """
+        numbers = self.reference_frame_numbers()
+        if numbers is None:
+            rows = [int(r) for r in self.config.reference_frames]
+            if max(rows) >= recording.n_frames:
+                raise ValueError(f"{self.source}: reference_frames: rows {rows} are not all in the "
+                                 f"{recording.n_frames} frames of {recording.directory}")
+            return rows
+        frames = recording.frames
+        missing = [n for n in numbers if n not in set(frames.tolist())]
+        if missing:
+            raise ValueError(f"{self.source}: reference_frames: the calibration's reference frame(s) {missing} are not "
+                             f"in {recording.directory} (frames {int(frames.min())}-{int(frames.max())}); a trimmed "
+                             "recording has no contact-free reference of this calibration")
+        return [int(np.flatnonzero(frames == n)[0]) for n in numbers]
 
     def to_dict(self) -> dict:
         return {"format_version": FORMAT_VERSION, "kind": KIND, "sensor": self.sensor,
@@ -124,33 +177,59 @@ class Calibration:
 
     @classmethod
     def load(cls, path) -> "Calibration":
-        """Read a calibration JSON; raises ValueError naming the file when it is not one."""
+        """Read and validate a calibration JSON as strictly as a sensor description: every field's
+        type and physical range, the F/T mount (a proper rotation, finite 3-vector biases), the
+        front-end and fit settings (unknown fields refused). ``ValueError`` naming the file and
+        the field."""
         from tactile.bubble.description import ForceTorqueMount
+        from tactile.bubble.sensor import FrontEndConfig
 
+        source = str(path)
         data = read_json(path, "bubble calibration")
         if data.get("kind") != KIND or data.get("format_version") != FORMAT_VERSION:
             raise ValueError(f"{path}: not a bubble calibration of format version {FORMAT_VERSION} "
                              f"(kind {data.get('kind')!r}, version {data.get('format_version')!r})")
-        try:
-            parameters = data["parameters"]
-            mount_data = data.get("force_torque_mount")
-            mount = None
-            if mount_data is not None:
-                mount = ForceTorqueMount(
-                    columns=tuple(mount_data["columns"]),
-                    rotation=np.array(mount_data["sensor_from_ft_rotation"], dtype=float),
-                    force_bias=np.array(mount_data["force_bias_n"], dtype=float),
-                    torque_bias=np.array(mount_data["torque_bias_nm"], dtype=float), calibrate=False)
-            calibration = cls(sensor=str(data["sensor"]), stiffness=float(parameters["stiffness_n_per_m"]),
-                              poisson=float(parameters["poisson"]),
-                              sparsity=float(parameters["sparsity_m2_per_n"]), mount=mount,
-                              mount_fitted=bool(mount_data and mount_data.get("fitted")),
-                              config=CalibrationConfig.from_dict(data["config"]), front_end=data["front_end"],
-                              data=data["data"], report=data.get("report", {}), command=data.get("command", ""))
-        except (KeyError, TypeError, ValueError) as error:
-            raise ValueError(f"{path}: malformed bubble calibration ({error!r})") from error
-        if not (calibration.stiffness > 0 and 0 <= calibration.poisson <= 0.5 and calibration.sparsity >= 0):
-            raise ValueError(f"{path}: parameters out of range: {parameters}")
+        fields.known_keys(source, "", data, ("format_version", "kind", "sensor", "parameters", "force_torque_mount",
+                                             "config", "front_end", "data", "report", "command"))
+        parameters = fields.mapping(source, "parameters", fields.required(source, "", data, "parameters"))
+        stiffness = fields.number(source, "parameters.stiffness_n_per_m",
+                                  fields.required(source, "parameters", parameters, "stiffness_n_per_m"),
+                                  *STIFFNESS_RANGE, "N/m")
+        poisson = fields.number(source, "parameters.poisson", fields.required(source, "parameters", parameters,
+                                                                               "poisson"), 0.0, 0.5)
+        sparsity = fields.number(source, "parameters.sparsity_m2_per_n",
+                                 fields.required(source, "parameters", parameters, "sparsity_m2_per_n"), 0.0,
+                                 MAX_SPARSITY_SCALE_M / stiffness, "m^2/N (lambda * E*t at most "
+                                 f"{MAX_SPARSITY_SCALE_M:g} m)")
+        mount_data = data.get("force_torque_mount")
+        mount, fitted = None, False
+        if mount_data is not None:
+            mount_data = fields.mapping(source, "force_torque_mount", mount_data)
+            fitted = fields.boolean(source, "force_torque_mount.fitted", mount_data.get("fitted", False))
+            mount = ForceTorqueMount.from_dict({**mount_data, "calibrate_mount": False}, source, "force_torque_mount",
+                                               fields.FieldError)
+        config = CalibrationConfig.from_dict(fields.required(source, "", data, "config"), source, "config")
+        front_end = fields.mapping(source, "front_end", fields.required(source, "", data, "front_end"))
+        FrontEndConfig.from_dict(front_end, source, "front_end")
+        entries = fields.required(source, "", data, "data")
+        if not isinstance(entries, list):
+            raise fields.FieldError(f"{source}: data: expected a list of fitting recordings, got {entries!r}"[:200])
+        for k, entry in enumerate(entries):
+            entry = fields.mapping(source, f"data[{k}]", entry)
+            for key in ("rows", "frames", "reference_frames"):
+                value = entry.get(key, [])
+                if not isinstance(value, list) or not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0
+                                                          for v in value):
+                    raise fields.FieldError(f"{source}: data[{k}].{key}: expected a list of integers >= 0, "
+                                            f"got {value!r}"[:200])
+            if "rows" in entry and "frames" in entry and len(entry["rows"]) != len(entry["frames"]):
+                raise fields.FieldError(f"{source}: data[{k}]: rows and frames differ in length")
+        report = data.get("report", {})
+        fields.mapping(source, "report", report)
+        calibration = cls(sensor=fields.string(source, "sensor", fields.required(source, "", data, "sensor")),
+                          stiffness=stiffness, poisson=poisson, sparsity=sparsity, mount=mount, mount_fitted=fitted,
+                          config=config, front_end=front_end, data=entries, report=report,
+                          command=str(data.get("command", "")), source=source)
         return calibration
 
     def sensor_description(self, description):
@@ -160,7 +239,7 @@ class Calibration:
     def front_end_config(self):
         from tactile.bubble.sensor import FrontEndConfig
 
-        return FrontEndConfig.from_dict(self.front_end)
+        return FrontEndConfig.from_dict(self.front_end, self.source, "front_end")
 
 
 def fit_mount(estimated: np.ndarray, raw: np.ndarray, huber: float, iterations: int = 30):
@@ -216,25 +295,32 @@ class MeasuredFrames:
     mesh_fit: object = None
 
 
-def _measure(recording, description, rows, reference_frames, front_end, progress) -> MeasuredFrames:
-    """Flow + lifting of a recording up to its last calibration row (sequential, as a stream)."""
+def _measure(recording, description, rows, reference_frames, front_end, progress):
+    """Flow + lifting of a recording up to its last calibration row (sequential, as a stream).
+
+    Returns ``(MeasuredFrames of the valid rows, the valid rows, [(frame, reason)] of the invalid
+    ones)``: a frame the front end cannot see (see `tactile.bubble.QualityConfig`) is left out of
+    the fit, never fitted as zero force."""
     from tactile.bubble.sensor import BubbleSensor
 
     sensor = BubbleSensor.from_recording(recording, description, reference_frames, config=front_end)
     wanted = set(int(r) for r in rows)
-    observations = {}
+    observations, invalid = {}, []
     for row in range(max(wanted) + 1):
         frame = recording.frames[row]
         observation = sensor.observe(recording.color(frame), recording.depth(frame, description.depth_unit_m))
         if row in wanted:
-            observations[row] = observation
+            if observation.quality.valid:
+                observations[row] = observation
+            else:
+                invalid.append((int(frame), observation.quality.reason))
         if progress is not None:
             progress.update(1)
     pressure = description.pressure_pa(recording.column(description.pressure_column))
     raw = np.column_stack([recording.column(c) for c in description.force_torque.columns[:3]])
-    rows = np.asarray(sorted(wanted), dtype=np.int64)
-    return MeasuredFrames(sensor.model, [observations[r] for r in rows],
-                          pressure[rows] - sensor.reference_pressure_pa, raw[rows], sensor.mesh_fit)
+    rows = np.asarray(sorted(observations), dtype=np.int64)
+    return (MeasuredFrames(sensor.model, [observations[r] for r in rows],
+                           pressure[rows] - sensor.reference_pressure_pa, raw[rows], sensor.mesh_fit), rows, invalid)
 
 
 class _Objective:
@@ -385,10 +471,21 @@ def calibrate(sources, description, config: CalibrationConfig = CalibrationConfi
     bar = None
     if progress:
         bar = progress_bar(total=sum(int(rows.max()) + 1 for _, rows in sources), desc="measuring", unit="frame")
-    measured = [_measure(recording, description, rows, config.reference_frames, front_end, bar)
-                for recording, rows in sources]
+    results = [_measure(recording, description, rows, config.reference_frames, front_end, bar)
+               for recording, rows in sources]
     if bar is not None:
         bar.close()
+    measured = [result[0] for result in results]
+    invalid = [{"recording": portable_path(recording.directory), "frame": frame, "reason": reason}
+               for (recording, _), result in zip(sources, results) for frame, reason in result[2]]
+    for item in invalid:
+        print(f"warning: {item['recording']} frame {item['frame']} left out of the calibration: invalid, "
+              f"{item['reason']}", file=sys.stderr)
+    sources = [(recording, result[1]) for (recording, _), result in zip(sources, results)]
+    valid_total = sum(len(rows) for _, rows in sources)
+    if valid_total < config.min_frames:
+        raise ValueError(f"frames: only {valid_total} of {total} calibration frames are valid (the front end could not "
+                         f"see the others), at least {config.min_frames} are needed")
     fit = fit_parameters(measured, description.force_torque, config, progress)
     stiffness, poisson, scale, loss, rotation, bias, estimated, n_contact, evaluations = fit
     fit_seconds = time.perf_counter() - start
@@ -401,12 +498,14 @@ def calibrate(sources, description, config: CalibrationConfig = CalibrationConfi
     report = {"fit_seconds": fit_seconds, "evaluations": evaluations, "huber_loss_n2": loss,
               "contact_frames": n_contact, "fitting_frames": error_table(estimated, truth),
               "mesh_fit": [m.mesh_fit.to_dict() for m in measured],
-              "sparsity_scale_m": scale}
+              "sparsity_scale_m": scale, "invalid_frames": invalid}
     if mount.calibrate:
         angle = math.degrees(math.acos(np.clip((np.trace(rotation @ mount.rotation.T) - 1) / 2, -1, 1)))
         report["mount_rotation_from_nominal_deg"] = angle
+    reference = list(config.reference_frames)
     data = [{"recording": portable_path(recording.directory), "rows": rows.tolist(),
-             "frames": recording.frames[rows].tolist()} for recording, rows in sources]
+             "frames": recording.frames[rows].tolist(),
+             "reference_frames": recording.frames[reference].tolist()} for recording, rows in sources]
     return Calibration(sensor=description.name, stiffness=float(stiffness), poisson=float(poisson),
                        sparsity=float(scale / stiffness), mount=fitted if mount.calibrate else mount,
                        mount_fitted=mount.calibrate, config=config, front_end=front_end.to_dict(), data=data,

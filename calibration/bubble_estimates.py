@@ -23,11 +23,18 @@ SIM_INDENTERS = ("sphere", "cylinder", "box_edge", "plate", "irregular")  # the 
 class EstimateTable:
     """Per-frame estimates of one recording (F frames, M vertices), mesh frame.
 
+    Invalid frames (those the front end could not see, `tactile.bubble.QualityConfig`) carry NaN
+    in every estimated column and are left out of every error.
+
     Attributes:
         frames: (F,) int. t_s: (F,) s. wrench: (F, 6) N, N*m. contact_area: (F,) m^2.
         normal_pressure: (F, M) Pa. contact_normal: (F, 3) unit, pressure-weighted normal of the
             contact (mesh z where there is none). truth: (F, 3) N ground-truth force, or None.
         vertices: (M, 3) m reference mesh. triangles: (T, 3).
+        valid: (F,) bool, the front end's verdict. seen: (F,) share of the membrane measured.
+        reasons: (F,) why each invalid frame is invalid ("" for valid ones).
+        converged: (F,) bool, False where the sparse solver stopped at its sweep bound.
+        reference_frames: the frame numbers averaged as the reference.
     """
 
     frames: np.ndarray
@@ -39,11 +46,37 @@ class EstimateTable:
     truth: np.ndarray | None
     vertices: np.ndarray
     triangles: np.ndarray
+    valid: np.ndarray | None = None
+    seen: np.ndarray | None = None
+    reasons: tuple = ()
+    converged: np.ndarray | None = None
+    reference_frames: tuple = ()
+
+    def __post_init__(self):
+        n = len(self.frames)
+        if self.valid is None:
+            object.__setattr__(self, "valid", np.ones(n, dtype=bool))
+        if self.seen is None:
+            object.__setattr__(self, "seen", np.ones(n))
+        if not self.reasons:
+            object.__setattr__(self, "reasons", ("",) * n)
+        if self.converged is None:
+            object.__setattr__(self, "converged", np.ones(n, dtype=bool))
+
+    @property
+    def valid_rows(self) -> np.ndarray:
+        """(V,) int, the rows of the valid frames."""
+        return np.flatnonzero(self.valid)
 
     def errors(self, rows=None) -> dict:
-        """`error_table` of the net force against the truth (requires ground truth)."""
+        """`error_table` of the net force against the truth over the valid frames among ``rows``
+        (default all; requires ground truth)."""
         if self.truth is None:
             raise ValueError("the recording has no ground truth")
+        rows = np.arange(len(self.frames)) if rows is None else np.asarray(rows, dtype=np.int64)
+        rows = rows[self.valid[rows]]
+        if len(rows) == 0:
+            raise ValueError("frames: no valid frame to compare with the ground truth")
         return error_table(self.wrench[:, :3], self.truth, rows, normals=self.contact_normal)
 
 
@@ -59,7 +92,8 @@ def estimate_recording(recording, description, calibration: Calibration, progres
     from tactile.bubble.sensor import BubbleSensor
 
     description = calibration.sensor_description(description)
-    sensor = BubbleSensor.from_recording(recording, description, calibration.config.reference_frames,
+    reference = calibration.reference_rows(recording)
+    sensor = BubbleSensor.from_recording(recording, description, reference,
                                          stiffness=calibration.stiffness, poisson=calibration.poisson,
                                          sparsity=calibration.sparsity, config=calibration.front_end_config())
     pressures = description.pressure_pa(recording.column(description.pressure_column))
@@ -67,6 +101,7 @@ def estimate_recording(recording, description, calibration: Calibration, progres
     wrench, area = np.zeros((n, 6)), np.zeros(n)
     pressure = np.zeros((n, sensor.model.n_vertices))
     normals = np.zeros((n, 3))
+    valid, seen, converged, reasons = np.ones(n, dtype=bool), np.ones(n), np.ones(n, dtype=bool), [""] * n
     rows = range(n)
     if progress:
         from tactile.progress import progress_bar
@@ -74,17 +109,25 @@ def estimate_recording(recording, description, calibration: Calibration, progres
         rows = progress_bar(rows, desc=f"estimating {recording.directory.name}", unit="frame")
     for row in rows:
         frame = recording.frames[row]
-        estimate = sensor.estimate(recording.color(frame), recording.depth(frame, description.depth_unit_m),
-                                   float(pressures[row]))
+        result = sensor.process(recording.color(frame), recording.depth(frame, description.depth_unit_m),
+                                float(pressures[row]))
+        valid[row], seen[row], reasons[row] = result.valid, result.quality.score, result.quality.reason
+        estimate = result.estimate
+        if estimate is None:
+            wrench[row], area[row], pressure[row], normals[row] = np.nan, np.nan, np.nan, np.nan
+            continue
         wrench[row], area[row], pressure[row] = estimate.wrench, estimate.contact_area, estimate.normal_pressure
         normals[row] = estimate.contact_normal
+        converged[row] = estimate.converged
     truth = None
     mount = description.force_torque
     if mount is not None and recording.has_columns(mount.columns[:3]):
         truth = mount.forces_in_sensor(np.column_stack([recording.column(c) for c in mount.columns[:3]]))
     return EstimateTable(frames=recording.frames.copy(), t_s=recording.times.copy(), wrench=wrench,
                          contact_area=area, normal_pressure=pressure, contact_normal=normals, truth=truth,
-                         vertices=np.asarray(sensor.model.vertices), triangles=np.asarray(sensor.model.triangles))
+                         vertices=np.asarray(sensor.model.vertices), triangles=np.asarray(sensor.model.triangles),
+                         valid=valid, seen=seen, reasons=tuple(reasons), converged=converged,
+                         reference_frames=tuple(int(recording.frames[r]) for r in reference))
 
 
 def simulated_split(recordings_dir) -> tuple[list[Path], list[Path]]:
@@ -97,10 +140,12 @@ def simulated_split(recordings_dir) -> tuple[list[Path], list[Path]]:
 
 
 def pooled_errors(tables) -> dict:
-    """`error_table` of the net force over all frames of several `EstimateTable`s together,
+    """`error_table` of the net force over the valid frames of several `EstimateTable`s together,
     split along each frame's estimated contact normal (requires ground truth)."""
-    return error_table(np.concatenate([t.wrench[:, :3] for t in tables]), np.concatenate([t.truth for t in tables]),
-                       normals=np.concatenate([t.contact_normal for t in tables]))
+    valid = [t.valid for t in tables]
+    return error_table(np.concatenate([t.wrench[v, :3] for t, v in zip(tables, valid)]),
+                       np.concatenate([t.truth[v] for t, v in zip(tables, valid)]),
+                       normals=np.concatenate([t.contact_normal[v] for t, v in zip(tables, valid)]))
 
 
 def model_only_errors(recording_dirs, calibration: Calibration) -> dict:

@@ -13,7 +13,9 @@ from tactile.commands import add_config_arguments, command_line, config_from_arg
 
 ESTIMATE_COLUMNS = ("frame", "t_s", "fx_n", "fy_n", "fz_n", "tx_nm", "ty_nm", "tz_nm", "contact_area_m2")
 TRUTH_COLUMNS = ("gt_fx_n", "gt_fy_n", "gt_fz_n")
+QUALITY_COLUMNS = ("valid", "seen_fraction", "converged", "reason")
 PRESSURE_MAPS = 3  # pressure-map pictures written by `tars estimate` (frames with most force)
+ESTIMATE_OUTPUTS = ("estimates.csv", "force_vs_time.png", "pressure_*.png")  # `tars estimate`'s set in --out
 
 
 def parse_rows(spec: str, n_frames: int | None = None) -> list[int]:
@@ -69,7 +71,9 @@ def run_calibrate(args: argparse.Namespace) -> int:
     from calibration.bubble import CalibrationConfig, calibrate
     from calibration.bubble_estimates import estimate_recording
     from tactile.bubble import FlowConfig, FrontEndConfig, load_sensor, open_recording
+    from tactile.commands import check_output_file
 
+    check_output_file(args.out)
     description = load_sensor(args.sensor)
     recordings = [open_recording(path) for path in args.recordings]
     for recording in recordings:
@@ -92,7 +96,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     others = []
     for recording, used in zip(recordings, rows):
         table = estimate_recording(recording, description, calibration, progress=True)
-        rest = [k for k in range(recording.n_frames) if k not in set(used) | set(reference)]
+        rest = [k for k in range(recording.n_frames) if k not in set(used) | set(reference) and table.valid[k]]
         if rest:
             others.append((table.wrench[rest, :3], table.truth[rest]))
     report = dict(calibration.report)
@@ -140,40 +144,54 @@ def add_estimate_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def estimates_csv(table) -> str:
-    """The estimates.csv text of an `EstimateTable` (mesh frame, SI units)."""
+    """The estimates.csv text of an `EstimateTable` (mesh frame, SI units): one row per frame, an
+    invalid frame's estimated columns empty, its ``valid`` 0 and its ``reason`` said."""
     stream = io.StringIO()
     writer = csv.writer(stream, lineterminator="\n")
-    writer.writerow(ESTIMATE_COLUMNS + (TRUTH_COLUMNS if table.truth is not None else ()))
+    writer.writerow(ESTIMATE_COLUMNS + (TRUTH_COLUMNS if table.truth is not None else ()) + QUALITY_COLUMNS)
     for k in range(len(table.frames)):
-        row = [int(table.frames[k]), f"{table.t_s[k]:.6f}", *(f"{v:.6f}" for v in table.wrench[k]),
-               f"{table.contact_area[k]:.8f}"]
+        valid = bool(table.valid[k])
+        row = [int(table.frames[k]), f"{table.t_s[k]:.6f}"]
+        row += [f"{v:.6f}" for v in table.wrench[k]] + [f"{table.contact_area[k]:.8f}"] if valid else [""] * 7
         if table.truth is not None:
             row += [f"{v:.6f}" for v in table.truth[k]]
+        row += [int(valid), f"{table.seen[k]:.3f}", int(bool(table.converged[k])) if valid else "", table.reasons[k]]
         writer.writerow(row)
     return stream.getvalue()
 
 
 def write_estimates(table, out: Path, title: str = "") -> list[Path]:
-    """Write estimates.csv, force_vs_time.png and the pressure maps of the frames with most force."""
+    """Write estimates.csv, force_vs_time.png and the pressure maps of the valid frames with most
+    force into the folder ``out`` as one set: staged beside it and swapped in whole
+    (`tactile.files.replace_output_set`), so a re-run replaces an earlier run's set and an
+    interrupted one leaves it as it was. Returns the paths written."""
     from calibration.plots import force_vs_time, pressure_map
-    from tactile.files import write_text_atomic
+    from tactile.files import replace_output_set, write_text_atomic
 
     out = Path(out)
-    written = [out / "estimates.csv"]
-    write_text_atomic(written[0], estimates_csv(table))
-    written.append(force_vs_time(table, out / "force_vs_time.png", title))
-    strongest = np.argsort(-np.linalg.norm(table.wrench[:, :3], axis=1))[:PRESSURE_MAPS]
-    for row in strongest:
-        written.append(pressure_map(table, int(row), out / f"pressure_{int(table.frames[row]):03d}.png"))
-    return written
+    names = ["estimates.csv", "force_vs_time.png"]
+    with replace_output_set(out, ESTIMATE_OUTPUTS) as staging:
+        write_text_atomic(staging / names[0], estimates_csv(table))
+        force_vs_time(table, staging / names[1], title)
+        valid = table.valid_rows
+        strongest = valid[np.argsort(-np.linalg.norm(table.wrench[valid, :3], axis=1))][:PRESSURE_MAPS]
+        for row in strongest:
+            names.append(f"pressure_{int(table.frames[row]):03d}.png")
+            pressure_map(table, int(row), staging / names[-1])
+    return [out / name for name in names]
 
 
 def run_estimate(args: argparse.Namespace) -> int:
-    """Estimate every frame of a recording and write the CSV and pictures."""
+    """Estimate every frame of a recording and write the CSV and pictures; invalid frames and
+    solves that stopped at their bound are counted on stderr and left out of the summary."""
+    import sys
+
     from calibration.bubble import Calibration
     from calibration.bubble_estimates import estimate_recording
     from tactile.bubble import load_sensor, open_recording
+    from tactile.commands import check_output_folder
 
+    check_output_folder(args.out, ESTIMATE_OUTPUTS)
     description = load_sensor(args.sensor)
     calibration = Calibration.load(args.calibration)
     if calibration.sensor != description.name:
@@ -181,14 +199,29 @@ def run_estimate(args: argparse.Namespace) -> int:
                          f"{args.sensor} describes {description.name!r}")
     recording = open_recording(args.recording)
     table = estimate_recording(recording, description, calibration, progress=True)
+    invalid = np.flatnonzero(~table.valid)
+    if len(invalid) == len(table.frames):
+        raise ValueError(f"{args.recording}: no frame could be read (frame {int(table.frames[0])}: "
+                         f"{table.reasons[0]}); nothing written")
+    if len(invalid):
+        shown = ", ".join(f"{int(table.frames[k])}" for k in invalid[:10]) + (" ..." if len(invalid) > 10 else "")
+        print(f"warning: {len(invalid)} of {len(table.frames)} frames invalid, written without forces and left out "
+              f"of the summary and plots (frames {shown}; frame {int(table.frames[invalid[0]])}: "
+              f"{table.reasons[invalid[0]]})", file=sys.stderr)
+    unconverged = np.flatnonzero(table.valid & ~table.converged)
+    if len(unconverged):
+        print(f"warning: {len(unconverged)} frames' group-sparse solves stopped at their sweep bound before "
+              f"certifying the optimum (frames {', '.join(str(int(table.frames[k])) for k in unconverged[:10])}); "
+              "their forces are flagged converged=0 (stiffness or sparsity far from the data's?)", file=sys.stderr)
     written = write_estimates(table, args.out, title=f"{recording.directory.name}: net contact force")
-    peak = int(np.argmax(np.linalg.norm(table.wrench[:, :3], axis=1)))
-    print(f"{len(table.frames)} frames; peak |F| = {np.linalg.norm(table.wrench[peak, :3]):.3f} N at frame "
-          f"{int(table.frames[peak])}")
+    valid = table.valid_rows
+    peak = int(valid[np.argmax(np.linalg.norm(table.wrench[valid, :3], axis=1))])
+    counted = f"{len(table.frames)} frames" + (f" ({len(valid)} valid)" if len(invalid) else "")
+    print(f"{counted}; peak |F| = {np.linalg.norm(table.wrench[peak, :3]):.3f} N at frame {int(table.frames[peak])}")
     if table.truth is not None:
         errors = table.errors()
-        print("against ground truth: RMSE x/y/z = " + " / ".join(f"{v:.3f}" for v in errors["rmse_n"])
-              + f" N, |F| corr = {errors['magnitude_corr']:.3f}")
+        print("against ground truth" + (" (valid frames)" if len(invalid) else "") + ": RMSE x/y/z = "
+              + " / ".join(f"{v:.3f}" for v in errors["rmse_n"]) + f" N, |F| corr = {errors['magnitude_corr']:.3f}")
     for path in written:
         print(f"wrote {path}")
     return 0

@@ -12,7 +12,9 @@ AXES = ("x", "y", "z")
 
 
 def force_vs_time(table, path, title: str = "") -> Path:
-    """PNG of the estimated net force (mesh frame, N) against time, with the truth when known."""
+    """PNG of the estimated net force (mesh frame, N) against time, with the truth when known;
+    invalid frames (no estimate) leave gaps in the estimate's lines and are marked by red ticks
+    along the bottom of each panel."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -30,6 +32,11 @@ def force_vs_time(table, path, title: str = "") -> Path:
         axes[3].plot(table.t_s, np.linalg.norm(table.truth, axis=1), "--", label="ground truth")
     axes[3].set_ylabel("|F| (N)")
     axes[3].set_xlabel("t (s)")
+    invalid = ~np.asarray(table.valid, dtype=bool)
+    if invalid.any():
+        for k, axis in enumerate(axes):
+            axis.plot(table.t_s[invalid], np.zeros(invalid.sum()), "|", color="red", markersize=10,
+                      transform=axis.get_xaxis_transform(), label=f"invalid frame ({invalid.sum()})" if k == 0 else None)
     axes[0].legend(loc="upper left")
     axes[0].set_title(title or "net contact force, sensor mesh frame")
     figure.tight_layout()

@@ -52,6 +52,17 @@ class Estimate:
     sparsity: float = 0.0
     solve: SolveResult | None = field(default=None, repr=False)
 
+    @property
+    def converged(self) -> bool:
+        """False when the sparse solver stopped at its sweep bound before certifying its duality gap
+        (the forces are then its best point, not certified); always True for the direct estimate."""
+        return self.solve is None or bool(self.solve.converged)
+
+    @property
+    def iterations(self) -> int:
+        """ADMM sweeps the sparse solve took (0 for the direct estimate)."""
+        return 0 if self.solve is None else int(self.solve.iterations)
+
     @cached_property
     def pressure(self) -> np.ndarray:
         """(M, 3) float64, Pa: traction, forces / vertex areas."""

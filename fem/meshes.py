@@ -10,6 +10,8 @@ import numpy as np
 from scipy.spatial import Delaunay
 
 GOLDEN_ANGLE = np.pi * (3.0 - np.sqrt(5.0))  # rad, the sunflower spiral's angular step
+MAX_DOME_VERTICES = 100_000  # a 10,000-vertex dome assembles in 0.08 s; 1e9 would take gigabytes
+MAX_SUBDIVISIONS = 7  # 163,842 sphere vertices
 
 
 def dome_height_profile(rho: np.ndarray, height: float, bulge: float) -> np.ndarray:
@@ -32,17 +34,24 @@ def elliptic_dome(n_vertices: int = 390, semi_axes: tuple[float, float] = (0.057
     the points projected on the rim plane.
 
     Args:
-        n_vertices: total number of vertices, >= 20.
+        n_vertices: total number of vertices, in [20, MAX_DOME_VERTICES].
         semi_axes: (a, b) m, rim ellipse semi-axes along x and y (default 115 x 80 mm rim).
         height: m, dome height above the rim plane.
         bulge: in (0, 1], shape of the cap (see `dome_height_profile`).
         rim_z: m, height of the rim plane.
         centre: (x, y) m, centre of the rim ellipse.
     """
-    if n_vertices < 20:
-        raise ValueError(f"n_vertices: expected at least 20, got {n_vertices}")
+    if isinstance(n_vertices, bool) or not isinstance(n_vertices, (int, np.integer)) or not (
+            20 <= n_vertices <= MAX_DOME_VERTICES):
+        raise ValueError(f"n_vertices: expected an integer in [20, {MAX_DOME_VERTICES}], got {n_vertices!r}")
     if not 0.0 < bulge <= 1.0:
         raise ValueError(f"bulge: expected a value in (0, 1], got {bulge}")
+    for name, value, positive in (("semi_axes", semi_axes, True), ("centre", centre, False)):
+        values = np.asarray(value, dtype=np.float64)
+        if values.shape != (2,) or not np.all(np.isfinite(values)) or (positive and np.any(values <= 0)):
+            raise ValueError(f"{name}: expected two finite{' positive' if positive else ''} numbers in m, got {value!r}")
+    if not (np.isfinite(height) and height > 0) or not np.isfinite(rim_z):
+        raise ValueError(f"height, rim_z: expected a finite height > 0 m and a finite rim_z, got {height!r}, {rim_z!r}")
     a, b = semi_axes
     n_rim = int(round(2.0 * np.sqrt(np.pi * n_vertices) * 1.0))
     n_inner = n_vertices - n_rim
@@ -68,8 +77,9 @@ def icosphere(radius: float = 0.05, subdivisions: int = 4):
 
     Has ``10 * 4**subdivisions + 2`` vertices (2562 for 4) and no rim.
     """
-    if subdivisions < 0:
-        raise ValueError(f"subdivisions: expected >= 0, got {subdivisions}")
+    if isinstance(subdivisions, bool) or not isinstance(subdivisions, (int, np.integer)) or not (
+            0 <= subdivisions <= MAX_SUBDIVISIONS):
+        raise ValueError(f"subdivisions: expected an integer in [0, {MAX_SUBDIVISIONS}], got {subdivisions!r}")
     phi = (1.0 + np.sqrt(5.0)) / 2.0
     vertices = np.array(
         [[-1, phi, 0], [1, phi, 0], [-1, -phi, 0], [1, -phi, 0],

@@ -9,7 +9,7 @@ import scipy.sparse as sp
 
 from fem import assembly, geometry, validation
 from fem.estimate import Estimate, direct_forces, pressure_load
-from fem.sparse_solver import DEFAULT_TOLERANCE, GroupSparseSolver, spd_factor
+from fem.sparse_solver import DEFAULT_TOLERANCE, MAX_SWEEPS, GroupSparseSolver, spd_factor
 
 DEFAULT_CONTACT_THRESHOLD = 2000.0  # Pa, normal pressure above which a vertex is in contact
 
@@ -108,14 +108,15 @@ class BubbleModel:
             delta_p: Pa, pressure change.
         """
         forces = validation.finite_array("forces", forces, (self.n_vertices, 3), "N")
-        delta_p = validation.finite_scalar("delta_p", delta_p, "Pa")
+        delta_p = validation.pressure_change("delta_p", delta_p)
         rhs = (forces + self.pressure_load(delta_p)).ravel()
         displacements = np.zeros(3 * self.n_vertices)
         displacements[self.free_dofs] = self._forward_lu.solve(rhs[self.free_dofs])
         return displacements.reshape(-1, 3)
 
     def estimate(self, displacements, delta_p: float, sparsity: float = 0.0,
-                 initial: Estimate | None = None, tolerance: float = DEFAULT_TOLERANCE) -> Estimate:
+                 initial: Estimate | None = None, tolerance: float = DEFAULT_TOLERANCE,
+                 max_iterations: int = MAX_SWEEPS) -> Estimate:
         """Forces on the membrane from observed displacements and the pressure change.
 
         Args:
@@ -125,9 +126,15 @@ class BubbleModel:
                 > 0 the group-sparse estimate (see `fem.sparse_solver`), rim held fixed.
             initial: a previous estimate of this model to warm-start the sparse solver from.
             tolerance: relative duality gap at which the sparse solver stops.
+            max_iterations: the most ADMM sweeps one sparse solve may take (the bound on its work);
+                a solve that stops there is returned with ``converged`` False.
+
+        Raises:
+            ValueError: naming the argument; ``delta_p`` beyond +-20 kPa (an absolute pressure
+                where its change is wanted) included.
         """
         displacements = validation.finite_array("displacements", displacements, (self.n_vertices, 3), "m")
-        delta_p = validation.finite_scalar("delta_p", delta_p, "Pa")
+        delta_p = validation.pressure_change("delta_p", delta_p)
         sparsity = validation.finite_scalar("sparsity", sparsity, "m^2/N", minimum=0.0)
         if initial is not None and (not isinstance(initial, Estimate) or initial.model is not self):
             raise ValueError("initial: expected an Estimate produced by this same model")
@@ -135,10 +142,13 @@ class BubbleModel:
         if sparsity == 0.0:
             return Estimate(self, direct_forces(self.K, displacements, load), displacements, delta_p)
         tolerance = validation.finite_scalar("tolerance", tolerance, "(relative)", 0.0, strict_minimum=True)
+        if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) or max_iterations < 1:
+            raise ValueError(f"max_iterations: expected a positive integer, got {max_iterations!r}")
         solver = self._sparse_solver
         free = self.free_dofs
         state = initial.solve.state if initial is not None and initial.solve is not None else None
-        result = solver.solve(displacements.ravel()[free], load.ravel()[free], sparsity, state, tolerance)
+        result = solver.solve(displacements.ravel()[free], load.ravel()[free], sparsity, state, tolerance,
+                              int(max_iterations))
         solved = np.zeros(3 * self.n_vertices)
         solved[free] = result.u
         solved = solved.reshape(-1, 3)

@@ -51,6 +51,11 @@ import scipy.sparse.linalg as spla
 from scipy.linalg import lapack
 
 DEFAULT_TOLERANCE = 1e-4  # relative duality gap at which the solver stops
+# Sweeps one solve may take. Every frame of the shipped presses, real and simulated, and every
+# evaluation of their calibrations takes at most 755 (most fewer than 30); a solve that reaches
+# the bound (a model whose parameters do not fit the data, e.g. E*t 1e-12 N/m) stops there and
+# reports converged=False instead of running for seconds per frame.
+MAX_SWEEPS = 2000
 RELAXATION = 1.8  # ADMM over-relaxation factor (Boyd et al. 2011, sec. 3.4.3)
 CHECK_SPACING = ((10.0, 1), (1000.0, 2), (np.inf, 8))  # (gap / target below, sweeps to the next gap check)
 PRIMAL_REFRESH = 8  # sweeps between primal points
@@ -185,7 +190,7 @@ class GroupSparseSolver:
 
     def solve(self, observed: np.ndarray, load: np.ndarray, sparsity: float,
               state: SolverState | None = None, tolerance: float = DEFAULT_TOLERANCE,
-              max_iterations: int = 5000) -> SolveResult:
+              max_iterations: int = MAX_SWEEPS) -> SolveResult:
         """Minimise the objective for observed free displacements ``U`` (n,) m and load ``b`` (n,) N."""
         K = self.K
         data_force = K @ observed - load  # K U - b, N

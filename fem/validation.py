@@ -13,6 +13,10 @@ from fem import geometry
 
 # A triangle whose doubled area is below this fraction of its longest edge squared is degenerate.
 DEGENERATE_RATIO = 1e-10
+# Pa: the largest pressure change a soft bubble can see. Latex bubbles run at a few kPa of gauge
+# pressure and a press changes it by a few hundred Pa; an absolute pressure (about 1e5 Pa) passed
+# where the change is wanted lies far beyond.
+MAX_PRESSURE_CHANGE = 2.0e4
 
 
 def finite_array(name: str, value, shape: tuple, unit: str) -> np.ndarray:
@@ -42,6 +46,19 @@ def finite_scalar(name: str, value, unit: str, minimum: float | None = None,
         raise ValueError(f"{name}: expected {relation} {minimum} {unit}, got {number}")
     if maximum is not None and number > maximum:
         raise ValueError(f"{name}: expected <= {maximum} {unit}, got {number}")
+    return number
+
+
+def pressure_change(name: str, value) -> float:
+    """``value`` as a finite pressure change in Pa within +-`MAX_PRESSURE_CHANGE`.
+
+    The bound tells a change (current minus reference air pressure) from an absolute pressure
+    (about 1e5 Pa), which would otherwise give forces of hundreds of newtons."""
+    number = finite_scalar(name, value, "Pa (current minus reference air pressure)")
+    if abs(number) > MAX_PRESSURE_CHANGE:
+        raise ValueError(f"{name}: {number:.6g} Pa is not a pressure change (expected |{name}| <= "
+                         f"{MAX_PRESSURE_CHANGE:g} Pa, the current minus the reference air pressure); "
+                         "an absolute pressure was given where its change from the reference is wanted?")
     return number
 
 

@@ -61,15 +61,72 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+EXIT_ERROR = 1  # an operating-system failure (disk full, permission) or an unexpected one
+EXIT_INPUT = 2  # bad input: an argument, a file's content, a recording (argparse's code too)
+EXIT_SIGNAL = 128  # plus the signal number: 130 after Ctrl-C, 143 after SIGTERM
+
+
+def _one_line(error: BaseException) -> str:
+    text = " ".join(str(error).split())
+    return text or type(error).__name__
+
+
+def _describe_os_error(error: OSError) -> str:
+    if error.filename is not None:
+        reason = error.strerror or type(error).__name__
+        target = f"{error.filename}" + (f" -> {error.filename2}" if error.filename2 else "")
+        return f"{target}: {reason}"
+    return _one_line(error)
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one ``tars`` command; every failure it can foresee ends with one line on stderr and a
+    non-zero exit: bad input (``ValueError``: arguments, files, recordings; a missing file or a
+    folder where a file is wanted) 2, another operating-system error (permission, disk full) 1, Ctrl-C 130 and SIGTERM 143
+    (both leave any earlier output as it was: `tactile.files`), and anything else 1 with a hint
+    (``TARS_TRACEBACK=1`` shows the traceback)."""
+    import signal
+    import threading
+
+    from tactile.commands import Terminated, raise_terminated
+
     parser = build_parser()
     args = parser.parse_args(argv)
-    run = getattr(importlib.import_module(args._module), args._run)
+    name = "tars " + " ".join(w for w in (args.command, getattr(args, "target", None)) if w)
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, raise_terminated)
     try:
+        try:
+            run = getattr(importlib.import_module(args._module), args._run)
+        except ImportError as error:
+            print(f"{name}: error: this command needs an optional part that is not installed ({_one_line(error)}); "
+                  "install the project with its extras: pip install -e '.[all]'", file=sys.stderr)
+            return EXIT_ERROR
         result = run(args)
-    except (ValueError, FileNotFoundError) as error:
-        print(f"tars {args.command}: error: {error}", file=sys.stderr)
-        return 2
+    except KeyboardInterrupt as interrupt:
+        number = interrupt.signal if isinstance(interrupt, Terminated) else signal.SIGINT
+        print(f"{name}: interrupted by {signal.Signals(number).name}; no output was half-written (an earlier "
+              "output folder is left as it was)", file=sys.stderr)
+        return EXIT_SIGNAL + int(number)
+    except ValueError as error:  # every input check raises ValueError or a subclass
+        print(f"{name}: error: {_one_line(error)}", file=sys.stderr)
+        return EXIT_INPUT
+    except OSError as error:
+        print(f"{name}: error: {_describe_os_error(error)}", file=sys.stderr)
+        return EXIT_INPUT if isinstance(error, (FileNotFoundError, IsADirectoryError, NotADirectoryError)) else EXIT_ERROR
+    except MemoryError:
+        print(f"{name}: error: out of memory", file=sys.stderr)
+        return EXIT_ERROR
+    except Exception as error:  # noqa: BLE001 - the last line of defence: one line, not a traceback
+        if os.environ.get("TARS_TRACEBACK"):
+            raise
+        print(f"{name}: unexpected error: {type(error).__name__}: {_one_line(error)} (this is a bug; set "
+              "TARS_TRACEBACK=1 to see where)", file=sys.stderr)
+        return EXIT_ERROR
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     return int(result or 0)
 
 

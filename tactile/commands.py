@@ -1,5 +1,6 @@
 """Helpers every ``tars`` command shares: the command line it records, where shipped data
-lives, and command-line options made from a config dataclass.
+lives, where outputs go by default, the checks of an output path made before the work starts,
+SIGTERM as an interruption, and command-line options made from a config dataclass.
 
 A frozen config dataclass is the single source of a setting's default and meaning:
 `add_config_arguments` turns its fields into ``argparse`` options (defaults from the
@@ -12,12 +13,85 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import re
 import shlex
+import signal
 import sys
 from pathlib import Path
 
 SCALARS = (bool, int, float, str)
+DEFAULT_OUTPUT_ROOT = Path("out")  # relative to the working directory: outputs never go into data/
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C's KeyboardInterrupt so the same clean-up runs (temporary files
+    removed, an output folder left as it was)."""
+
+    def __init__(self, number: int = signal.SIGTERM):
+        super().__init__(signal.Signals(number).name)
+        self.signal = number
+
+
+def raise_terminated(number, frame) -> None:
+    """A signal handler that turns SIGTERM into `Terminated`."""
+    raise Terminated(number)
+
+
+def default_output_dir(*parts: str) -> Path:
+    """``out/<parts>`` under the working directory: where a command writes when not told (never
+    the package's ``data/``)."""
+    return DEFAULT_OUTPUT_ROOT.joinpath(*parts)
+
+
+def _nearest_existing(path: Path) -> Path:
+    for candidate in (path, *path.parents):
+        if os.path.lexists(candidate):
+            return candidate
+    return Path(".")
+
+
+def _check_parent(path: Path, option: str) -> None:
+    """The folders above ``path`` are folders (or can be made) and writable."""
+    ancestor = _nearest_existing(path.parent if path.parent != path else path)
+    if not ancestor.is_dir():
+        raise ValueError(f"{option} {path}: cannot be created, {ancestor} is a file, not a folder")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise ValueError(f"{option} {path}: cannot be written, no write permission in {ancestor}")
+
+
+def check_output_file(path, option: str = "--out") -> Path:
+    """Refuse an output file path that cannot be written, before any work: an existing folder
+    there, a file where a folder is needed above it, no permission. Returns the path."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{option} {path}: is a folder; expected the path of a file to write")
+    if path.exists() and not os.access(path, os.W_OK) and not os.access(path.parent, os.W_OK):
+        raise ValueError(f"{option} {path}: cannot be replaced, no write permission")
+    _check_parent(path, option)
+    return path
+
+
+def check_output_folder(path, patterns, option: str = "--out") -> Path:
+    """Refuse an output folder that cannot take a command's output set, before any work: an
+    existing file there, a file above it, no permission, or other folders inside it
+    (`tactile.files.replace_output_set` keeps other files, and replaces the set whole).
+    Returns the path."""
+    from tactile.files import foreign_entries
+
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{option} {path}: is a file; expected an output folder")
+    _check_parent(path, option)
+    if path.is_dir():
+        if not os.access(path, os.R_OK | os.X_OK):
+            raise ValueError(f"{option} {path}: cannot be read, no permission")
+        folders = foreign_entries(path, patterns)[1]
+        if folders:
+            shown = ", ".join(folders[:5]) + (f" and {len(folders) - 5} more" if len(folders) > 5 else "")
+            raise ValueError(f"{option} {path}: holds folders this command did not write ({shown}); give an output "
+                             "folder of its own (new, empty, or an earlier output of the same command)")
+    return path
 
 
 def command_line() -> str:
@@ -31,7 +105,8 @@ def shipped_data_dir() -> Path:
 
 
 def default_checkpoint_dir() -> Path:
-    """``data/gelsight`` of the source tree: the shipped checkpoint and adjustment."""
+    """``data/gelsight`` of the source tree: the shipped checkpoint and adjustment (read by
+    default; nothing writes there unless given it explicitly with ``--out``)."""
     return shipped_data_dir() / "gelsight"
 
 

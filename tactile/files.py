@@ -6,17 +6,56 @@ created with mode ``0o666`` less the process umask, exactly as ``open(path, "w")
 create the target, so other users of a shared lab machine can read what the tools wrote
 (``tempfile.mkstemp`` would make every output owner-only, 0600). Folders written as a whole
 (`atomic_directory`) get ``0o777`` less the umask, as ``mkdir`` gives.
+
+A command's output folder holds one run's set of files (`replace_output_set`): a re-run stages
+its whole set beside the folder and swaps it in, so the folder never mixes two runs, and an
+interrupted run (Ctrl-C, SIGTERM: see `tactile.commands`) leaves the earlier set as it was.
+Ctrl-C and SIGTERM are held back while a swap is under way (`deferred_signals`).
 """
 
 from __future__ import annotations
 
+import fnmatch
 import io
 import json
 import os
 import secrets
 import shutil
+import signal
+import threading
 from contextlib import contextmanager
 from pathlib import Path
+
+HELD_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+@contextmanager
+def deferred_signals():
+    """Hold Ctrl-C and SIGTERM back while the block runs (a rename pair, a clean-up), then act on
+    them: a commit is never cut between its steps. Outside the main thread it does nothing
+    (Python runs signal handlers there only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received: list[int] = []
+    previous = {number: signal.getsignal(number) for number in HELD_SIGNALS}
+
+    def hold(number, frame):
+        received.append(number)
+
+    for number in HELD_SIGNALS:
+        signal.signal(number, hold)
+    try:
+        yield
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+        for number in dict.fromkeys(received):
+            handler = previous[number]
+            if callable(handler):
+                handler(number, None)
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(number)
 
 
 def _temporary_sibling(path: Path, suffix: str = "") -> Path:
@@ -57,16 +96,77 @@ def atomic_directory(path: str | os.PathLike):
     staging.mkdir(0o777)
     try:
         yield staging
-        if path.exists():
-            retired = _temporary_sibling(path, ".old")
-            os.replace(path, retired)
-            os.replace(staging, path)
-            shutil.rmtree(retired)
-        else:
-            os.replace(staging, path)
+        with deferred_signals():
+            if path.exists():
+                retired = _temporary_sibling(path, ".old")
+                os.replace(path, retired)
+                try:
+                    os.replace(staging, path)
+                except BaseException:
+                    os.replace(retired, path)
+                    raise
+                shutil.rmtree(retired)
+            else:
+                os.replace(staging, path)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise
+
+
+def owned_by(name: str, patterns) -> bool:
+    """Whether an entry ``name`` of an output folder belongs to a command's set (``fnmatch`` patterns)."""
+    return any(fnmatch.fnmatchcase(name, pattern) for pattern in patterns)
+
+
+def foreign_entries(path: str | os.PathLike, patterns) -> tuple[list[str], list[str]]:
+    """``(files, folders)``: the entries of the folder ``path`` that a command writing the set
+    ``patterns`` did not write (none when it does not exist)."""
+    path = Path(path)
+    if not path.is_dir():
+        return [], []
+    files, folders = [], []
+    for entry in sorted(path.iterdir(), key=lambda p: p.name):
+        if owned_by(entry.name, patterns):
+            continue
+        (folders if entry.is_dir() and not entry.is_symlink() else files).append(entry.name)
+    return files, folders
+
+
+@contextmanager
+def replace_output_set(path: str | os.PathLike, patterns):
+    """Yield a staging folder for a command's output set in folder ``path``; on success ``path``
+    holds the new set whole (`atomic_directory`).
+
+    ``patterns`` (``fnmatch``) name every file and folder the command writes there: entries of an
+    earlier run matching them are dropped (a re-run never mixes two runs' files), other files
+    the folder holds are kept (carried over by hard links, or copies where links cannot be
+    made). A folder holding other folders is refused: `check_output_folder` says so before the
+    work starts.
+
+    Raises:
+        ValueError: when ``path`` is a file, or holds folders the command did not write.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{path}: is a file; expected an output folder")
+    files, folders = foreign_entries(path, patterns)
+    if folders:
+        raise ValueError(_foreign_message(path, folders, "folders"))
+    with atomic_directory(path) as staging:
+        yield staging
+        for name in foreign_entries(path, patterns)[0]:
+            if (staging / name).exists():
+                continue
+            try:
+                os.link(path / name, staging / name, follow_symlinks=False)
+            except OSError:
+                shutil.copy2(path / name, staging / name, follow_symlinks=False)
+
+
+def _foreign_message(path: Path, names: list[str], kind: str) -> str:
+    shown = ", ".join(names[:5]) + (f" and {len(names) - 5} more" if len(names) > 5 else "")
+    return (f"{path}: holds {kind} this command did not write ({shown}); give an output folder of its own "
+            "(new, empty, or an earlier output of the same command)")
 
 
 def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:

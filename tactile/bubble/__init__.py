@@ -9,8 +9,9 @@ from tactile.bubble.flow import FlowConfig
 from tactile.bubble.lifting import LiftConfig, Observation
 from tactile.bubble.mesh_fit import DomeFit, fit_reference_mesh
 from tactile.bubble.recording import Recording, RecordingError, open_recording
-from tactile.bubble.sensor import BubbleSensor, FrontEndConfig, reading_from_estimate
+from tactile.bubble.sensor import (BubbleFrame, BubbleSensor, FrontEndConfig, InvalidFrameError, QualityConfig,
+                                   reading_from_estimate)
 
-__all__ = ["BubbleSensor", "DomeFit", "FlowConfig", "ForceTorqueMount", "FrontEndConfig", "LiftConfig",
+__all__ = ["BubbleFrame", "BubbleSensor", "DomeFit", "InvalidFrameError", "QualityConfig", "FlowConfig", "ForceTorqueMount", "FrontEndConfig", "LiftConfig",
            "Observation", "Recording", "RecordingError", "SensorDescription", "SensorDescriptionError",
            "fit_reference_mesh", "load_sensor", "open_recording", "reading_from_estimate"]

@@ -27,30 +27,19 @@ from pathlib import Path
 
 import numpy as np
 
+from tactile import fields
+
 FORMAT_VERSION = 1
 ABSOLUTE_PRESSURE_RANGE_PA = (5.0e4, 2.0e5)  # Pa, any plausible absolute air pressure
+RELATIVE_PRESSURE_RANGE_PA = (-2.0e4, 2.0e4)  # Pa, any plausible gauge pressure
+DEPTH_UNIT_RANGE_M = (1.0e-6, 1.0e-2)  # m per depth count: a micrometre to a centimetre
+DOME_HEIGHT_RANGE_M = (0.005, 0.1)  # m, the dome heights the reference mesh fit searches
+MAX_SEMI_AXIS_M = 0.5  # m: a bubble sensor's rim is centimetres across, never metres
+MAX_IMAGE_SIDE = 20000  # px
 
 
 class SensorDescriptionError(ValueError):
     """A sensor description that is missing, malformed or does not fit a recording."""
-
-
-def _array(source: str, name: str, value, shape: tuple) -> np.ndarray:
-    try:
-        array = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError) as error:
-        raise SensorDescriptionError(f"{source}: {name} must be numeric of shape {shape}, got {value!r}") from error
-    if array.shape != shape or not np.all(np.isfinite(array)):
-        raise SensorDescriptionError(f"{source}: {name} must be finite of shape {shape}, got {array.shape}")
-    array.flags.writeable = False
-    return array
-
-
-def _rotation(source: str, name: str, value) -> np.ndarray:
-    rotation = _array(source, name, value, (3, 3))
-    if not np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-6) or np.linalg.det(rotation) < 0:
-        raise SensorDescriptionError(f"{source}: {name} must be a proper rotation matrix")
-    return rotation
 
 
 @dataclass(frozen=True)
@@ -78,6 +67,29 @@ class ForceTorqueMount:
     def torques_in_sensor(self, ft_torques) -> np.ndarray:
         """(F, 3) N*m, mesh-frame axes, from raw F/T torques (F, 3) N*m."""
         return (np.asarray(ft_torques, dtype=np.float64) - self.torque_bias) @ self.rotation.T
+
+    @classmethod
+    def from_dict(cls, data, source: str, name: str = "force_torque", error=None) -> "ForceTorqueMount":
+        """Validate a mount section (``columns``, ``sensor_from_ft_rotation``, ``force_bias_n``,
+        ``torque_bias_nm``, ``calibrate_mount``); raises ``error`` (default
+        `SensorDescriptionError`) naming ``source`` and the field."""
+        error = error or SensorDescriptionError
+        data = fields.mapping(source, name, data, error)
+        columns = fields.required(source, name, data, "columns", error)
+        if not isinstance(columns, (list, tuple)) or len(columns) != 6 or len(set(map(str, columns))) != 6 or not all(
+                isinstance(c, str) and c for c in columns):
+            raise error(f"{source}: {name}.columns: expected 6 distinct column names [fx, fy, fz, tx, ty, tz], "
+                        f"got {columns!r}")
+        return cls(columns=tuple(columns),
+                   rotation=fields.rotation(source, f"{name}.sensor_from_ft_rotation",
+                                            fields.required(source, name, data, "sensor_from_ft_rotation", error),
+                                            error),
+                   force_bias=fields.array(source, f"{name}.force_bias_n", data.get("force_bias_n", [0, 0, 0]),
+                                           (3,), -1e3, 1e3, "N", error),
+                   torque_bias=fields.array(source, f"{name}.torque_bias_nm", data.get("torque_bias_nm", [0, 0, 0]),
+                                            (3,), -1e2, 1e2, "N*m", error),
+                   calibrate=fields.boolean(source, f"{name}.calibrate_mount", data.get("calibrate_mount", False),
+                                            error))
 
     def to_dict(self) -> dict:
         return {"columns": list(self.columns), "sensor_from_ft_rotation": self.rotation.tolist(),
@@ -131,62 +143,76 @@ class SensorDescription:
 
     @classmethod
     def from_dict(cls, data: dict, source: str = "<dict>") -> "SensorDescription":
-        """Validate a parsed description; raises `SensorDescriptionError` naming ``source``."""
-        if not isinstance(data, dict):
-            raise SensorDescriptionError(f"{source}: expected a JSON object")
+        """Validate a parsed description; raises `SensorDescriptionError` naming ``source`` and the
+        field (missing, of the wrong type, non-finite or out of its physical range)."""
+        error = SensorDescriptionError
+        data = fields.mapping(source, "(top level)", data, error)
         if data.get("format_version") != FORMAT_VERSION:
-            raise SensorDescriptionError(
-                f"{source}: format_version {data.get('format_version')!r}, expected {FORMAT_VERSION}")
+            raise error(f"{source}: format_version {data.get('format_version')!r}, expected {FORMAT_VERSION}")
         if data.get("sensor", "bubble") != "bubble":
-            raise SensorDescriptionError(f"{source}: sensor {data.get('sensor')!r} is not a bubble sensor")
-        try:
-            camera, rim, mesh, pressure = data["camera"], data["rim"], data["mesh"], data["pressure"]
-            width, height = int(camera["width"]), int(camera["height"])
-            pinhole = _array(source, "camera.pinhole_fx_fy_cx_cy", camera["pinhole_fx_fy_cx_cy"], (4,))
-            transform = _array(source, "camera.camera_from_mesh", camera["camera_from_mesh"], (4, 4))
-            _rotation(source, "camera.camera_from_mesh[:3, :3]", transform[:3, :3])
-            depth_unit = float(camera["depth_unit_m"])
-            rim_z = float(rim["plane_z_m"])
-            centre = _array(source, "rim.centre_xy_m", rim["centre_xy_m"], (2,))
-            semi_axes = _array(source, "rim.semi_axes_m", rim["semi_axes_m"], (2,))
-            n_vertices = int(mesh["n_vertices"])
-            mesh_settings = {"n_vertices": n_vertices, "height": float(mesh["height"]),
-                             "bulge": float(mesh["bulge"])}
-            to_pa = float(pressure["to_pa"])
-            column = str(pressure["column"])
-        except (KeyError, TypeError, ValueError) as error:
-            if isinstance(error, SensorDescriptionError):
-                raise
-            raise SensorDescriptionError(f"{source}: missing or malformed field ({error!r})") from error
+            raise error(f"{source}: sensor {data.get('sensor')!r} is not a bubble sensor")
+        camera, rim, mesh, pressure = (fields.mapping(source, key, fields.required(source, "", data, key, error), error)
+                                       for key in ("camera", "rim", "mesh", "pressure"))
+
+        def get(section, section_name, key):
+            return fields.required(source, section_name, section, key, error)
+
+        width = fields.number(source, "camera.width", get(camera, "camera", "width"), 1, MAX_IMAGE_SIDE, "px",
+                              integer=True, error=error)
+        height = fields.number(source, "camera.height", get(camera, "camera", "height"), 1, MAX_IMAGE_SIDE, "px",
+                               integer=True, error=error)
+        pinhole = fields.array(source, "camera.pinhole_fx_fy_cx_cy", get(camera, "camera", "pinhole_fx_fy_cx_cy"),
+                               (4,), unit="px", error=error)
+        if np.any(pinhole[:2] <= 0):
+            raise error(f"{source}: camera.pinhole_fx_fy_cx_cy: expected positive focal lengths fx, fy px, "
+                        f"got {pinhole.tolist()}")
+        transform = fields.rigid_transform(source, "camera.camera_from_mesh", get(camera, "camera", "camera_from_mesh"),
+                                           error)
+        depth_unit = fields.number(source, "camera.depth_unit_m", get(camera, "camera", "depth_unit_m"),
+                                   *DEPTH_UNIT_RANGE_M, "m per depth count", error=error)
+        rim_z = fields.number(source, "rim.plane_z_m", get(rim, "rim", "plane_z_m"), -1.0, 1.0, "m", error=error)
+        centre = fields.array(source, "rim.centre_xy_m", get(rim, "rim", "centre_xy_m"), (2,), -1.0, 1.0, "m", error)
+        semi_axes = fields.array(source, "rim.semi_axes_m", get(rim, "rim", "semi_axes_m"), (2,), unit="m",
+                                 error=error)
+        if np.any(semi_axes <= 0) or np.any(semi_axes > MAX_SEMI_AXIS_M):
+            raise error(f"{source}: rim.semi_axes_m: expected two semi-axes in (0, {MAX_SEMI_AXIS_M:g}] m, "
+                        f"got {semi_axes.tolist()}")
+        from fem.meshes import MAX_DOME_VERTICES
+
+        n_vertices = fields.number(source, "mesh.n_vertices", get(mesh, "mesh", "n_vertices"), 20, MAX_DOME_VERTICES,
+                                   integer=True, error=error)
+        mesh_settings = {
+            "n_vertices": n_vertices,
+            "height": fields.number(source, "mesh.height", get(mesh, "mesh", "height"), *DOME_HEIGHT_RANGE_M, "m",
+                                    error=error),
+            "bulge": fields.number(source, "mesh.bulge", get(mesh, "mesh", "bulge"), 0.0, 1.0, low_open=True,
+                                   error=error)}
         if mesh.get("generator", "fem.elliptic_dome") != "fem.elliptic_dome":
-            raise SensorDescriptionError(f"{source}: mesh.generator must be 'fem.elliptic_dome'")
-        if width <= 0 or height <= 0 or depth_unit <= 0 or to_pa <= 0 or np.any(semi_axes <= 0):
-            raise SensorDescriptionError(
-                f"{source}: camera size, depth_unit_m, pressure.to_pa and rim.semi_axes_m must be positive")
-        if pressure.get("absolute", True):
-            default_range = ABSOLUTE_PRESSURE_RANGE_PA
-        else:
-            default_range = (-2.0e4, 2.0e4)
-        pressure_range = _array(source, "pressure.plausible_range_pa",
-                                pressure.get("plausible_range_pa", default_range), (2,))
+            raise error(f"{source}: mesh.generator: expected 'fem.elliptic_dome', got {mesh.get('generator')!r}")
+        to_pa = fields.number(source, "pressure.to_pa", get(pressure, "pressure", "to_pa"), 0.0, 1e6, "Pa per unit",
+                              low_open=True, error=error)
+        column = fields.string(source, "pressure.column", get(pressure, "pressure", "column"), error)
+        absolute = fields.boolean(source, "pressure.absolute", pressure.get("absolute", True), error)
+        pressure_range = fields.array(source, "pressure.plausible_range_pa", pressure.get(
+            "plausible_range_pa", ABSOLUTE_PRESSURE_RANGE_PA if absolute else RELATIVE_PRESSURE_RANGE_PA), (2,),
+            unit="Pa", error=error)
+        if not pressure_range[0] < pressure_range[1]:
+            raise error(f"{source}: pressure.plausible_range_pa: expected [low, high] with low < high Pa, "
+                        f"got {pressure_range.tolist()}")
         indices = rim.get("indices")
-        rim_indices = None if indices is None else np.asarray(indices, dtype=np.int64)
+        rim_indices = None
+        if indices is not None:
+            rim_indices = np.asarray(indices)
+            if rim_indices.ndim != 1 or rim_indices.dtype.kind not in "iu" or len(np.unique(rim_indices)) != len(
+                    rim_indices) or (rim_indices.size and (rim_indices.min() < 0 or rim_indices.max() >= n_vertices)):
+                raise error(f"{source}: rim.indices: expected distinct vertex indices in [0, {n_vertices}), "
+                            f"got {str(indices)[:60]}")
+            rim_indices = rim_indices.astype(np.int64)
         mount = None
         if data.get("force_torque") is not None:
-            ft = data["force_torque"]
-            try:
-                columns = tuple(str(c) for c in ft["columns"])
-                if len(columns) != 6:
-                    raise SensorDescriptionError(f"{source}: force_torque.columns must name 6 columns")
-                mount = ForceTorqueMount(
-                    columns=columns,
-                    rotation=_rotation(source, "force_torque.sensor_from_ft_rotation", ft["sensor_from_ft_rotation"]),
-                    force_bias=_array(source, "force_torque.force_bias_n", ft.get("force_bias_n", [0, 0, 0]), (3,)),
-                    torque_bias=_array(source, "force_torque.torque_bias_nm", ft.get("torque_bias_nm", [0, 0, 0]), (3,)),
-                    calibrate=bool(ft.get("calibrate_mount", False)))
-            except KeyError as error:
-                raise SensorDescriptionError(f"{source}: force_torque is missing {error}") from error
-        return cls(name=str(data.get("name", Path(source).stem)), width=width, height=height,
+            mount = ForceTorqueMount.from_dict(data["force_torque"], source, "force_torque", error)
+        name = data.get("name", Path(source).stem)
+        return cls(name=fields.string(source, "name", name, error), width=width, height=height,
                    pinhole=pinhole, camera_from_mesh=transform, depth_unit_m=depth_unit, rim_z=rim_z,
                    rim_centre=centre, rim_semi_axes=semi_axes, mesh=mesh_settings, rim_indices=rim_indices,
                    pressure_column=column, pressure_to_pa=to_pa, pressure_range_pa=pressure_range,
@@ -249,6 +275,8 @@ def load_sensor(path: str | os.PathLike) -> SensorDescription:
         text = path.read_text()
     except OSError as error:
         raise SensorDescriptionError(f"{path}: cannot read the sensor description ({error.strerror})") from error
+    except UnicodeDecodeError as error:
+        raise SensorDescriptionError(f"{path}: not a text (JSON) file ({error.reason})") from error
     try:
         data = json.loads(text)
     except json.JSONDecodeError as error:

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 PRESETS = ("ultrafast", "fast", "medium")
+TEXTURE_RADIUS = 2  # px of the reduced image: half-width of the window of the local contrast
 
 
 @dataclass(frozen=True)
@@ -64,13 +65,40 @@ class DenseFlow:
         """Forget the previous frame's flow (start of a new sequence)."""
         self._previous = None
 
-    def __call__(self, color: np.ndarray) -> np.ndarray:
-        """(h, w, 2) float32 flow at the reduced scale, in reduced pixels (x then y)."""
-        image = to_gray(color, self.config.scale)
+    def warm_state(self):
+        """The warm-start state (the previous frame's flow), to `restore` after a frame that must
+        leave no trace in the stream (an invalid one)."""
+        return self._previous
+
+    def restore(self, state) -> None:
+        """Put back a state from `warm_state`."""
+        self._previous = state
+
+    def gray(self, color: np.ndarray) -> np.ndarray:
+        """(h, w) uint8: ``color`` as the flow sees it (grey, reduced by the scale)."""
+        return to_gray(color, self.config.scale)
+
+    @property
+    def reference_gray(self) -> np.ndarray:
+        """(h, w) uint8: the reference image as the flow sees it."""
+        return self._reference
+
+    def flow_of_gray(self, image: np.ndarray) -> np.ndarray:
+        """(h, w, 2) float32 flow of a `gray` image, at the reduced scale, in reduced pixels."""
         initial = self._previous.copy() if (self.config.warm_start and self._previous is not None) else None
         flow = self._dis.calc(self._reference, image, initial)
         self._previous = flow
         return flow
+
+    def __call__(self, color: np.ndarray) -> np.ndarray:
+        """(h, w, 2) float32 flow at the reduced scale, in reduced pixels (x then y)."""
+        return self.flow_of_gray(self.gray(color))
+
+    def contrast_at(self, image: np.ndarray, pixels: np.ndarray) -> np.ndarray:
+        """(P,) grey levels: the local contrast (standard deviation over a small window) of a `gray`
+        image at full-resolution pixels (P, 2) (x, y); about zero where the printed pattern is not
+        seen (a dark, saturated or covered image)."""
+        return bilinear(local_contrast(image), pixels * self.config.scale)
 
     def sample(self, flow: np.ndarray, pixels: np.ndarray) -> np.ndarray:
         """(P, 2) full-resolution px: the flow at full-resolution pixel positions (P, 2) (x, y)."""
@@ -93,3 +121,14 @@ def bilinear(image: np.ndarray, pixels: np.ndarray) -> np.ndarray:
     top = image[y0, x0] * (1 - fx) + image[y0, x0 + 1] * fx
     bottom = image[y0 + 1, x0] * (1 - fx) + image[y0 + 1, x0 + 1] * fx
     return top * (1 - fy) + bottom * fy
+
+
+def local_contrast(gray: np.ndarray, radius: int = TEXTURE_RADIUS) -> np.ndarray:
+    """(h, w) float32: the standard deviation of the grey levels over a (2r+1)^2 window at each pixel."""
+    import cv2
+
+    image = gray.astype(np.float32)
+    size = (2 * radius + 1, 2 * radius + 1)
+    mean = cv2.boxFilter(image, -1, size, borderType=cv2.BORDER_REFLECT)
+    mean_square = cv2.boxFilter(image * image, -1, size, borderType=cv2.BORDER_REFLECT)
+    return np.sqrt(np.maximum(mean_square - mean * mean, 0.0))

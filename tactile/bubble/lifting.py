@@ -99,10 +99,14 @@ class Observation:
     Attributes:
         displacements: (M, 3) float64, m, mesh frame; zero where not observed.
         observed: (M,) bool, vertices with a trusted measurement (never the rim).
+        depth_valid: (M,) bool, vertices with a valid depth at their tracked pixel, or None.
+        quality: the front end's `tactile.ReadingQuality` of the frame, or None when not assessed.
     """
 
     displacements: np.ndarray
     observed: np.ndarray
+    depth_valid: np.ndarray | None = None
+    quality: object = None
 
 
 class VertexTracker:
@@ -134,6 +138,7 @@ class VertexTracker:
         self.ray_x, self.ray_y = ray_x, ray_y
         self.pixels = pixels  # (M, 2) reference pixels
         reference_z = window_depth(reference_depth, pixels, config)
+        self.reference_z = reference_z  # (M,) m, reference depth at each vertex's pixel (NaN: none)
         visible = inside & np.isfinite(reference_z) & (np.abs(reference_z - z) < config.visible_tolerance_m)
         visible[np.asarray(rim)] = False
         self.visible = visible  # (M,) bool
@@ -167,7 +172,7 @@ class VertexTracker:
         deviation = np.linalg.norm(moved - median, axis=1)
         ok &= ~(deviation > config.neighbour_tolerance_m)  # NaN median (no neighbour) keeps the vertex
         moved[~ok] = 0.0
-        return Observation(displacements=moved, observed=ok)
+        return Observation(displacements=moved, observed=ok, depth_valid=self.visible & np.isfinite(z))
 
 
 class ZeroForceFill:

@@ -14,7 +14,7 @@ from scipy.optimize import least_squares
 
 from fem import elliptic_dome
 from fem.meshes import dome_height_profile
-from tactile.bubble.description import SensorDescription, SensorDescriptionError
+from tactile.bubble.description import DOME_HEIGHT_RANGE_M, SensorDescription, SensorDescriptionError
 
 FIT_POINTS = 6000  # surface points used by the fit (a deterministic subsample)
 FIT_LOSS_SCALE = 1.0e-3  # m, soft-L1 scale: residuals beyond ~1 mm count as outliers
@@ -97,8 +97,9 @@ def fit_dome(points: np.ndarray, description: SensorDescription) -> DomeFit:
     def residual(theta):
         return dome_height_profile(rho, theta[0], theta[1]) - above
 
-    start = [description.mesh["height"], min(max(description.mesh["bulge"], 0.05), 0.99)]
-    result = least_squares(residual, start, bounds=([0.005, 0.01], [0.1, 1.0]), loss="soft_l1",
+    low, high = DOME_HEIGHT_RANGE_M
+    start = [min(max(description.mesh["height"], low), high), min(max(description.mesh["bulge"], 0.05), 0.99)]
+    result = least_squares(residual, start, bounds=([low, 0.01], [high, 1.0]), loss="soft_l1",
                            f_scale=FIT_LOSS_SCALE)
     final = residual(result.x)
     return DomeFit(height=float(result.x[0]), bulge=float(result.x[1]),

@@ -8,7 +8,10 @@ A recording directory holds::
     camera.npz             ray_x, ray_y (H, W) float: pixel point = (ray_x z, ray_y z, z), z in m
 
 Any number of frames is accepted; every frame listed in frames.csv must have both images.
-Images are read on demand and checked against the camera model's size.
+Rows are taken in frame-number order (a file written in another order is sorted), and the
+times must then increase: a file whose order of frame numbers disagrees with its times is
+refused rather than guessed at. Images are read on demand and checked against the camera
+model's size.
 """
 
 from __future__ import annotations
@@ -145,8 +148,11 @@ def open_recording(directory: str | os.PathLike) -> Recording:
     csv_path = directory / "frames.csv"
     if not csv_path.is_file():
         raise RecordingError(f"{csv_path}: missing (is {directory} a recording directory?)")
-    with open(csv_path, newline="") as stream:
-        rows = [row for row in csv.reader(stream) if row]
+    try:
+        with open(csv_path, newline="") as stream:
+            rows = [row for row in csv.reader(stream) if row]
+    except (OSError, UnicodeDecodeError, csv.Error) as error:
+        raise RecordingError(f"{csv_path}: cannot read it as CSV ({error})") from error
     if len(rows) < 2:
         raise RecordingError(f"{csv_path}: no frames")
     header = [name.strip() for name in rows[0]]
@@ -165,6 +171,16 @@ def open_recording(directory: str | os.PathLike) -> Recording:
         raise RecordingError(f"{csv_path}: the frame column must hold distinct non-negative integers")
     if not np.all(np.isfinite(table["t_s"])):
         raise RecordingError(f"{csv_path}: t_s has NaN or inf")
+    order = np.argsort(frames, kind="stable")
+    if np.any(order != np.arange(len(order))):
+        table = {name: column[order] for name, column in table.items()}
+    steps = np.diff(table["t_s"])
+    if np.any(steps <= 0):
+        k = int(np.flatnonzero(steps <= 0)[0])
+        f, t = table["frame"], table["t_s"]
+        raise RecordingError(f"{csv_path}: t_s does not increase with the frame number (frame {int(f[k + 1])} at "
+                             f"{t[k + 1]:.6g} s is not after frame {int(f[k])} at {t[k]:.6g} s); the order of the "
+                             "frames is ambiguous")
     camera_path = directory / "camera.npz"
     if not camera_path.is_file():
         raise RecordingError(f"{camera_path}: missing camera model")
@@ -172,8 +188,9 @@ def open_recording(directory: str | os.PathLike) -> Recording:
         with np.load(camera_path, allow_pickle=False) as camera:
             ray_x = np.asarray(camera["ray_x"], dtype=np.float64)
             ray_y = np.asarray(camera["ray_y"], dtype=np.float64)
-    except (OSError, KeyError, ValueError) as error:
-        raise RecordingError(f"{camera_path}: not a camera model with ray_x and ray_y ({error})") from error
+    except Exception as error:  # numpy raises BadZipFile, EOFError, KeyError, ValueError ... for a damaged file
+        raise RecordingError(f"{camera_path}: not a readable camera model with ray_x and ray_y "
+                             f"({type(error).__name__}: {error})") from error
     if ray_x.ndim != 2 or ray_x.shape != ray_y.shape or not (np.all(np.isfinite(ray_x)) and np.all(np.isfinite(ray_y))):
         raise RecordingError(f"{camera_path}: ray_x and ray_y must be finite (H, W) arrays of one shape")
     recording = Recording(directory=directory, table=table, ray_x=ray_x, ray_y=ray_y)

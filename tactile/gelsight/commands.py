@@ -35,7 +35,10 @@ def run_simulate(args) -> None:
     from tactile.gelsight.optics import OpticalConfig
     from tactile.sim.gelsight_press import PRESS_PAD
 
+    from tactile.commands import check_output_folder
+
     config = config_from_arguments(dataset.DatasetConfig, args)
+    check_output_folder(args.out, dataset.DATASET_FILES)
     pad, optics = replace(PRESS_PAD, gel_model=getattr(args, "gel", "taxels")), OpticalConfig()
     arrays = dataset.generate(config, pad, optics)
     out = dataset.save(args.out, arrays, config, pad, optics, command=command_line())
@@ -62,11 +65,20 @@ def run_evaluate(args) -> None:
     from tactile.gelsight.adjustment import load_adjustment
     from tactile.gelsight import dataset, evaluation
     from tactile.gelsight.network import load_checkpoint
+    from tactile.commands import check_output_file
     from tactile.sim.gelsight_pad import GelSightPadConfig
 
+    check_output_file(Path(args.data) / "metrics.json", "--data")
     data = dataset.load(args.data)
     model, metadata = load_checkpoint(args.checkpoint)
     adjustment = load_adjustment(args.adjustment)
+    rows, columns = model.config.image_shape
+    if tuple(data.images.shape[1:3]) != (rows, columns):
+        raise ValueError(f"data: {args.data} holds {data.images.shape[2]}x{data.images.shape[1]} images, but the "
+                         f"checkpoint {args.checkpoint} takes {columns}x{rows}")
+    if "baseline_coefficients" not in metadata:
+        raise ValueError(f"checkpoint: {args.checkpoint} records no baseline_coefficients (not written by "
+                         "`tars train gelsight`?)")
     metrics = evaluation.evaluate(model, adjustment, metadata["baseline_coefficients"], data,
                                   GelSightPadConfig().geometry, force_threshold=args.force_threshold)
     metrics.update({"format_version": 1, "data": portable_path(args.data), "checkpoint": portable_path(args.checkpoint),

@@ -1,8 +1,10 @@
 """Synthetic GelSight Mini datasets: MuJoCo presses rendered by the optical model.
 
 A dataset is a directory of ``.npy`` arrays plus ``meta.json`` (format version, the generating
-configuration and each sample's indenter family). Every file is written to a temporary name
-and renamed into place; ``meta.json`` goes last, so a directory without it is incomplete.
+configuration and each sample's indenter family). The directory is written as one set: staged
+beside the target and swapped in whole (`tactile.files.replace_output_set`), so a re-run over an
+earlier dataset never mixes the two and an interrupted one leaves the earlier dataset as it was.
+Loading checks every array's type and shape against ``meta.json`` and the labels for NaN.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from tactile.files import write_json_atomic, write_npy_atomic
+from tactile.files import replace_output_set, write_json_atomic, write_npy_atomic
 from tactile.gelsight.geometry import PadGeometry
 from tactile.progress import progress_bar
 from tactile.gelsight.optics import OpticalConfig, Randomization, render, render_reference
@@ -23,6 +25,9 @@ from tactile.sim.indenters import FAMILY_SETS, random_indenter
 
 FORMAT_VERSION = 1
 ARRAYS = ("references", "images", "height_maps", "masks", "wrenches")
+# A dataset folder's set: its arrays, meta.json, and the metrics.json `tars evaluate gelsight` adds
+# (it describes these presses, so a new dataset in the folder drops it).
+DATASET_FILES = tuple(f"{name}.npy" for name in ARRAYS) + ("meta.json", "metrics.json")
 
 
 @dataclass(frozen=True)
@@ -143,40 +148,84 @@ def generate(config: DatasetConfig, pad: GelSightPadConfig | None = None, optics
 
 def save(directory, arrays: dict, config: DatasetConfig, pad: GelSightPadConfig, optics: OpticalConfig,
          command: str = "") -> Path:
-    """Write ``arrays`` (from ``generate``) to ``directory`` atomically, file by file, ``meta.json`` last."""
+    """Write ``arrays`` (from ``generate``) to ``directory`` as one set (staged and swapped in whole;
+    other files in the folder are kept, an earlier dataset's files are replaced)."""
     directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    for name in ARRAYS:
-        write_npy_atomic(directory / f"{name}.npy", arrays[name])
-    meta = {"format_version": FORMAT_VERSION, "kind": "gelsight_dataset", "samples": len(arrays["wrenches"]),
-            "config": asdict(config), "pad": asdict(pad), "optics": asdict(optics),
-            "families": list(arrays["families"]), "command": command}
-    write_json_atomic(directory / "meta.json", meta, indent=1, default=float)
+    with replace_output_set(directory, DATASET_FILES) as staging:
+        for name in ARRAYS:
+            write_npy_atomic(staging / f"{name}.npy", arrays[name])
+        meta = {"format_version": FORMAT_VERSION, "kind": "gelsight_dataset", "samples": len(arrays["wrenches"]),
+                "config": asdict(config), "pad": asdict(pad), "optics": asdict(optics),
+                "families": list(arrays["families"]), "command": command}
+        write_json_atomic(staging / "meta.json", meta, indent=1, default=float)
     return directory
 
 
 def load(directory) -> Dataset:
-    """Open a dataset written by ``save``; raises ``ValueError`` naming what is missing or corrupt."""
+    """Open a dataset written by ``save``; raises ``ValueError`` naming the file and what is missing,
+    corrupt or inconsistent (a field of meta.json, an array's type or shape, a NaN label)."""
+    from tactile import fields
+
     directory = Path(directory)
     meta_path = directory / "meta.json"
     if not meta_path.is_file():
         raise ValueError(f"data: no meta.json in {str(directory)!r}; not a (complete) GelSight dataset")
     try:
         meta = json.loads(meta_path.read_text())
-    except json.JSONDecodeError as error:
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
         raise ValueError(f"data: corrupt meta.json in {str(directory)!r}: {error}") from error
+    source = str(meta_path)
+    meta = fields.mapping(source, "(top level)", meta)
     if meta.get("kind") != "gelsight_dataset" or meta.get("format_version") != FORMAT_VERSION:
         raise ValueError(f"data: expected a GelSight dataset of format {FORMAT_VERSION}, got kind "
                          f"{meta.get('kind')!r} version {meta.get('format_version')!r}")
+    samples = fields.number(source, "samples", fields.required(source, "", meta, "samples"), 1, None, integer=True)
+    families = fields.required(source, "", meta, "families")
+    if not isinstance(families, list) or len(families) != samples or not all(isinstance(f, str) for f in families):
+        raise fields.FieldError(f"{source}: families: expected {samples} indenter family names, got "
+                                f"{type(families).__name__} of {len(families) if isinstance(families, list) else '?'}")
+    for key in ("config", "pad", "optics"):
+        fields.mapping(source, key, fields.required(source, "", meta, key))
     arrays = {}
     for name in ARRAYS:
+        path = directory / f"{name}.npy"
         try:
-            arrays[name] = np.load(directory / f"{name}.npy", mmap_mode="r")
-        except (OSError, ValueError) as error:
+            arrays[name] = np.load(path, mmap_mode="r")
+        except (OSError, ValueError, EOFError) as error:
             raise ValueError(f"data: cannot read {name}.npy in {str(directory)!r}: {error}") from error
-        if len(arrays[name]) != meta["samples"]:
-            raise ValueError(f"data: {name}.npy holds {len(arrays[name])} samples, meta.json says {meta['samples']}")
-    return Dataset(families=tuple(meta["families"]), meta=meta, **arrays)
+        if arrays[name].ndim == 0 or len(arrays[name]) != samples:
+            raise ValueError(f"data: {path} holds {len(arrays[name]) if arrays[name].ndim else 0} samples, "
+                             f"meta.json says {samples}")
+    _check_arrays(directory, arrays)
+    return Dataset(families=tuple(families), meta=meta, **arrays)
+
+
+def _check_arrays(directory: Path, arrays: dict) -> None:
+    """Types and shapes of a dataset's arrays, and finite labels."""
+    images, references = arrays["images"], arrays["references"]
+    for name in ("images", "references"):
+        array = arrays[name]
+        if array.dtype != np.uint8:
+            hint = " (an image scaled to [0, 1]?)" if array.dtype.kind == "f" else ""
+            raise ValueError(f"data: {directory / (name + '.npy')}: expected uint8 RGB images (grey levels 0-255), got "
+                             f"{array.dtype}{hint}")
+        if array.ndim != 4 or array.shape[3] != 3:
+            raise ValueError(f"data: {directory / (name + '.npy')}: expected (N, H, W, 3) images, got shape {array.shape}")
+    if images.shape != references.shape:
+        raise ValueError(f"data: images.npy {images.shape} and references.npy {references.shape} in {str(directory)!r} "
+                         "differ in shape")
+    wrenches = arrays["wrenches"]
+    if wrenches.ndim != 2 or wrenches.shape[1] != 6 or wrenches.dtype.kind != "f":
+        raise ValueError(f"data: {directory / 'wrenches.npy'}: expected (N, 6) float wrenches in N and N*m, got "
+                         f"{wrenches.dtype} of shape {wrenches.shape}")
+    finite = np.isfinite(np.asarray(wrenches)).all(axis=1)
+    if not finite.all():
+        raise ValueError(f"data: {directory / 'wrenches.npy'}: sample {int(np.argmin(finite))} has a NaN or inf label "
+                         f"({int((~finite).sum())} samples in all)")
+    for name in ("height_maps", "masks"):
+        array = arrays[name]
+        if array.ndim != 3:
+            raise ValueError(f"data: {directory / (name + '.npy')}: expected (N, rows, columns), got shape {array.shape}")
 
 
 def concatenate(datasets: list[Dataset]) -> Dataset:

@@ -18,6 +18,7 @@ without the height channel.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -143,16 +144,42 @@ class WrenchCNN(nn.Module):
         return torch.cat(out).double().numpy()
 
 
+def weights_checksum(state_dict: dict) -> str:
+    """SHA-256 (hex) of a state dict's names, dtypes, shapes and bytes, in name order."""
+    digest = hashlib.sha256()
+    for name in sorted(state_dict):
+        tensor = state_dict[name].detach().cpu().contiguous()
+        digest.update(f"{name}|{tensor.dtype}|{tuple(tensor.shape)}|".encode())
+        digest.update(tensor.numpy().tobytes() if tensor.dtype != torch.bfloat16 else tensor.float().numpy().tobytes())
+    return digest.hexdigest()
+
+
+def _non_finite(state_dict: dict) -> str | None:
+    """The name of the first floating-point tensor holding NaN or inf, or None."""
+    for name, tensor in state_dict.items():
+        if torch.is_tensor(tensor) and tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
+            return name
+    return None
+
+
 def save_checkpoint(path, model: WrenchCNN, metadata: dict) -> Path:
-    """Write weights, network config and ``metadata`` (training config, metrics, command) atomically."""
+    """Write weights, network config and ``metadata`` (training config, metrics, command) atomically,
+    with the weights' checksum (verified by `load_checkpoint`). Refuses weights holding NaN or inf."""
+    state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+    bad = _non_finite(state)
+    if bad is not None:
+        raise ValueError(f"checkpoint: not written to {str(path)!r}, weights {bad!r} hold NaN or inf (the training "
+                         "diverged)")
     payload = {"format_version": FORMAT_VERSION, "kind": KIND, "network": asdict(model.config),
-               "state_dict": {k: v.detach().clone() for k, v in model.state_dict().items()}, "metadata": metadata}
+               "state_dict": state, "metadata": metadata, "checksum": weights_checksum(state)}
     return write_torch_atomic(path, payload)
 
 
 def load_checkpoint(path) -> tuple[WrenchCNN, dict]:
     """Read a checkpoint written by ``save_checkpoint`` (format 2, or format 1: no height channel);
-    ``ValueError`` when missing, corrupt, foreign or of another format."""
+    ``ValueError`` when missing, corrupt, foreign, of another format, when its weights do not match
+    their checksum (checkpoints written before checksums were recorded carry none and load as
+    before) or hold NaN or inf."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"checkpoint: no file at {str(path)!r}")
@@ -166,13 +193,25 @@ def load_checkpoint(path) -> tuple[WrenchCNN, dict]:
     if version not in READABLE_FORMATS:
         raise ValueError(f"checkpoint: {str(path)!r} has format {version!r}; this code reads formats "
                          f"{', '.join(map(str, READABLE_FORMATS))}")
-    network = payload["network"]
-    height = bool(network.get("height_channel", False)) if version >= 2 else False
-    model = WrenchCNN(NetworkConfig(tuple(network["channels"]), network["hidden"], tuple(network["image_shape"]),
-                                    height))
+    state = payload.get("state_dict")
+    if not isinstance(state, dict) or not all(torch.is_tensor(v) for v in state.values()):
+        raise ValueError(f"checkpoint: {str(path)!r} holds no weights (state_dict)")
+    if "checksum" in payload and payload["checksum"] != weights_checksum(state):
+        raise ValueError(f"checkpoint: {str(path)!r} fails its checksum: the weights were damaged or changed after "
+                         "it was written")
+    bad = _non_finite(state)
+    if bad is not None:
+        raise ValueError(f"checkpoint: {str(path)!r} has NaN or inf in its weights ({bad!r}); a diverged training?")
     try:
-        model.load_state_dict(payload["state_dict"])
+        network = payload["network"]
+        height = bool(network.get("height_channel", False)) if version >= 2 else False
+        model = WrenchCNN(NetworkConfig(tuple(network["channels"]), network["hidden"], tuple(network["image_shape"]),
+                                        height))
+    except (KeyError, TypeError, ValueError, AttributeError) as error:
+        raise ValueError(f"checkpoint: {str(path)!r} has a malformed network section ({error!r})") from error
+    try:
+        model.load_state_dict(state)
     except (RuntimeError, KeyError) as error:
         raise ValueError(f"checkpoint: weights in {str(path)!r} do not match the network: {error}") from error
     model.eval()
-    return model, payload["metadata"]
+    return model, payload.get("metadata", {})

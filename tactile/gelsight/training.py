@@ -25,6 +25,10 @@ from tactile.progress import progress_bar
 CHUNK = 256  # samples preprocessed at once (bounds the float32 memory of a full-resolution chunk)
 
 
+class TrainingDiverged(ValueError):
+    """The loss became NaN or inf: training stops and writes nothing."""
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """Hyperparameters of a training run.
@@ -64,6 +68,28 @@ class TrainConfig:
             raise ValueError(f"learning_rate: expected > 0, got {self.learning_rate!r}")
 
 
+def check_training_data(data: Dataset, config: TrainConfig) -> None:
+    """Refuse data the network cannot learn from, before any work: images that are not uint8 RGB of
+    the network's size (float images in [0, 1] included), references of another shape, NaN or inf
+    labels. ``ValueError`` naming the array and the sample."""
+    rows, columns = config.network.image_shape
+    for name in ("images", "references"):
+        array = getattr(data, name)
+        if array.dtype != np.uint8:
+            hint = " (scaled to [0, 1]?)" if array.dtype.kind == "f" else ""
+            raise ValueError(f"data: {name}: expected uint8 RGB images (grey levels 0-255), got {array.dtype}{hint}")
+        if array.ndim != 4 or tuple(array.shape[1:]) != (rows, columns, 3):
+            raise ValueError(f"data: {name}: expected (N, {rows}, {columns}, 3) images for the network, got shape "
+                             f"{tuple(array.shape)}")
+    wrenches = np.asarray(data.wrenches)
+    if wrenches.ndim != 2 or wrenches.shape != (len(data.images), 6):
+        raise ValueError(f"data: wrenches: expected ({len(data.images)}, 6) labels in N and N*m, got {wrenches.shape}")
+    finite = np.isfinite(wrenches).all(axis=1)
+    if not finite.all():
+        raise ValueError(f"data: wrenches: sample {int(np.argmin(finite))} has a NaN or inf label "
+                         f"({int((~finite).sum())} samples in all)")
+
+
 def _inputs(data: Dataset, indices: np.ndarray, config: TrainConfig) -> torch.Tensor:
     """(len(indices), 3 or 4, H/2, W/2) float16 network inputs, built chunk by chunk."""
     height = config.network.height_channel
@@ -86,8 +112,14 @@ def train(data: Dataset, config: TrainConfig, out_dir, command: str = "", progre
 
     Returns the summary: paths, history, parameter count, and the validation split's raw CNN
     outputs ``validation_predictions`` (V, 6) and labels ``validation_labels`` (V, 6), N and N*m.
+
+    Raises:
+        ValueError: data the network cannot learn from (`check_training_data`).
+        TrainingDiverged: when the loss becomes NaN or inf; nothing is written then (the files
+            are written only at the end, from finite weights).
     """
     out_dir = Path(out_dir)
+    check_training_data(data, config)
     random.seed(config.seed)
     np.random.seed(config.seed)
     torch.manual_seed(config.seed)
@@ -117,8 +149,12 @@ def train(data: Dataset, config: TrainConfig, out_dir, command: str = "", progre
     for epoch in bar:
         model.train()
         total = 0.0
-        for batch in torch.randperm(len(train_idx), generator=generator).split(config.batch_size):
+        for step, batch in enumerate(torch.randperm(len(train_idx), generator=generator).split(config.batch_size)):
             loss = model.loss(x_train[batch].float(), y_train[batch], weights)
+            if not bool(torch.isfinite(loss)):
+                raise TrainingDiverged(
+                    f"training diverged: the loss is {loss.item()} at epoch {epoch + 1}, step {step + 1} (learning rate "
+                    f"{schedule.get_last_lr()[0]:.3g}); nothing was written. Lower --learning-rate or check the data")
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
@@ -126,6 +162,9 @@ def train(data: Dataset, config: TrainConfig, out_dir, command: str = "", progre
             total += loss.item() * len(batch)
         val_pred = _predict(model, x_val, 256)
         val_loss = float(np.mean(((val_pred - y_val.numpy()) / model.label_std.numpy()) ** 2))
+        if not np.isfinite(val_loss):
+            raise TrainingDiverged(f"training diverged: the validation loss is {val_loss} after epoch {epoch + 1}; "
+                                   "nothing was written. Lower --learning-rate or check the data")
         history.append({"epoch": epoch + 1, "train_loss": total / len(train_idx), "val_loss": val_loss})
         bar.set_postfix(train=f"{history[-1]['train_loss']:.4f}", val=f"{val_loss:.4f}")
 

@@ -14,6 +14,7 @@ import numpy as np
 # Indenter sizes, m: sphere radius, cylinder face radius, box-edge half-length, plate
 # half-width (40 x 30 mm plate), irregular cluster radius.
 INDENTER_SIZES = {"sphere": 0.008, "cylinder": 0.006, "box_edge": 0.015, "plate": 0.02, "irregular": 0.012}
+SIMULATE_OUTPUTS = ("sim-*",)  # `tars simulate bubble`'s set in --out: sim-bubble.json and the sim-<kind>-<k>/ recordings
 
 
 def simulate_recordings(out: str | Path, presses: int = 3, seed: int = 0, width: int = 320,
@@ -22,31 +23,52 @@ def simulate_recordings(out: str | Path, presses: int = 3, seed: int = 0, width:
                         progress: bool = True) -> list[dict]:
     """Simulate ``presses`` presses of each indenter and write ``out/sim-<kind>-<k>/`` recordings.
 
+    ``out`` is written as one set (`tactile.files.replace_output_set`): an earlier run's
+    recordings there are replaced whole, and an interrupted run leaves them as they were.
+
     Args:
         out: output directory. presses: presses per indenter, >= 1. seed: seeds placements,
             depths, slide directions, the irregular shapes and the printed pattern.
         width, height: camera image size, px. indenters: kinds to simulate.
         frame_every: simulation steps (1 ms each) per recorded frame.
-        sensor_json: where to write the sensor description too (default ``out/sim-bubble.json``).
+        sensor_json: where to write the sensor description too (besides ``out/sim-bubble.json``),
+            after the recordings are in place.
         progress: show a progress bar over simulation steps.
 
     Returns:
         One summary dict per recording (name, frames, peak forces, pressure rise,
         penetration and deflection).
     """
-    from tactile.sim.bubble import (INDENTER_KINDS, BubbleSimConfig, BubbleSimulation, Indenter,
-                                    PressPlan, random_plans, simulate_press, parked_pose)
-    from tactile.sim.bubble_camera import BubbleCamera, membrane_texcoords, pattern_texture, render_rgbd
-    from tactile.files import write_json_atomic
-    from tactile.progress import progress_bar
-    from tactile.sim.bubble_recording import sensor_description, write_recording
+    from tactile.commands import check_output_file, check_output_folder
+    from tactile.files import replace_output_set, write_json_atomic
+    from tactile.sim.bubble import INDENTER_KINDS
 
     if int(presses) != presses or presses < 1:
         raise ValueError(f"presses: expected an integer >= 1 per indenter, got {presses!r}")
     unknown = [kind for kind in indenters if kind not in INDENTER_KINDS]
     if unknown or not indenters:
         raise ValueError(f"indenters: expected a non-empty subset of {INDENTER_KINDS}, got {indenters!r}")
-    out = Path(out)
+    out = check_output_folder(Path(out), SIMULATE_OUTPUTS)
+    if sensor_json is not None:
+        check_output_file(sensor_json, "--sensor-json")
+    with replace_output_set(out, SIMULATE_OUTPUTS) as staging:
+        summaries, description = _simulate_into(staging, presses, seed, width, height, indenters, frame_every,
+                                                progress)
+    if sensor_json is not None:
+        write_json_atomic(sensor_json, description)
+    return summaries
+
+
+def _simulate_into(staging: Path, presses, seed, width, height, indenters, frame_every, progress):
+    """The work of `simulate_recordings`, written into ``staging`` (swapped onto ``out`` after);
+    returns the summaries and the sensor description."""
+    from tactile.sim.bubble import (BubbleSimConfig, BubbleSimulation, Indenter, PressPlan, random_plans,
+                                    simulate_press, parked_pose)
+    from tactile.sim.bubble_camera import BubbleCamera, membrane_texcoords, pattern_texture, render_rgbd
+    from tactile.files import write_json_atomic
+    from tactile.progress import progress_bar
+    from tactile.sim.bubble_recording import sensor_description, write_recording
+
     rng = np.random.default_rng(seed)
     config = BubbleSimConfig()
     camera = BubbleCamera.like_real_sensor(width, height)
@@ -54,7 +76,7 @@ def simulate_recordings(out: str | Path, presses: int = 3, seed: int = 0, width:
     texcoords = membrane_texcoords(rest, rim)
     texture = pattern_texture(rng)
     description = sensor_description(config, camera, rim)
-    write_json_atomic(sensor_json or out / "sim-bubble.json", description)
+    write_json_atomic(staging / "sim-bubble.json", description)
     reference = BubbleSimulation(config, Indenter("sphere", 0.01), parked_pose(config)).inflate()
     jobs = [(kind, k, plan) for kind in indenters
             for k, plan in enumerate(random_plans(reference.vertices, rim, presses, rng))]
@@ -70,7 +92,7 @@ def simulate_recordings(out: str | Path, presses: int = 3, seed: int = 0, width:
             parameters = {"config": config.to_dict(), "indenter": indenter.__dict__,
                           "plan": {**plan.__dict__, "slide": list(plan.slide), "steps": list(plan.steps)},
                           "seed": seed, "camera": {"width": width, "height": height}}
-            write_recording(out / name, [c for c, _ in images], [d for _, d in images], result, reference,
+            write_recording(staging / name, [c for c, _ in images], [d for _, d in images], result, reference,
                             camera, description,
                             {"triangles": triangles, "rim": rim, "texcoords": texcoords}, parameters)
             deflection = np.linalg.norm(result.vertices - reference.vertices, axis=2).max(1)
@@ -83,7 +105,7 @@ def simulate_recordings(out: str | Path, presses: int = 3, seed: int = 0, width:
                 "penetration_m": float(result.penetration.max()),
                 "deflection_m": float(deflection.max()),
             })
-    return summaries
+    return summaries, description
 
 
 def add_simulate_bubble_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:

@@ -198,7 +198,7 @@ def test_description_that_does_not_fit_is_rejected(tmp_path):
         BubbleSensor.from_recording(recording, SensorDescription.from_dict(far_rim, source="far.json"))
     broken = tmp_path / "broken.json"
     broken.write_text(json.dumps({"format_version": 1, "camera": {}}))
-    with pytest.raises(SensorDescriptionError, match="broken.json: missing or malformed"):
+    with pytest.raises(SensorDescriptionError, match="broken.json: rim: missing"):
         load_sensor(broken)
 
 
