@@ -2,8 +2,9 @@
 
 Importing this package registers ``tars/Lift-v0``, ``tars/PickPlace-v0``,
 ``tars/PullDrawer-v0`` and ``tars/OpenDoor-v0`` with gymnasium (without importing MuJoCo:
-the environments are built on ``gymnasium.make``). ``scripted_policy(env)`` returns a task's
-scripted controller.
+the environments are built on ``gymnasium.make``), each with its time limit (``TASKS``,
+steps) as ``max_episode_steps`` and as the env's ``horizon`` (the reward pays a success for
+the steps left of it). ``scripted_policy(env)`` returns a task's scripted controller.
 """
 
 import importlib
@@ -23,7 +24,8 @@ def env_id(task: str) -> str:
 
 for _task, (_cls, _steps) in TASKS.items():
     if env_id(_task) not in gymnasium.registry:
-        gymnasium.register(env_id(_task), entry_point=f"policy.envs.tasks:{_cls}", max_episode_steps=_steps)
+        gymnasium.register(env_id(_task), entry_point=f"policy.envs.tasks:{_cls}", max_episode_steps=_steps,
+                           kwargs={"horizon": _steps})
 
 
 def __getattr__(name):

@@ -5,8 +5,23 @@ says what is grasped, how far the task has progressed and when it has succeeded.
 is reached by name in the compiled model.
 
 Timing: physics at ``ControlConfig.timestep`` (2 ms), ``substeps`` (10) physics steps per
-action, so actions come at 50 Hz. Episodes end (``terminated``) on success; the time limit
-is gymnasium's ``TimeLimit`` set at registration.
+action, so actions come at 50 Hz; the arm's joint command moves linearly from the last
+action's to this one's over the substeps, with velocity feed-forward (see
+``RobotConfig.servo_lead``). Episodes end (``terminated``) on success; the time limit is
+gymnasium's ``TimeLimit`` set at registration, whose length the env is told as ``horizon``.
+
+Action: (5,) float32 in [-1, 1], ``[dx, dy, dz, dyaw, gripper]`` (see ``policy.envs.control``).
+
+Reward: a step that does not succeed pays the shaping, in [0, 1]::
+
+    (reach + 0.5 * pads + 2 * progress * both) / 4
+
+with ``reach = 1 - tanh(10 d)`` (d, m, from the TCP to the grasp point), ``pads`` the number
+of pads (0-2) touching the grasped body, ``both`` whether both do and ``progress`` the task's
+progress in [0, 1] (see ``policy.envs.tasks``). The step that succeeds pays 1 for itself and
+every step left of the horizon, ``horizon - t`` for step index ``t`` (0-based), and ends the
+episode. Since no other step pays more than 1, succeeding is worth more than anything the
+remaining steps could collect, discounted or not: holding just short of success never pays.
 
 Observation (a dict; ``obs_mode="state"`` keeps only the first two keys):
 
@@ -22,7 +37,14 @@ Observation (a dict; ``obs_mode="state"`` keeps only the first two keys):
   ``tactile_mask`` (2, K) int8 (K = ``GelSightPadConfig.num_points``, 64), and
   ``tactile_wrench`` (2, 6) N, N*m, left pad first.
 
-``info`` carries ``is_success`` and, in full mode, ``tactile``: the two ``TactileReading``s.
+``info`` carries ``is_success`` (plain data only, so the episode's infos compare and copy
+like any gymnasium info). In full mode ``env.unwrapped.readings`` holds the two pads'
+``TactileReading``s of the latest observation.
+
+Randomness: ``reset(seed=s)`` seeds the task's generator (placements, goals: ``np_random``)
+and, from a spawned child of ``SeedSequence(s)``, a separate sensor-noise generator (the
+tactile contact points and the cloud's sampling), so a seed fixes the episode whatever the
+observation mode, also over later unseeded resets.
 """
 
 from __future__ import annotations
@@ -34,9 +56,9 @@ import mujoco
 import numpy as np
 
 from policy.envs.cloud import CloudConfig, DepthCamera, visuo_tactile_cloud
-from policy.envs.control import ACTION_DIM, ControlConfig, EndEffectorController, validate_action
+from policy.envs.control import ACTION_DIM, GRIPPER, ControlConfig, EndEffectorController, validate_action
 from policy.envs.fixtures import add_table
-from policy.envs.robot import FINGERS, JOINTS, PADS, TCP, RobotConfig, add_robot
+from policy.envs.robot import FINGERS, FLANGE, JOINTS, PADS, TCP, RobotConfig, add_robot
 from tactile import TactileReading
 from tactile.sim.gelsight_pad import GelSightPad, frame_from_height_map
 
@@ -51,7 +73,7 @@ HOME_POS = (0.45, 0.0, 0.25)  # m, TCP at reset
 HOME_QUAT = (0.0, 1.0, 0.0, 0.0)  # tool z pointing down, tool x along world x
 HOME_SEED = (np.pi, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0)  # rad, IK seed of the home pose
 SETTLE_TIME = 0.2  # s of physics after placing the objects, before the first observation
-SUCCESS_BONUS = 5.0
+REACH_SCALE = 10.0  # 1/m, of the reaching term 1 - tanh(REACH_SCALE * d)
 
 
 def state_slices() -> dict[str, slice]:
@@ -83,19 +105,30 @@ class Placement:
 
 
 class TarsEnv(gym.Env):
-    """Base class of the four tasks (not registered itself)."""
+    """Base class of the four tasks (not registered itself).
+
+    ``horizon``: steps of the time limit (default: the task's registered
+    ``max_episode_steps``); the succeeding step is paid for the steps left of it. Pass the
+    same value as ``max_episode_steps`` when overriding the time limit in ``gymnasium.make``.
+    """
+
+    default_horizon = 100
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}  # one frame per action
 
     def __init__(self, obs_mode: str = "full", cloud: CloudConfig | None = None,
                  control: ControlConfig | None = None, robot: RobotConfig | None = None,
-                 render_mode: str | None = None):
+                 render_mode: str | None = None, horizon: int | None = None):
         if obs_mode not in ("full", "state"):
             raise ValueError(f"obs_mode: expected 'full' or 'state', got {obs_mode!r}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode: expected None or 'rgb_array', got {render_mode!r}")
+        horizon = self.default_horizon if horizon is None else horizon
+        if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
+            raise ValueError(f"horizon: expected a positive integer (the time limit, steps), got {horizon!r}")
         self.obs_mode = obs_mode
         self.render_mode = render_mode
+        self.horizon = int(horizon)
         self.cloud_config = cloud or CloudConfig()
         self.control_config = control or ControlConfig()
         self.robot_config = robot or RobotConfig()
@@ -124,7 +157,10 @@ class TarsEnv(gym.Env):
         self.home_q = self.controller.solve(HOME_SEED, np.array(HOME_POS), np.array(HOME_QUAT), 300)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_DIM,), dtype=np.float32)
         self.observation_space = self._make_observation_space()
-        self._readings = None
+        self._gripper_bodies = np.array([self.model.body(n).id for n in (FLANGE,) + FINGERS + PADS])
+        self.readings: tuple[TactileReading, ...] | None = None
+        self._noise_rng: np.random.Generator | None = None
+        self._elapsed = 0  # steps since the last reset
 
     def _make_observation_space(self) -> gym.spaces.Dict:
         inf = np.inf
@@ -182,6 +218,16 @@ class TarsEnv(gym.Env):
         """(2,) N, normal force the contacts press into each pad (left, right)."""
         return np.array([max(0.0, -pad.wrench(self.data)[2]) for pad in self.pads])
 
+    def _gripper_in_contact(self) -> bool:
+        """Whether any part of the gripper touches anything."""
+        return bool(np.any(np.isin(self._contact_bodies(), self._gripper_bodies)))
+
+    def gripper_touching(self, body: int) -> bool:
+        """Whether any part of the gripper (palm, fingers, pads) has a contact with ``body``."""
+        pairs = self._contact_bodies()
+        gripper = np.isin(pairs, self._gripper_bodies)
+        return bool(np.any((gripper[:, 0] & (pairs[:, 1] == body)) | (gripper[:, 1] & (pairs[:, 0] == body))))
+
     def pads_touching(self, body: int) -> np.ndarray:
         """(2,) bool: whether each pad (left, right) has a contact with a geom of ``body``."""
         pairs = self._contact_bodies()  # (ncon, 2)
@@ -221,37 +267,41 @@ class TarsEnv(gym.Env):
         state = self._state(pad_force)
         obs = {"state": state, "proprio": state[:PROPRIO_DIM].copy()}
         if self.obs_mode == "full":
-            rng = self.np_random
-            self._readings = tuple(self._read_pad(i, rng) for i in range(len(self.pads)))
+            rng = self._noise_rng
+            self.readings = tuple(self._read_pad(i, rng) for i in range(len(self.pads)))
             k = self.robot_config.pad.num_points
             points = np.zeros((2, k, 3))
             mask = np.zeros((2, k), dtype=np.int8)
-            for i, reading in enumerate(self._readings):
+            for i, reading in enumerate(self.readings):
                 points[i, :len(reading.points)] = reading.points
                 mask[i, :len(reading.points)] = 1
             visual, _ = self.camera.points(self.data)
-            cloud, features, cloud_mask, _ = visuo_tactile_cloud(visual, self._readings, self.cloud_config, rng)
+            cloud, features, cloud_mask, _ = visuo_tactile_cloud(visual, self.readings, self.cloud_config, rng)
             obs.update({"cloud": cloud, "cloud_features": features, "cloud_mask": cloud_mask.astype(np.int8),
                         "tactile_points": points, "tactile_mask": mask,
-                        "tactile_wrench": np.stack([r.wrench for r in self._readings])})
+                        "tactile_wrench": np.stack([r.wrench for r in self.readings])})
         return obs
 
-    def _info(self, success: bool) -> dict:
-        info = {"is_success": bool(success)}
-        if self.obs_mode == "full":
-            info["tactile"] = self._readings
-        return info
-
-    def _reward(self, contact: np.ndarray, success: bool) -> float:
-        """Reaching (1 - tanh(10 d), d the TCP-to-grasp-point distance in m), 0.5 per pad
-        touching the grasped body, 2 * progress while both do, and the success bonus."""
+    def _shaping(self, contact: np.ndarray) -> float:
+        """The reward of a step that does not succeed, in [0, 1] (see the module docstring);
+        ``contact`` (2,) bool: each pad touches the grasped body."""
         grasp_pos = self._object_pose()[0]
-        reach = 1.0 - np.tanh(10.0 * np.linalg.norm(grasp_pos - self.data.site_xpos[self._tcp]))
+        reach = 1.0 - np.tanh(REACH_SCALE * np.linalg.norm(grasp_pos - self.data.site_xpos[self._tcp]))
         progress = 2.0 * self._progress() * float(contact.all())
-        return float(reach + 0.5 * contact.sum() + progress + SUCCESS_BONUS * success)
+        return float(reach + 0.5 * contact.sum() + progress) / 4.0
+
+    def _reward(self, contact: np.ndarray, success: bool, step_index: int) -> float:
+        """The shaping, or on success 1 for step ``step_index`` (0-based) and each later step
+        of the horizon."""
+        if success:
+            return float(max(self.horizon - step_index, 1))
+        return self._shaping(contact)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        if seed is not None or self._noise_rng is None:
+            self._noise_rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
+        self._elapsed = 0
         model, data = self.model, self.data
         mujoco.mj_resetData(model, data)
         data.qpos[self._arm_qpos] = self.home_q
@@ -265,21 +315,37 @@ class TarsEnv(gym.Env):
         mujoco.mj_step(model, data, nstep=int(round(SETTLE_TIME / model.opt.timestep)))
         self._after_settle()
         pad_force = self.pad_forces()
-        return self._observation(pad_force), self._info(False)
+        return self._observation(pad_force), {"is_success": False}
 
     def _after_settle(self) -> None:
         """Record what the task measures progress from (called once the scene has settled)."""
 
     def step(self, action):
         action = validate_action(action)
-        self.data.ctrl[self._arm_act] = self.controller.step(action)
         low, high = self.robot_config.finger_range
-        self.data.ctrl[self._finger_act] = high + (low - high) * (action[6] + 1.0) / 2.0
-        mujoco.mj_step(self.model, self.data, nstep=self.control_config.substeps)
+        self.data.ctrl[self._finger_act] = high + (low - high) * (action[GRIPPER] + 1.0) / 2.0
+        self._drive_arm(action)
         contact = self.pads_touching(self._grasped_body())
         success = self._success(bool(contact.all()))
         obs = self._observation(self.pad_forces())
-        return obs, self._reward(contact, success), success, False, self._info(success)
+        reward = self._reward(contact, success, self._elapsed)
+        self._elapsed += 1
+        return obs, reward, success, False, {"is_success": bool(success)}
+
+    def _drive_arm(self, action: np.ndarray) -> None:
+        """One control period of physics: the controller turns ``action`` (5,) and the measured
+        TCP into a joint command, which the servos are driven to along a linear ramp from the
+        previous command, with the command's velocity fed forward."""
+        tcp_quat = np.empty(4)
+        mujoco.mju_mat2Quat(tcp_quat, self.data.site_xmat[self._tcp])
+        previous = self.controller.q_command
+        q, velocity = self.controller.step(action, self.data.site_xpos[self._tcp].copy(), tcp_quat,
+                                           self._gripper_in_contact())
+        feedforward = self.robot_config.servo_lead * velocity
+        substeps = self.control_config.substeps
+        for k in range(1, substeps + 1):
+            self.data.ctrl[self._arm_act] = previous + (k / substeps) * (q - previous) + feedforward
+            mujoco.mj_step(self.model, self.data)
 
     def render(self):
         """(H, W, 3) uint8 ray-cast picture of the scene with ``render_mode="rgb_array"``;

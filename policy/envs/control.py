@@ -1,17 +1,24 @@
-"""End-effector control: a normalised 7-D action to joint position targets by damped least squares.
+"""End-effector control: a normalised 5-D action to arm joint targets by damped least squares.
 
-Action ``a`` (7,) in [-1, 1]: ``a[0:3]`` translate the TCP target by up to ``max_translation``
-(m per step) along world x, y, z; ``a[3:6]`` rotate it by up to ``max_rotation`` (rad per step)
-about world x, y, z (a task may keep only the yaw component, ``a[5]``); ``a[6]`` is the
-gripper, -1 fully open, +1 fully closed (each finger's position target is interpolated
-linearly over ``RobotConfig.finger_range``; the finger servos are force-limited, so a closed
-command on an object squeezes it with ``grip_force``).
+Action ``a`` (5,) in [-1, 1] (``ACTION_DIM``), every entry acting:
 
-The TCP target is a pose kept by the controller. Each step it is moved by the action and
-clipped to the workspace box; the arm's commanded joint vector is then moved towards it by
-``iterations`` damped-least-squares steps ``dq = J^T (J J^T + lambda^2 I)^-1 e`` on a private
-``MjData`` holding the commanded configuration (so servo lag does not feed back into the
-solve), with each joint's change limited to the UR5's maximum speed times the control period.
+- ``a[0:3]`` translate the TCP target by up to ``max_translation`` (m per step) along world
+  x, y, z;
+- ``a[3]`` turns it about world z (yaw) by up to ``max_rotation`` (rad per step); the tool
+  keeps pointing down;
+- ``a[4]`` is the gripper, -1 fully open, +1 fully closed (each finger's position target is
+  interpolated linearly over ``RobotConfig.finger_range``; the finger servos are
+  force-limited, so a closed command on an object squeezes it with ``grip_force``).
+
+The TCP target (a position and a yaw about the home orientation) is kept by the controller.
+Each step it is moved by the action, clipped to the workspace box, and held within
+``max_lead`` (m) and ``max_yaw_lead`` (rad) of the *measured* TCP: a target cannot run ahead
+into a table or a fixture that stops the gripper, so the force the arm presses with stays
+bounded by the servo stiffness times the lead (see ``policy.envs.robot``). The commanded arm
+joint vector is then moved towards the target by ``iterations`` damped-least-squares steps
+``dq = J^T (J J^T + lambda^2 I)^-1 e`` on a private ``MjData`` holding the commanded
+configuration (so servo lag does not feed back into the solve), each joint's change limited
+to the UR5's maximum speed times the control period and its value to the joint's range.
 """
 
 from __future__ import annotations
@@ -23,7 +30,10 @@ import numpy as np
 
 from policy.envs.robot import JOINTS, TCP, UR5_MAX_SPEED, UR5_RANGE
 
-ACTION_DIM = 7
+ACTION_DIM = 5
+GRIPPER = 4  # index of the gripper entry of an action
+BRAKING = 0.5  # fraction of its distance to a workspace face the target may close per step
+LEAD_GROWTH = 1.5  # in free space the target may lead the TCP by this many of its last steps, plus free_lead
 
 
 @dataclass(frozen=True)
@@ -34,27 +44,44 @@ class ControlConfig:
         timestep: s, physics step.
         substeps: physics steps per control step (control period = timestep * substeps).
         max_translation: m, TCP translation per step at |a| = 1.
-        max_rotation: rad, TCP rotation per step at |a| = 1.
-        yaw_only: keep only the rotation about world z.
+        max_rotation: rad, TCP yaw per step at |a| = 1.
         damping: lambda of the damped least squares, in m (and rad).
         iterations: DLS iterations per control step.
-        workspace_low, workspace_high: (3,) m, box the TCP target is clipped to.
+        workspace_low, workspace_high: (3,) m, box the TCP target is clipped to. The floor
+            keeps the fingertips (13 mm below the TCP) about 3 mm above the table.
+        reach_centre, reach_radius: (3,) m and m, ball the TCP target is also kept in: what
+            the arm reaches with the tool pointing down, moving there continuously from home
+            (0.90 m from the base axis at the table, 0.61 m at 0.5 m height), with 2-6 cm to spare.
+        max_lead: m, while the gripper touches anything: how far the target may be from the
+            TCP's last step repeated (``_contact_lead``). A blocked arm presses with about its
+            servo stiffness (15-25 kN/m at the TCP) times this lead.
+        max_yaw_lead: rad, the same for the yaw.
+        free_lead: m, while the gripper touches nothing: how far the target may be from the
+            TCP beyond ``LEAD_GROWTH`` times its last step (``_free_lead``), which sets how fast
+            the arm speeds up (about 1.5 mm per step per step from rest).
+        free_yaw_lead: rad, the same for the yaw.
     """
 
     timestep: float = 0.002
     substeps: int = 10
     max_translation: float = 0.01
     max_rotation: float = 0.05
-    yaw_only: bool = True
     damping: float = 0.05
     iterations: int = 2
-    workspace_low: tuple = (0.2, -0.45, 0.012)
+    workspace_low: tuple = (0.2, -0.45, 0.016)
     workspace_high: tuple = (0.85, 0.45, 0.5)
+    reach_centre: tuple = (0.0, 0.0, -0.19)
+    reach_radius: float = 0.88
+    max_lead: float = 0.001
+    max_yaw_lead: float = 0.0005
+    free_lead: float = 0.002
+    free_yaw_lead: float = 0.01
 
     def __post_init__(self):
-        for name in ("timestep", "max_translation", "max_rotation", "damping"):
+        for name in ("timestep", "max_translation", "max_rotation", "damping", "reach_radius", "max_lead",
+                     "max_yaw_lead", "free_lead", "free_yaw_lead"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
+            if isinstance(value, bool) or not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
                 raise ValueError(f"{name}: expected a positive finite number (SI units), got {value!r}")
         for name in ("substeps", "iterations"):
             value = getattr(self, name)
@@ -64,6 +91,9 @@ class ControlConfig:
         if low.shape != (3,) or high.shape != (3,) or not np.all(low < high):
             raise ValueError(f"workspace_low, workspace_high: expected (3,) m boxes with low < high, "
                              f"got {self.workspace_low} and {self.workspace_high}")
+        centre = np.asarray(self.reach_centre, dtype=float)
+        if centre.shape != (3,) or not np.all(np.isfinite(centre)):
+            raise ValueError(f"reach_centre: expected a finite (3,) point in m, got {self.reach_centre}")
 
     @property
     def control_period(self) -> float:
@@ -72,14 +102,15 @@ class ControlConfig:
 
 
 def validate_action(action) -> np.ndarray:
-    """(7,) float64 copy of ``action`` clipped to [-1, 1]; ValueError naming ``action`` when it
-    is not a finite 7-vector."""
+    """(5,) float64 copy of ``action`` clipped to [-1, 1]; ValueError naming ``action`` when it
+    is not a finite 5-vector."""
     try:
         array = np.asarray(action, dtype=np.float64)
     except (TypeError, ValueError) as error:
-        raise ValueError(f"action: expected a numeric (7,) array in [-1, 1], got {action!r}") from error
+        raise ValueError(f"action: expected a numeric ({ACTION_DIM},) array in [-1, 1], got {action!r}") from error
     if array.shape != (ACTION_DIM,):
-        raise ValueError(f"action: expected shape ({ACTION_DIM},) in [-1, 1], got {array.shape}")
+        raise ValueError(f"action: expected shape ({ACTION_DIM},) in [-1, 1] "
+                         f"([dx, dy, dz, dyaw, gripper]), got {array.shape}")
     if not np.all(np.isfinite(array)):
         raise ValueError(f"action: expected finite values in [-1, 1], got {array}")
     return np.clip(array, -1.0, 1.0)
@@ -99,6 +130,36 @@ def rotation_error(target_quat, quat) -> np.ndarray:
     return error
 
 
+def yawed(quat, yaw: float) -> np.ndarray:
+    """(4,) the orientation ``quat`` (4,) turned by ``yaw`` rad about world z."""
+    turn = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+    result = np.empty(4)
+    mujoco.mju_mulQuat(result, turn, np.asarray(quat, dtype=np.float64))
+    return result
+
+
+def _clip_norm(vector: np.ndarray, limit: float) -> np.ndarray:
+    """``vector`` scaled down to length ``limit`` when longer."""
+    length = np.linalg.norm(vector)
+    return vector * (limit / length) if length > limit else vector
+
+
+def _free_lead(offset: np.ndarray, travel: np.ndarray, limit: float) -> np.ndarray:
+    """``offset`` (n,) from the measured TCP, shortened (direction kept) to at most
+    ``LEAD_GROWTH`` times the length of the TCP's last step ``travel`` (n,) plus ``limit``: in
+    free space a moving arm may speed up by half its speed per step."""
+    return _clip_norm(offset, LEAD_GROWTH * float(np.linalg.norm(travel)) + limit)
+
+
+def _contact_lead(offset: np.ndarray, travel: np.ndarray, limit: float) -> np.ndarray:
+    """``offset`` (n,) from the measured TCP, moved to within ``limit`` of the TCP's last step
+    ``travel`` (n,) repeated (the segment from 0 to ``travel``): in contact the target only
+    leads along the way the TCP is actually moving, so a direction something blocks gets no
+    more than ``limit``."""
+    reach = np.clip(offset @ travel / max(float(travel @ travel), 1e-18), 0.0, 1.0)
+    return reach * travel + _clip_norm(offset - reach * travel, limit)
+
+
 class EndEffectorController:
     """Keeps the TCP target and the commanded arm joints of one model (reached by name)."""
 
@@ -114,8 +175,13 @@ class EndEffectorController:
         self._jacp = np.zeros((3, model.nv))
         self._jacr = np.zeros((3, model.nv))
         self.q_command = np.zeros(len(JOINTS))
-        self.target_pos = np.zeros(3)
-        self.target_quat = np.array([1.0, 0, 0, 0])
+        self._base_quat = np.array([1.0, 0, 0, 0])
+        self.reset(self.q_command, np.zeros(3), self._base_quat)
+
+    @property
+    def target_quat(self) -> np.ndarray:
+        """(4,) the target orientation: the reset orientation turned by ``target_yaw``."""
+        return yawed(self._base_quat, self.target_yaw)
 
     def tcp_pose(self, q) -> tuple[np.ndarray, np.ndarray]:
         """Forward kinematics: ((3,) m position, (4,) quaternion) of the TCP at arm joints ``q`` (6,) rad."""
@@ -141,24 +207,58 @@ class EndEffectorController:
         return q
 
     def reset(self, q, target_pos, target_quat) -> None:
-        """Start from arm joints ``q`` (6,) rad with the TCP target at the given pose."""
+        """Start from arm joints ``q`` (6,) rad with the TCP target and command at the given
+        pose (``target_quat`` (4,) is the orientation that yaw 0 means)."""
         self.q_command = np.array(q, dtype=np.float64)
         self.target_pos = np.array(target_pos, dtype=np.float64)
-        self.target_quat = np.array(target_quat, dtype=np.float64)
+        self.target_yaw = 0.0
+        self._base_quat = np.array(target_quat, dtype=np.float64)
+        self._last_pos, self._last_quat = self.target_pos.copy(), self._base_quat.copy()  # measured TCP
 
-    def step(self, action: np.ndarray) -> np.ndarray:
-        """Move the target by a validated action (7,) and return the new arm joint command (6,) rad."""
+    def _in_workspace(self, point: np.ndarray) -> np.ndarray:
+        """(3,) m, ``point`` (3,) m moved into the reach ball, then into the workspace box."""
         config = self.config
-        self.target_pos = np.clip(self.target_pos + config.max_translation * action[:3],
-                                  config.workspace_low, config.workspace_high)
-        rotation = config.max_rotation * action[3:6]
-        if config.yaw_only:
-            rotation = np.array([0.0, 0.0, rotation[2]])
-        delta = np.empty(4)
-        mujoco.mju_axisAngle2Quat(delta, rotation / max(np.linalg.norm(rotation), 1e-12),
-                                  float(np.linalg.norm(rotation)))
-        mujoco.mju_mulQuat(self.target_quat, delta.copy(), self.target_quat.copy())
+        centre = np.asarray(config.reach_centre, dtype=np.float64)
+        point = centre + _clip_norm(point - centre, config.reach_radius)
+        return np.clip(point, config.workspace_low, config.workspace_high)
+
+    def _braked_step(self, move: np.ndarray) -> np.ndarray:
+        """(3,) m, the target's step for the translation entries ``move`` (3,) of an action:
+        ``max_translation`` times ``move`` scaled into the unit ball, approaching each face of
+        the workspace box by at most ``BRAKING`` times the target's distance to it (so the arm
+        slows down before a face instead of overshooting it)."""
+        config = self.config
+        step = config.max_translation * _clip_norm(move, 1.0)
+        room_low = np.maximum(self.target_pos - config.workspace_low, 0.0)
+        room_high = np.maximum(config.workspace_high - self.target_pos, 0.0)
+        return np.clip(step, -BRAKING * room_low, BRAKING * room_high)
+
+    def _move(self, action: np.ndarray, tcp_pos: np.ndarray, tcp_quat: np.ndarray, touching: bool) -> None:
+        """Move the target by ``action`` (5,), then hold it to the workspace and to the leads
+        over the measured TCP ``tcp_pos`` (3,) m, ``tcp_quat`` (4,): the contact leads when the
+        gripper is ``touching`` anything, else the free ones."""
+        config = self.config
+        travel = tcp_pos - self._last_pos
+        turn = rotation_error(tcp_quat, self._last_quat)[2:]  # (1,) rad about world z
+        self._last_pos, self._last_quat = tcp_pos.copy(), tcp_quat.copy()
+        if touching:
+            lead, limit, yaw_limit = _contact_lead, config.max_lead, config.max_yaw_lead
+        else:
+            lead, limit, yaw_limit = _free_lead, config.free_lead, config.free_yaw_lead
+        target = self.target_pos + self._braked_step(action[:3])
+        self.target_pos = self._in_workspace(tcp_pos + lead(target - tcp_pos, travel, limit))
+        self.target_yaw += config.max_rotation * action[3]
+        yaw_offset = rotation_error(self.target_quat, tcp_quat)[2:]  # (1,) rad, target minus measured
+        self.target_yaw -= float(yaw_offset[0] - lead(yaw_offset, turn, yaw_limit)[0])
+
+    def step(self, action: np.ndarray, tcp_pos: np.ndarray, tcp_quat: np.ndarray,
+             touching: bool) -> tuple[np.ndarray, np.ndarray]:
+        """Move the target by a validated action (5,), given the measured TCP position (3,) m
+        and orientation (4,) and whether the gripper touches anything; returns the new arm
+        joint command (6,) rad and its velocity over the control period (6,) rad/s."""
+        self._move(action, tcp_pos, tcp_quat, touching)
+        config = self.config
         max_step = UR5_MAX_SPEED * config.control_period / config.iterations
-        self.q_command = self.solve(self.q_command, self.target_pos, self.target_quat,
-                                    config.iterations, max_step)
-        return self.q_command
+        previous = self.q_command
+        self.q_command = self.solve(previous, self.target_pos, self.target_quat, config.iterations, max_step)
+        return self.q_command, (self.q_command - previous) / config.control_period

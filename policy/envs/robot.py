@@ -9,8 +9,11 @@ along the tool ``y`` axis, each carrying a GelSight Mini pad (``tactile.sim.gels
 on its inner face. A finger's joint value is the distance (m) of its gel surface from the
 gripper's centre plane, so the gap between the gels is the sum of both.
 
-Control (see ``policy.envs.control``): joint position servos with gravity compensation on
-the arm, force-limited position servos on the fingers.
+Control (see ``policy.envs.control``): torque-limited joint position servos with velocity
+feed-forward and gravity compensation on the arm, force-limited position servos on the
+fingers. The gripper's rigid parts (palm, fingers, pad housings) have stiff contacts
+(``RIGID_SOLREF``) and the finger stops are nearly rigid, so a finger that hits a fixture
+neither sinks into it nor passes its stop.
 """
 
 from __future__ import annotations
@@ -44,6 +47,13 @@ FLANGE = "flange"
 # gripper, objects and scenery are in group 1 and hit each other.
 ARM_CONTYPE, ARM_CONAFFINITY = 2, 0
 SCENE_CONTYPE, SCENE_CONAFFINITY = 1, 3
+# Contact softness (time constant s, damping ratio) of the gripper's rigid parts: MuJoCo's
+# default (0.02 s) lets a finger sink about a centimetre into a table it hits at 0.5 m/s.
+RIGID_SOLREF = (0.005, 1.0)
+# Impedance of the finger joints' end stops: nearly rigid from the first 0.1 mm (MuJoCo's
+# default, 0.9-0.95 over 1 mm, lets a finger that hits a fixture pass its stop by millimetres).
+FINGER_LIMIT_SOLIMP = (0.99, 0.999, 0.0001, 0.5, 2.0)
+FINGER_LIMIT_MARGIN = 0.0005  # m, the stops act this far inside the range, so a moving finger stays in it
 
 
 def default_pad_config() -> GelSightPadConfig:
@@ -58,11 +68,16 @@ class RobotConfig:
 
     Attributes:
         kp: (6,) N*m/rad, arm position-servo gains (shoulder to wrist).
-        damping: (6,) N*m*s/rad, arm joint damping (the servos' derivative term).
+        damping: (6,) N*m*s/rad, the arm servos' derivative gains, on the velocity error
+            (the command's velocity is fed forward, ``servo_lead``).
         armature: (6,) kg*m^2, reflected rotor inertia of the geared joints.
+        torque_limit: (6,) N*m, the arm servos' force limits: the UR5's rated joint torques
+            (150 N*m base to elbow, 28 N*m wrists).
         finger_range: (min, max) m, gel-surface distance from the centre plane per finger.
         finger_kp: N/m, finger position-servo gain.
         grip_force: N, force limit of each finger servo (the squeeze on a grasped object).
+        finger_damping: N*s/m, finger joint damping; ``grip_force / finger_damping`` (0.15 m/s)
+            is the fastest a finger moves, as a real gripper's fingers close.
         finger_length: m, from the palm's face to the pad centre along the tool z axis.
         palm_depth: m, palm thickness along the tool z axis.
         pad: the GelSight pad parameters.
@@ -71,17 +86,57 @@ class RobotConfig:
     kp: tuple = (8000.0, 8000.0, 6000.0, 2000.0, 2000.0, 2000.0)
     damping: tuple = (250.0, 250.0, 180.0, 40.0, 40.0, 40.0)
     armature: tuple = (1.0, 1.0, 0.5, 0.2, 0.2, 0.2)
+    torque_limit: tuple = (150.0, 150.0, 150.0, 28.0, 28.0, 28.0)
     finger_range: tuple = (0.001, 0.045)
     finger_kp: float = 1000.0
     grip_force: float = 15.0
+    finger_damping: float = 100.0
     finger_length: float = 0.10
     palm_depth: float = 0.05
     pad: GelSightPadConfig = field(default_factory=default_pad_config)
+
+    def __post_init__(self):
+        for name in ("kp", "damping", "armature", "torque_limit"):
+            value = getattr(self, name)
+            try:
+                array = np.asarray(value, dtype=np.float64)
+            except (TypeError, ValueError):
+                array = np.empty(0)
+            if array.shape != (len(JOINTS),) or not np.all(np.isfinite(array)) or not np.all(array > 0):
+                raise ValueError(f"{name}: expected {len(JOINTS)} positive finite values (one per arm joint, "
+                                 f"SI units), got {value!r}")
+        for name in ("finger_kp", "grip_force", "finger_damping", "finger_length", "palm_depth"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
+                raise ValueError(f"{name}: expected a positive finite number (SI units), got {value!r}")
+        low, high = _pair(self.finger_range)
+        if not 0 <= low < high:
+            raise ValueError(f"finger_range: expected (min, max) m with 0 <= min < max, got {self.finger_range!r}")
+        if not isinstance(self.pad, GelSightPadConfig):
+            raise ValueError(f"pad: expected a GelSightPadConfig, got {type(self.pad).__name__}")
+
+    @property
+    def servo_lead(self) -> np.ndarray:
+        """(6,) s, ``damping / kp``: an arm servo driven to ``q + servo_lead * qdot`` pushes
+        with ``kp (q - q_joint) + damping (qdot - qdot_joint)``, tracking a moving command
+        without the lag the joint damping would otherwise need."""
+        return np.asarray(self.damping, dtype=np.float64) / np.asarray(self.kp, dtype=np.float64)
 
     @property
     def tcp_offset(self) -> float:
         """m, flange to tool centre point (between the pad centres) along the tool z axis."""
         return self.palm_depth + self.finger_length
+
+
+def _pair(value) -> tuple[float, float]:
+    """``value`` as two finite floats, or (nan, nan) when it is not a pair of numbers."""
+    try:
+        array = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        return np.nan, np.nan
+    if array.shape != (2,) or not np.all(np.isfinite(array)):
+        return np.nan, np.nan
+    return float(array[0]), float(array[1])
 
 
 def _quat_from_matrix(matrix) -> list:
@@ -100,8 +155,7 @@ def _add_arm(spec: mujoco.MjSpec, config: RobotConfig, base_pos) -> mujoco.MjsBo
     for i, name in enumerate(JOINTS):
         body = parent.add_body(name=f"{name}_link", pos=pos, quat=quat, gravcomp=1.0)
         body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1],
-                       range=list(UR5_RANGE[i]), damping=config.damping[i],
-                       armature=config.armature[i])
+                       range=list(UR5_RANGE[i]), armature=config.armature[i])
         end = np.array([UR5_A[i], 0.0, UR5_D[i]])
         body.add_geom(name=f"{name}_geom", type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, 0, *end],
                       size=[LINK_RADII[i], 0, 0], rgba=[0.55, 0.6, 0.68, 1], mass=UR5_MASS[i],
@@ -112,11 +166,19 @@ def _add_arm(spec: mujoco.MjSpec, config: RobotConfig, base_pos) -> mujoco.MjsBo
     return parent.add_body(name=FLANGE, pos=pos, quat=quat, gravcomp=1.0)
 
 
+def _stiffen(geom: mujoco.MjsGeom) -> None:
+    """Give a rigid gripper part (palm, finger, pad housing) the stiff contact ``RIGID_SOLREF``,
+    governing its contacts (priority over the scenery's default softness)."""
+    geom.solref = list(RIGID_SOLREF)
+    geom.priority = 1
+
+
 def _add_gripper(spec: mujoco.MjSpec, flange: mujoco.MjsBody, config: RobotConfig) -> None:
     """Palm, two fingers with pads, the TCP site and the finger actuators."""
     palm_half = config.palm_depth / 2
-    flange.add_geom(name="palm", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.02, 0.085, palm_half],
-                    pos=[0, 0, palm_half], rgba=[0.2, 0.2, 0.22, 1], mass=0.6)
+    palm = flange.add_geom(name="palm", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.02, 0.085, palm_half],
+                           pos=[0, 0, palm_half], rgba=[0.2, 0.2, 0.22, 1], mass=0.6)
+    _stiffen(palm)
     flange.add_site(name=TCP, pos=[0, 0, config.tcp_offset], size=[0.004, 0, 0])
     housing = config.pad.geometry.gel_thickness + config.pad.housing_depth
     pad_half_length = config.pad.geometry.size[0] / 2 + config.pad.housing_margin
@@ -124,17 +186,19 @@ def _add_gripper(spec: mujoco.MjSpec, flange: mujoco.MjsBody, config: RobotConfi
     for side, finger, pad in ((1.0, FINGERS[0], PADS[0]), (-1.0, FINGERS[1], PADS[1])):
         body = flange.add_body(name=finger, pos=[0, 0, config.palm_depth], gravcomp=1.0)
         body.add_joint(name=finger, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, side, 0],
-                       range=list(config.finger_range), damping=15.0, solref_limit=[0.004, 1.0])
-        body.add_geom(name=f"{finger}_geom", type=mujoco.mjtGeom.mjGEOM_BOX,
-                      size=[0.011, 0.005, finger_top / 2],
-                      pos=[0, side * (housing + 0.005), finger_top / 2], rgba=[0.25, 0.25, 0.28, 1],
-                      mass=0.08)
+                       range=list(config.finger_range), damping=config.finger_damping, solref_limit=[0.004, 1.0],
+                       solimp_limit=list(FINGER_LIMIT_SOLIMP), margin=FINGER_LIMIT_MARGIN)
+        _stiffen(body.add_geom(name=f"{finger}_geom", type=mujoco.mjtGeom.mjGEOM_BOX,
+                               size=[0.011, 0.005, finger_top / 2],
+                               pos=[0, side * (housing + 0.005), finger_top / 2], rgba=[0.25, 0.25, 0.28, 1],
+                               mass=0.08))
         # Sensor frame: x along the approach (tool z), z out of the gel towards the centre.
         z_axis = np.array([0.0, -side, 0.0])
         x_axis = np.array([0.0, 0.0, 1.0])
         rotation = np.column_stack([x_axis, np.cross(z_axis, x_axis), z_axis])
         attach_gelsight_pad(body, pad, config.pad, pos=[0, 0, config.finger_length],
                             quat=_quat_from_matrix(rotation))
+        _stiffen(spec.geom(f"{pad}_housing"))
         actuator = spec.add_actuator(name=finger, target=finger, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         actuator.set_to_position(kp=config.finger_kp)
         actuator.ctrlrange = list(config.finger_range)
@@ -153,9 +217,11 @@ def add_robot(spec: mujoco.MjSpec, config: RobotConfig | None = None, base_pos=(
     flange = _add_arm(spec, config, base_pos)
     for i, name in enumerate(JOINTS):
         actuator = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-        actuator.set_to_position(kp=config.kp[i])
+        actuator.set_to_position(kp=config.kp[i], kv=config.damping[i])
         actuator.ctrlrange = list(UR5_RANGE[i])
         actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        actuator.forcerange = [-config.torque_limit[i], config.torque_limit[i]]
+        actuator.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
     _add_gripper(spec, flange, config)
     # The shoulder turns on the base bolted to the table: its capsule's lower cap is inside it.
     spec.add_exclude(bodyname1="world", bodyname2=f"{JOINTS[0]}_link")

@@ -5,8 +5,8 @@ Every controller is stateless: it reads the phase off the observation (where the
 relative to the grasp point, whether both pads feel the object), so it recovers from a slip
 by approaching again. Phases: hover above the grasp point with the gripper open and its yaw
 aligned to the object's ``x`` axis (mod pi; a handle's post at any fixture yaw), descend,
-close until both pads are in contact, then do the task (lift; carry and lower onto the goal;
-pull along the handle's axis). Handles are approached from above the fixtures' tops
+close until both pads are in contact, then do the task (lift; carry and lower onto the goal,
+open and rise; pull along the handle's axis). Handles are approached from above the fixtures' tops
 (``HANDLE_HOVER``), as a turned cabinet or door may stand between the home pose and its handle.
 """
 
@@ -18,6 +18,7 @@ import mujoco
 import numpy as np
 
 from policy.envs.base import CONTACT_FORCE, STATE
+from policy.envs.control import ACTION_DIM, GRIPPER
 from policy.envs.fixtures import FIXTURE_TOP, HANDLE_HEIGHT
 from policy.envs.tasks import ArticulatedTask, LiftEnv, PickPlaceEnv
 
@@ -33,6 +34,8 @@ YAW_GAIN = 10.0  # action per rad
 CLOSING = 0.042  # m, finger opening below which the gripper is closing on the object
 FULLY_CLOSED = 0.002  # m, finger opening at which a close has missed the object
 CARRY_CLEARANCE = 0.06  # m, object above the goal table while carrying
+RELEASE_XY = 0.01  # m, object-to-goal distance across below which the gripper lets go...
+RELEASE_Z = 0.01  # m, ...once the object is less than this above the goal
 
 
 def _axes(quat) -> np.ndarray:
@@ -50,10 +53,11 @@ def _yaw_error(state: np.ndarray) -> float:
 
 
 def _action(move: np.ndarray, yaw: float, grip: float) -> np.ndarray:
-    action = np.zeros(7)
+    """(5,) action: TCP translation towards ``move`` (3,) m, yaw by ``yaw`` rad, ``grip`` in [-1, 1]."""
+    action = np.zeros(ACTION_DIM)
     action[:3] = np.clip(GAIN * move, -1.0, 1.0)
-    action[5] = np.clip(YAW_GAIN * yaw, -1.0, 1.0)
-    action[6] = grip
+    action[3] = np.clip(YAW_GAIN * yaw, -1.0, 1.0)
+    action[GRIPPER] = grip
     return action
 
 
@@ -90,8 +94,23 @@ def lift_controller(obs: dict) -> np.ndarray:
     return _action(lift, _yaw_error(state), 1.0)
 
 
+def _release(state: np.ndarray) -> np.ndarray | None:
+    """The release phase of Pick and Place: once the object sits on the goal (within
+    ``RELEASE_XY`` of it across and ``RELEASE_Z`` above), open the gripper, then rise. None
+    before that."""
+    obj, goal = state[STATE["object_pos"]], state[STATE["goal"]]
+    if np.linalg.norm(goal[:2] - obj[:2]) > RELEASE_XY or obj[2] - goal[2] > RELEASE_Z:
+        return None
+    opened = state[STATE["gripper"]].min() > CLOSING
+    rise = np.array([0.0, 0.0, goal[2] + HOVER - state[STATE["tcp_pos"]][2]]) if opened else np.zeros(3)
+    return _action(rise, 0.0, -1.0)
+
+
 def pick_place_controller(obs: dict) -> np.ndarray:
     state = obs["state"]
+    release = _release(state)
+    if release is not None:
+        return release
     action, _ = _approach(state)
     if action is not None:
         return action
@@ -118,7 +137,7 @@ def pull_controller(obs: dict) -> np.ndarray:
 
 def scripted_policy(env) -> Callable[[dict], np.ndarray]:
     """The scripted controller for ``env`` (a task env, possibly wrapped): a callable from an
-    observation dict to a (7,) action."""
+    observation dict to a (5,) action."""
     task = env.unwrapped
     if isinstance(task, LiftEnv):
         return lift_controller

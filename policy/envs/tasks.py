@@ -1,10 +1,18 @@
 """The four TARS tasks: Lift, Pick and Place, Pull Drawer, Open Door.
 
 Success criteria (TARS): Lift, the object at least ``LIFT_HEIGHT`` above its resting height
-while both pads touch it; Pick and Place, the object within ``PLACE_TOLERANCE`` of a goal on
-the raised table; Pull Drawer, the drawer opened by at least ``DRAWER_OPENING`` while both
-pads touch the drawer (its handle is the only part they can reach); Open Door, the door opened
-by at least ``DOOR_OPENING`` while both pads touch the door at its handle.
+while both pads touch it; Pick and Place, the object placed: resting (slower than
+``REST_SPEED`` and ``REST_SPIN``) on the raised table within ``PLACE_TOLERANCE`` of the goal,
+with no part of the gripper touching it (let go); Pull Drawer, the drawer opened by at least
+``DRAWER_OPENING`` while both pads touch the drawer (its handle is the only part they can
+reach); Open Door, the door opened by at least ``DOOR_OPENING`` while both pads touch the door
+at its handle.
+
+Progress (the reward's shaping, ``policy.envs.base``): Lift, the height gained over
+``LIFT_HEIGHT``; Pick and Place, ``1 - d / d0`` (d the object's distance to the goal, d0 at
+the start), and once the object lies within ``PLACE_TOLERANCE`` of the goal the grasp terms
+count as earned, so letting go costs nothing; Pull Drawer and Open Door, the opening over its
+threshold. Each is clipped to [0, 1] and counts only while both pads touch.
 
 Pose randomisation: free objects are placed uniformly within +-0.15 m in x and y of their
 centre and +-0.785 rad in yaw. The drawer cabinet and the door frame are placed by their
@@ -20,6 +28,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from policy.envs import TASKS
 from policy.envs.base import Placement, TarsEnv
 from policy.envs.fixtures import (DOOR, DOOR_JOINT, DRAWER, DRAWER_JOINT, GOAL_TABLE, HANDLE, add_door, add_drawer, add_goal_table,
                                   yaw_quat)
@@ -30,6 +39,8 @@ PLACE_TOLERANCE = 0.03  # m
 DRAWER_OPENING = 0.10  # m
 DOOR_OPENING = 0.2  # rad
 REST_CLEARANCE = 0.002  # m, gap between an object's lowest point and the table at placement
+REST_SPEED = 0.02  # m/s, a placed object moving slower than this is at rest
+REST_SPIN = 0.5  # rad/s, and turning slower than this
 OBJECT = "object"
 
 
@@ -98,6 +109,8 @@ class ObjectTask(TarsEnv):
 class LiftEnv(ObjectTask):
     """``tars/Lift-v0``: lift the object ``LIFT_HEIGHT`` off the table."""
 
+    default_horizon = TASKS["Lift"][1]
+
     def _goal(self):
         return self.rest_pos + [0.0, 0.0, LIFT_HEIGHT]
 
@@ -109,11 +122,16 @@ class LiftEnv(ObjectTask):
 
 
 class PickPlaceEnv(ObjectTask):
-    """``tars/PickPlace-v0``: carry the object onto the raised table, within
-    ``PLACE_TOLERANCE`` of the goal (where its origin would be if it rested there)."""
+    """``tars/PickPlace-v0``: carry the object onto the raised table and let go of it there,
+    within ``PLACE_TOLERANCE`` of the goal (where its origin would be if it rested there)."""
 
+    default_horizon = TASKS["PickPlace"][1]
     placement = Placement((0.5, -0.13))
     goal_placement = Placement((0.5, 0.3), xy=0.05, yaw=0.0)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._goal_table = self.model.geom(GOAL_TABLE).id
 
     def _build_task(self, spec):
         super()._build_task(spec)
@@ -138,8 +156,26 @@ class PickPlaceEnv(ObjectTask):
     def _progress(self):
         return float(np.clip(1.0 - self._distance() / self._start_distance, 0.0, 1.0))
 
+    def _on_goal_table(self) -> bool:
+        """Whether the object touches the goal table."""
+        geoms = self.data.contact.geom.reshape(-1, 2)
+        bodies = self.model.geom_bodyid[geoms]
+        return bool(np.any(((geoms[:, 0] == self._goal_table) & (bodies[:, 1] == self._body))
+                           | ((geoms[:, 1] == self._goal_table) & (bodies[:, 0] == self._body))))
+
+    def _at_rest(self) -> bool:
+        """Whether the object moves slower than ``REST_SPEED`` and turns slower than ``REST_SPIN``."""
+        velocity = self.data.qvel[self._dof:self._dof + 6]
+        return bool(np.linalg.norm(velocity[:3]) < REST_SPEED and np.linalg.norm(velocity[3:]) < REST_SPIN)
+
+    def _shaping(self, contact):
+        if self._distance() < PLACE_TOLERANCE:  # placed: the grasp is no longer needed
+            contact = np.ones(2, dtype=bool)
+        return super()._shaping(contact)
+
     def _success(self, both_contact):
-        return self._distance() < PLACE_TOLERANCE
+        return (self._distance() < PLACE_TOLERANCE and self._on_goal_table() and self._at_rest()
+                and not self.gripper_touching(self._body))
 
 
 class ArticulatedTask(TarsEnv):
@@ -203,6 +239,7 @@ class PullDrawerEnv(ArticulatedTask):
     """``tars/PullDrawer-v0``: pull the drawer open by ``DRAWER_OPENING``."""
 
     fixture, moving_body, joint, threshold = "cabinet", DRAWER, DRAWER_JOINT, DRAWER_OPENING
+    default_horizon = TASKS["PullDrawer"][1]
 
     def _build_task(self, spec):
         add_drawer(spec)
@@ -212,6 +249,7 @@ class OpenDoorEnv(ArticulatedTask):
     """``tars/OpenDoor-v0``: open the door by ``DOOR_OPENING`` with its handle."""
 
     fixture, moving_body, joint, threshold = "door_frame", DOOR, DOOR_JOINT, DOOR_OPENING
+    default_horizon = TASKS["OpenDoor"][1]
 
     def _build_task(self, spec):
         add_door(spec)

@@ -108,18 +108,3 @@ def test_every_object_starts_resting_on_the_table_untouched(name):
         _, _, velocity = env._object_pose()
         assert np.linalg.norm(velocity[:3]) < 0.05
 
-
-def test_full_rotation_control_tilts_the_tool():
-    from policy.envs.control import ControlConfig
-
-    env = LiftEnv(obs_mode="state", control=ControlConfig(yaw_only=False))
-    env.reset(seed=0)
-    action = np.zeros(7)
-    action[3] = 1.0  # about world x
-    for _ in range(6):
-        env.step(action)
-    for _ in range(15):
-        env.step(np.zeros(7))
-    _, rotation = env.tcp_pose()
-    tilt = np.arccos(np.clip(-rotation[2, 2], -1, 1))
-    assert tilt == pytest.approx(0.3, abs=0.02)

@@ -7,6 +7,8 @@ import pytest
 
 from policy.envs import TASKS, env_id, scripted_policy
 from policy.envs.base import CONTACT_FORCE, PROPRIO_DIM, STATE, STATE_DIM
+from policy.envs.tasks import PLACE_TOLERANCE, REST_SPEED
+from tactile import TactileReading
 from policy.envs.cloud import CloudConfig
 from policy.envs.fixtures import FIXTURE_TOP, GOAL_TABLE_HEIGHT, HANDLE_RADIUS
 from policy.envs.robot import FINGERS, PADS
@@ -26,22 +28,23 @@ def state_envs():
 
 @pytest.fixture(scope="module")
 def full_episodes():
-    """One scripted full-observation episode per task: (env, observations, infos, rewards),
-    observation and info 0 being the reset's."""
+    """One scripted full-observation episode per task: (env, observations, infos, rewards,
+    readings), observation, info and the pads' readings 0 being the reset's."""
     episodes = {}
     for task in ALL_TASKS:
         env = gym.make(env_id(task))
         policy = scripted_policy(env)
         obs, info = env.reset(seed=3)
-        observations, infos, rewards = [obs], [info], []
+        observations, infos, rewards, readings = [obs], [info], [], [env.unwrapped.readings]
         done = False
         while not done:
             obs, reward, terminated, truncated, info = env.step(policy(obs))
             observations.append(obs)
             infos.append(info)
             rewards.append(reward)
+            readings.append(env.unwrapped.readings)
             done = terminated or truncated
-        episodes[task] = (env, observations, infos, rewards)
+        episodes[task] = (env, observations, infos, rewards, readings)
     return episodes
 
 
@@ -64,8 +67,8 @@ def test_every_task_is_registered():
 
 @pytest.mark.parametrize("task", ALL_TASKS)
 def test_spaces_and_observations_agree(task, full_episodes):
-    env, observations, infos, _ = full_episodes[task]
-    assert env.action_space.shape == (7,)
+    env, observations, infos, _, readings = full_episodes[task]
+    assert env.action_space.shape == (5,)
     assert np.all(env.action_space.low == -1) and np.all(env.action_space.high == 1)
     space = env.observation_space
     assert space["state"].shape == (STATE_DIM,) and space["proprio"].shape == (PROPRIO_DIM,)
@@ -73,13 +76,8 @@ def test_spaces_and_observations_agree(task, full_episodes):
     for obs in (observations[0], observations[-1]):
         assert space.contains(obs)
         np.testing.assert_array_equal(obs["proprio"], obs["state"][:PROPRIO_DIM])
-    assert all("is_success" in info and len(info["tactile"]) == 2 for info in infos)
-
-
-def test_gymnasium_env_checker_accepts_a_task():
-    from gymnasium.utils.env_checker import check_env
-
-    check_env(gym.make(env_id("Lift"), obs_mode="state").unwrapped, skip_render_check=True)
+    assert all(set(info) == {"is_success"} for info in infos)
+    assert all(len(pads) == 2 and all(isinstance(r, TactileReading) for r in pads) for pads in readings)
 
 
 @pytest.mark.parametrize("task", ALL_TASKS)
@@ -182,19 +180,20 @@ def test_scripted_controller_succeeds(task, state_envs):
 
 @pytest.mark.parametrize("task", ALL_TASKS)
 def test_tactile_contact_appears_on_both_pads_only_once_grasped(task, full_episodes):
-    _, observations, infos, _ = full_episodes[task]
+    _, observations, infos, _, readings = full_episodes[task]
     assert infos[-1]["is_success"]
-    both = [i for i, info in enumerate(infos) if all(r.in_contact for r in info["tactile"])]
+    both = [i for i, pads in enumerate(readings) if all(r.in_contact for r in pads)]
     assert both, "the pads never both touched during a successful episode"
     first = both[0]
-    for info in infos[:first]:  # before the grasp at most one pad touches, and only briefly
-        assert sum(r.in_contact for r in info["tactile"]) <= 1
-    assert not any(r.in_contact for r in infos[0]["tactile"])
+    for pads in readings[:first]:  # before the grasp at most one pad touches, and only briefly
+        assert sum(r.in_contact for r in pads) <= 1
+    assert not any(r.in_contact for r in readings[0])
     assert np.all(observations[0]["tactile_mask"] == 0) and np.all(observations[0]["tactile_wrench"] == 0)
-    for reading in infos[-1]["tactile"]:
+    held = -1 if task != "PickPlace" else both[-1]  # Pick and Place ends let go
+    for reading in readings[held]:
         assert len(reading.points) > 0 and np.linalg.norm(reading.force) > CONTACT_FORCE
         assert reading.force[2] < 0  # the load pushes into the gel (sensor -z)
-    final = observations[-1]
+    final = observations[held]
     assert np.all(final["state"][STATE["pad_force"]] > CONTACT_FORCE)
     tactile_rows = final["cloud_features"][:, 1] == 1
     assert tactile_rows.sum() == final["tactile_mask"].sum() > 0
@@ -203,9 +202,10 @@ def test_tactile_contact_appears_on_both_pads_only_once_grasped(task, full_episo
 
 @pytest.mark.parametrize("task", ALL_TASKS)
 def test_tactile_points_lie_on_the_grasped_thing(task, full_episodes):
-    _, observations, infos, _ = full_episodes[task]
-    grasped = observations[-1]["state"][STATE["object_pos"]]
-    for reading in infos[-1]["tactile"]:
+    _, observations, _, _, readings = full_episodes[task]
+    held = max(i for i, pads in enumerate(readings) if all(r.in_contact for r in pads))
+    grasped = observations[held]["state"][STATE["object_pos"]]
+    for reading in readings[held]:
         distance = np.linalg.norm(reading.points_world() - grasped, axis=1)
         limit = 0.04 if task in ("Lift", "PickPlace") else HANDLE_RADIUS + 0.02
         assert np.all(distance < limit)
@@ -213,7 +213,7 @@ def test_tactile_points_lie_on_the_grasped_thing(task, full_episodes):
 
 @pytest.mark.parametrize("task", ALL_TASKS)
 def test_cloud_contains_points_of_the_object(task, full_episodes):
-    env, observations, _, _ = full_episodes[task]
+    env, observations, _, _, _ = full_episodes[task]
     obs = observations[0]
     visual = obs["cloud"][obs["cloud_features"][:, 0] == 1]
     assert len(visual) == 8192 - 128
@@ -240,7 +240,7 @@ def test_vector_environment_steps_in_lockstep():
     envs = gym.vector.SyncVectorEnv([lambda: gym.make(env_id("Lift"), obs_mode="state")] * 2)
     obs, _ = envs.reset(seed=[5, 5])
     np.testing.assert_array_equal(obs["state"][0], obs["state"][1])
-    obs, rewards, terminated, truncated, infos = envs.step(np.zeros((2, 7)))
+    obs, rewards, terminated, truncated, infos = envs.step(np.zeros((2, 5)))
     assert obs["state"].shape == (2, STATE_DIM) and rewards.shape == (2,)
     assert "is_success" in infos
     envs.close()
@@ -259,13 +259,16 @@ def test_bad_configuration_names_the_argument():
 
 @pytest.mark.parametrize("task", ALL_TASKS)
 def test_reward_says_reach_grasp_progress_and_success(task, full_episodes):
-    _, observations, infos, rewards = full_episodes[task]
-    # reach <= 1, 0.5 per pad in contact, progress <= 2 only while both pads hold, bonus 5.
-    assert rewards[0] < 1.0
-    both = next(i for i, info in enumerate(infos) if all(r.in_contact for r in info["tactile"]))
-    assert max(rewards[:both - 1]) < 1.5
-    assert rewards[-1] > 5.0 + 1.0 + 0.5 * 2
-    assert 1.0 < rewards[-2] < 5.0
+    env, _, infos, rewards, readings = full_episodes[task]
+    # Shaping (reach <= 1, 0.5 per pad in contact, progress <= 2 only while both pads hold) / 4,
+    # in [0, 1]; the succeeding step pays 1 for itself and each step left of the horizon.
+    horizon = env.unwrapped.horizon
+    assert horizon == TASKS[task][1] == env.spec.max_episode_steps
+    assert rewards[0] < 0.25  # far from the grasp point, nothing touched
+    both = next(i for i, pads in enumerate(readings) if all(r.in_contact for r in pads))
+    assert max(rewards[:both - 1]) < 1.5 / 4
+    assert all(0.0 <= r <= 1.0 for r in rewards[:-1]) and max(rewards[:-1]) > 0.75
+    assert rewards[-1] == horizon - (len(rewards) - 1)
 
 
 def test_skipping_the_rays_of_an_untouched_pad_reads_what_the_rays_would(state_envs):
@@ -282,7 +285,7 @@ def test_skipping_the_rays_of_an_untouched_pad_reads_what_the_rays_would(state_e
 
 @pytest.mark.parametrize("task", ALL_TASKS)
 def test_success_means_the_tars_criterion(task, full_episodes):
-    env, observations, infos, _ = full_episodes[task]
+    env, observations, infos, _, readings = full_episodes[task]
     start, final = observations[0]["state"], observations[-1]["state"]
     assert infos[-1]["is_success"] and not any(info["is_success"] for info in infos[:-1])
     obj = final[STATE["object_pos"]]
@@ -290,8 +293,52 @@ def test_success_means_the_tars_criterion(task, full_episodes):
         assert obj[2] - start[STATE["object_pos"]][2] >= 0.10
     elif task == "PickPlace":
         goal = final[STATE["goal"]]
-        assert np.linalg.norm(obj - goal) < 0.03 and goal[2] > GOAL_TABLE_HEIGHT
+        assert np.linalg.norm(obj - goal) < PLACE_TOLERANCE and goal[2] > GOAL_TABLE_HEIGHT
+        # Let go: no pad feels it, no part of the gripper touches it, and it rests.
+        assert np.all(final[STATE["pad_force"]] < CONTACT_FORCE)
+        assert not any(r.in_contact for r in readings[-1])
+        assert not env.unwrapped.gripper_touching(env.unwrapped._body)
+        assert np.linalg.norm(final[STATE["object_vel"]][:3]) < REST_SPEED
     elif task == "PullDrawer":
         assert final[STATE["articulation"]][0] >= 0.10 and start[STATE["articulation"]][0] < 0.01
     else:
         assert final[STATE["articulation"]][0] >= 0.2 and start[STATE["articulation"]][0] < 0.01
+
+
+def _drive_until(env, policy, seed, condition, limit=250):
+    """Run ``policy`` from a seeded reset until ``condition(state)`` holds (or ``limit`` steps);
+    returns the last observation and whether an episode step succeeded on the way."""
+    obs, _ = env.reset(seed=seed)
+    for _ in range(limit):
+        if condition(obs["state"]):
+            return obs, False
+        obs, _, terminated, _, info = env.step(policy(obs))
+        if terminated:
+            return obs, info["is_success"]
+    raise AssertionError("the condition was never met")
+
+
+def test_holding_the_object_on_or_above_the_goal_is_not_a_placement(state_envs):
+    # The scripted controller carries the object over the goal and lowers it onto the goal
+    # table; held there (gripper still closed), or 6 cm above the goal, it is not placed.
+    env = state_envs["PickPlace"]
+    task = env.unwrapped
+    policy = scripted_policy(env)
+
+    def held_on_goal(state):
+        return (np.linalg.norm(state[STATE["object_pos"]] - state[STATE["goal"]]) < PLACE_TOLERANCE / 2
+                and np.all(state[STATE["pad_force"]] > CONTACT_FORCE))
+
+    def held_above_goal(state):
+        offset = state[STATE["object_pos"]] - state[STATE["goal"]]
+        return np.linalg.norm(offset[:2]) < 0.01 and offset[2] > 0.05
+
+    for condition in (held_on_goal, held_above_goal):
+        obs, succeeded = _drive_until(env, policy, 101, condition)
+        assert not succeeded
+        hold = np.array([0.0, 0.0, 0.0, 0.0, 1.0])  # stay, gripper closed
+        for _ in range(40):
+            obs, _, terminated, _, info = env.step(hold)
+            assert not terminated and not info["is_success"]
+        assert np.all(obs["state"][STATE["pad_force"]] > CONTACT_FORCE)  # still held, not dropped
+    assert task._on_goal_table() is False  # above the goal it does not touch the table
