@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -34,7 +33,7 @@ from tactile.progress import progress_bar
 FORMAT_VERSION = 1
 KIND = "bubble_calibration"
 GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
-STIFFNESS_RANGE = (1.0, 1.0e6)  # N/m, E*t of any membrane a soft bubble is made of (latex: ~800)
+STIFFNESS_RANGE = (10.0, 1.0e5)  # N/m, E*t of any membrane a soft bubble is made of (latex: ~800)
 MAX_SPARSITY_SCALE_M = 0.1  # m: lambda * E*t beyond the bubble's own size thresholds every force away
 
 
@@ -450,7 +449,9 @@ def calibrate(sources, description, config: CalibrationConfig = CalibrationConfi
     Returns:
         the `Calibration`, whose report holds the fitting-frame errors and the fit time.
     Raises:
-        ValueError: too few or too many frames, too few frames with contact, no ground truth.
+        ValueError: too few or too many frames, too few valid frames or frames with contact, no
+            ground truth. Invalid frames (the front end could not see them) are left out of the
+            fit and listed in ``report["invalid_frames"]``.
     """
     from tactile.bubble.sensor import FrontEndConfig
 
@@ -478,9 +479,6 @@ def calibrate(sources, description, config: CalibrationConfig = CalibrationConfi
     measured = [result[0] for result in results]
     invalid = [{"recording": portable_path(recording.directory), "frame": frame, "reason": reason}
                for (recording, _), result in zip(sources, results) for frame, reason in result[2]]
-    for item in invalid:
-        print(f"warning: {item['recording']} frame {item['frame']} left out of the calibration: invalid, "
-              f"{item['reason']}", file=sys.stderr)
     sources = [(recording, result[1]) for (recording, _), result in zip(sources, results)]
     valid_total = sum(len(rows) for _, rows in sources)
     if valid_total < config.min_frames:

@@ -93,6 +93,11 @@ def run_calibrate(args: argparse.Namespace) -> int:
                          "(give it once, or once per recording)")
     calibration = calibrate(list(zip(recordings, rows)), description, config, front_end=front_end, progress=True,
                             command=command_line())
+    import sys
+
+    for item in calibration.report.get("invalid_frames", []):
+        print(f"warning: {item['recording']} frame {item['frame']} left out of the calibration: invalid, "
+              f"{item['reason']}", file=sys.stderr)
     others = []
     for recording, used in zip(recordings, rows):
         table = estimate_recording(recording, description, calibration, progress=True)

@@ -88,7 +88,8 @@ def fit_dome(points: np.ndarray, description: SensorDescription) -> DomeFit:
     if inside.sum() < 100:
         raise SensorDescriptionError(
             f"{description.source}: only {int(inside.sum())} reference depth points lie over the described rim; "
-            "the rim or camera_from_mesh does not fit this recording")
+            f"does camera.depth_unit_m ({description.depth_unit_m:g} m), camera.camera_from_mesh or the rim fit this "
+            "recording?")
     chosen = np.flatnonzero(inside)
     if len(chosen) > FIT_POINTS:
         chosen = chosen[np.linspace(0, len(chosen) - 1, FIT_POINTS).astype(np.int64)]

@@ -259,7 +259,7 @@ class BubbleSensor:
             raise SensorDescriptionError(
                 f"{source}: in {reference} the camera sees only {seen:.0%} of the described membrane (at least "
                 f"{need:.0%} expected: depth within {1e3 * self.config.lift.visible_tolerance_m:g} mm of the fitted "
-                f"dome); does camera.depth_unit_m ({unit:g} m), camera.camera_from_mesh or rim fit this recording?")
+                f"dome); does camera.depth_unit_m ({unit:g} m), camera.camera_from_mesh or the rim fit this recording?")
         patterned = float(np.sum(self.reference_contrast[self.tracker.visible] > MIN_PATTERN_CONTRAST)) / interior
         if patterned < need:
             raise SensorDescriptionError(

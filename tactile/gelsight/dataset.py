@@ -174,7 +174,7 @@ def load(directory) -> Dataset:
         meta = json.loads(meta_path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as error:
         raise ValueError(f"data: corrupt meta.json in {str(directory)!r}: {error}") from error
-    source = str(meta_path)
+    source = f"data: {meta_path}"
     meta = fields.mapping(source, "(top level)", meta)
     if meta.get("kind") != "gelsight_dataset" or meta.get("format_version") != FORMAT_VERSION:
         raise ValueError(f"data: expected a GelSight dataset of format {FORMAT_VERSION}, got kind "

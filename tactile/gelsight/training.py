@@ -128,8 +128,9 @@ def train(data: Dataset, config: TrainConfig, out_dir, command: str = "", progre
 
     order = rng.permutation(len(data))
     n_val = max(7, int(round(config.validation_fraction * len(data))))
-    if n_val >= len(data):
-        raise ValueError(f"data: expected more than {n_val} samples for a validation split, got {len(data)}")
+    if len(data) - n_val < 2:
+        raise ValueError(f"data: {len(data)} samples leave {max(len(data) - n_val, 0)} for training after the {n_val} "
+                         f"held out for validation; at least {n_val + 2} are needed")
     val_idx, train_idx = order[:n_val], order[n_val:]
     labels = torch.from_numpy(np.asarray(data.wrenches, dtype=np.float32))
     x_train, x_val = _inputs(data, train_idx, config), _inputs(data, val_idx, config)

@@ -194,7 +194,7 @@ def test_description_that_does_not_fit_is_rejected(tmp_path):
         recording.check_fits(wrong_size)
     far_rim = description_dict()
     far_rim["rim"]["centre_xy_m"] = [1.0, 1.0]  # the rim nowhere near what the camera sees
-    with pytest.raises(SensorDescriptionError, match="does not fit"):
+    with pytest.raises(SensorDescriptionError, match="lie over the described rim; does camera.depth_unit_m"):
         BubbleSensor.from_recording(recording, SensorDescription.from_dict(far_rim, source="far.json"))
     broken = tmp_path / "broken.json"
     broken.write_text(json.dumps({"format_version": 1, "camera": {}}))
