@@ -106,8 +106,8 @@ def main(argv: list[str] | None = None) -> int:
         result = run(args)
     except KeyboardInterrupt as interrupt:
         number = interrupt.signal if isinstance(interrupt, Terminated) else signal.SIGINT
-        print(f"{name}: interrupted by {signal.Signals(number).name}; no output was half-written (an earlier "
-              "output folder is left as it was)", file=sys.stderr)
+        print(f"{name}: interrupted by {signal.Signals(number).name}; nothing half-written is left (outputs are "
+              "written whole or not at all)", file=sys.stderr)
         return EXIT_SIGNAL + int(number)
     except ValueError as error:  # every input check raises ValueError or a subclass
         print(f"{name}: error: {_one_line(error)}", file=sys.stderr)

@@ -185,8 +185,8 @@ def test_an_interrupted_rerun_leaves_the_earlier_set(earlier_estimate, tmp_path,
     monkeypatch.setattr(calibration.plots, "pressure_map", interrupted)
     code, out_text, err = tars(capsys, *estimate_args(SIM_RECORDING, out))
     assert code == 128 + getattr(signal, how)
-    assert err == [f"tars estimate: interrupted by {how}; no output was half-written (an earlier output folder is "
-                   "left as it was)"]
+    assert err == [f"tars estimate: interrupted by {how}; nothing half-written is left (outputs are written whole "
+                   "or not at all)"]
     assert snapshot(out) == earlier and not leftovers(tmp_path)
     assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL  # tars restored the handler
 
@@ -207,6 +207,6 @@ def test_a_signal_to_a_real_process_ends_with_one_line(gelsight_dataset, tmp_pat
     _, rest = process.communicate(timeout=60)
     assert process.returncode == 128 + getattr(signal, how), rest
     lines = [line for line in rest.splitlines() if line.strip() and "%|" not in line]
-    assert lines == [f"tars simulate gelsight: interrupted by {how}; no output was half-written (an earlier output "
-                     "folder is left as it was)"]
+    assert lines == [f"tars simulate gelsight: interrupted by {how}; nothing half-written is left (outputs are "
+                     "written whole or not at all)"]
     assert snapshot(out) == earlier and not leftovers(tmp_path)
