@@ -82,6 +82,9 @@ def check_output_folder(path, patterns, option: str = "--out") -> Path:
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise ValueError(f"{option} {path}: is a file; expected an output folder")
+    absolute = Path(os.path.abspath(path))
+    if Path.cwd() == absolute or absolute in Path.cwd().parents:
+        raise ValueError(f"{option} {path}: is the working directory or holds it; give an output folder of its own")
     _check_parent(path, option)
     if path.is_dir():
         if not os.access(path, os.R_OK | os.X_OK):

@@ -146,9 +146,11 @@ def replace_output_set(path: str | os.PathLike, patterns):
     Raises:
         ValueError: when ``path`` is a file, or holds folders the command did not write.
     """
-    path = Path(path)
+    path = Path(os.path.abspath(path))
     if path.exists() and not path.is_dir():
         raise ValueError(f"{path}: is a file; expected an output folder")
+    if Path.cwd() == path or path in Path.cwd().parents:
+        raise ValueError(f"{path}: is the working directory or holds it; give an output folder of its own")
     files, folders = foreign_entries(path, patterns)
     if folders:
         raise ValueError(_foreign_message(path, folders, "folders"))

@@ -146,6 +146,10 @@ def test_outputs_that_cannot_be_written_are_refused_before_the_work(tmp_path, ca
         assert code == 2 and out == "" and len(err) == 1, (argv, err)
         assert message.format(path, tmp_path / "a_file") in err[0], err[0]
     assert (tmp_path / "a_file").read_text() == "x" and not any((tmp_path / "a_folder").iterdir())
+    monkeypatch.chdir(tmp_path / "a_folder")  # swapping the working directory away would strand the process
+    code, _, err = tars(capsys, *estimate_args(SIM_RECORDING, "."))
+    assert code == 2 and len(err) == 1 and "--out .: is the working directory or holds it" in err[0]
+    assert not any((tmp_path / "a_folder").iterdir())
 
 
 @pytest.fixture()
