@@ -100,3 +100,39 @@ def test_atomic_directory_replaces_the_folder_whole(tmp_path, umask):
             raise RuntimeError("interrupted")
     assert (target / "first.txt").read_text() == "2"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no staging folder left
+
+
+def test_an_output_set_replaces_its_own_files_keeps_others_and_refuses_folders(tmp_path):
+    target = tmp_path / "out"
+    with files.replace_output_set(target, ("run_*.txt",)) as staging:
+        (staging / "run_a.txt").write_text("1")
+        (staging / "run_b.txt").write_text("1")
+    (target / "notes.md").write_text("mine")
+    with pytest.raises(KeyboardInterrupt):
+        with files.replace_output_set(target, ("run_*.txt",)) as staging:
+            (staging / "run_a.txt").write_text("2")
+            raise KeyboardInterrupt  # Ctrl-C mid-way: the earlier set stays whole
+    assert sorted(p.name for p in target.iterdir()) == ["notes.md", "run_a.txt", "run_b.txt"]
+    assert (target / "run_a.txt").read_text() == "1"
+    with files.replace_output_set(target, ("run_*.txt",)) as staging:
+        (staging / "run_a.txt").write_text("3")
+    assert sorted(p.name for p in target.iterdir()) == ["notes.md", "run_a.txt"]  # run_b of the earlier run gone
+    assert (target / "notes.md").read_text() == "mine" and (target / "run_a.txt").read_text() == "3"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+    (target / "sub").mkdir()
+    with pytest.raises(ValueError, match="holds folders this command did not write \\(sub\\)"):
+        with files.replace_output_set(target, ("run_*.txt",)):
+            pass
+
+
+def test_signals_wait_for_a_commit_to_finish():
+    import os
+    import signal
+
+    order = []
+    with pytest.raises(KeyboardInterrupt):
+        with files.deferred_signals():
+            os.kill(os.getpid(), signal.SIGINT)
+            order.append("commit finished")
+    assert order == ["commit finished"]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
