@@ -358,9 +358,9 @@ class BubbleSensor:
         verdict on the frame (``observation.quality``, a `tactile.ReadingQuality`).
 
         A frame whose colour image shows the printed pattern at too little of the membrane (dark,
-        saturated, covered) is not tracked at all; one that turns out invalid for its colour after
-        tracking leaves the flow's warm start as it was, so no invalid frame leaves a trace in the
-        stream."""
+        saturated, covered) is not tracked at all; one that turns out invalid for its image or its
+        tracking leaves the flow's warm start as it was (one invalid for its depth alone keeps the
+        flow of its good image), so no invalid frame leaves a wrong trace in the stream."""
         color = check_color(color, self.image_shape)
         depth = check_depth(depth, self.image_shape, unit_m=self.description.depth_unit_m)
         gray = self.flow.gray(color)
@@ -377,7 +377,12 @@ class BubbleSensor:
         pattern = self.flow.contrast_at(gray, tracker.pixels + pixel_flow) > (
             quality.texture_ratio * self.reference_contrast)
         verdict = self._verdict(observation, pattern)
-        if not verdict.valid and self._share(pattern) < quality.min_seen_fraction:
+        measures = dict(verdict.measures)
+        if not verdict.valid and (measures["pattern"] < quality.min_seen_fraction
+                                  or measures["depth"] >= quality.min_seen_fraction):
+            # The flow itself is in doubt (the image, or the tracking, failed): the next frame starts
+            # from the last good flow. A frame invalid for its depth alone keeps its flow, which
+            # came from a good image.
             self.flow.restore(warm)
         return dataclasses.replace(observation, quality=verdict)
 
