@@ -18,10 +18,11 @@ Reward: a step that does not succeed pays the shaping, in [0, 1]::
 
 with ``reach = 1 - tanh(10 d)`` (d, m, from the TCP to the grasp point), ``pads`` the number
 of pads (0-2) touching the grasped body, ``both`` whether both do and ``progress`` the task's
-progress in [0, 1] (see ``policy.envs.tasks``). The step that succeeds pays 1 for itself and
-every step left of the horizon, ``horizon - t`` for step index ``t`` (0-based), and ends the
-episode. Since no other step pays more than 1, succeeding is worth more than anything the
-remaining steps could collect, discounted or not: holding just short of success never pays.
+progress in [0, 1] (see ``policy.envs.tasks``; Pick and Place also pays for letting go on
+the goal). The step that succeeds pays 1 for itself and every step left of the horizon,
+``horizon - t`` for step index ``t`` (0-based), and ends the episode. Since no other step pays
+more than 1, succeeding now is worth more than anything the remaining steps could collect,
+discounted or not: holding just short of success never pays.
 
 Observation (a dict; ``obs_mode="state"`` keeps only the first two keys):
 

@@ -11,14 +11,32 @@ Action ``a`` (5,) in [-1, 1] (``ACTION_DIM``), every entry acting:
   force-limited, so a closed command on an object squeezes it with ``grip_force``).
 
 The TCP target (a position and a yaw about the home orientation) is kept by the controller.
-Each step it is moved by the action, clipped to the workspace box, and held within
-``max_lead`` (m) and ``max_yaw_lead`` (rad) of the *measured* TCP: a target cannot run ahead
-into a table or a fixture that stops the gripper, so the force the arm presses with stays
-bounded by the servo stiffness times the lead (see ``policy.envs.robot``). The commanded arm
-joint vector is then moved towards the target by ``iterations`` damped-least-squares steps
-``dq = J^T (J J^T + lambda^2 I)^-1 e`` on a private ``MjData`` holding the commanded
-configuration (so servo lag does not feed back into the solve), each joint's change limited
-to the UR5's maximum speed times the control period and its value to the joint's range.
+Each step:
+
+1. it is moved by the action: the translation scaled into the unit ball (at most
+   ``max_translation`` in any direction), approaching each face of the workspace box by at
+   most ``BRAKING`` of its distance to it, so the arm slows down before the table instead of
+   overshooting into it;
+2. it is held to a lead over the *measured* TCP. In free space the target may lead by
+   ``LEAD_GROWTH`` times the TCP's last step plus ``free_lead`` (the arm speeds up over a few
+   steps). While the gripper touches anything, or did in the last ``CONTACT_MEMORY`` steps,
+   it may only lead along the way the TCP is actually moving, plus ``max_lead`` (1 mm) in
+   any other direction: a target cannot run ahead into a table, a fixture or a held object
+   that stops the gripper, so the arm presses with at most its servo stiffness (15-25 kN/m at
+   the TCP) times that millimetre. The yaw is held the same way, and the commanded tilt of the
+   tool (which stays pointing down) at most ``max_angle_lead`` from the measured one, so a
+   contact that tilts the gripper is not levered back with the wrists' full stiffness;
+3. it is clipped into the reach ball and the workspace box.
+
+The commanded arm joint vector is then moved towards the command pose by ``iterations``
+damped-least-squares steps ``dq = J^T (J J^T + lambda^2 I)^-1 e`` on a private ``MjData``
+holding the commanded configuration (so servo lag does not feed back into the solve), each
+joint's change limited to the UR5's maximum speed times the control period and its value to
+the joint's range. The environment ramps the servos from the previous command to this one
+over the control period, feeding the command's velocity forward.
+
+So the action sets where the target goes next, and the target follows it as far as the arm
+can: from rest a full-speed action gets the TCP to 1 cm per step in about five steps.
 """
 
 from __future__ import annotations
@@ -33,6 +51,9 @@ from policy.envs.robot import JOINTS, TCP, UR5_MAX_SPEED, UR5_RANGE
 ACTION_DIM = 5
 GRIPPER = 4  # index of the gripper entry of an action
 BRAKING = 0.5  # fraction of its distance to a workspace face the target may close per step
+# steps after the last contact during which the contact leads still apply, so that a gripper
+# bouncing off a fixture does not speed up into it again between touches
+CONTACT_MEMORY = 10
 LEAD_GROWTH = 1.5  # in free space the target may lead the TCP by this many of its last steps, plus free_lead
 
 
@@ -55,11 +76,13 @@ class ControlConfig:
         max_lead: m, while the gripper touches anything: how far the target may be from the
             TCP's last step repeated (``_contact_lead``). A blocked arm presses with about its
             servo stiffness (15-25 kN/m at the TCP) times this lead.
-        max_yaw_lead: rad, the same for the yaw.
+        max_angle_lead: rad, the same for the yaw; the tool's tilt is commanded at most this far
+            back towards pointing down, so a gripper tilted by a contact is not levered back
+            with the wrists' full stiffness.
         free_lead: m, while the gripper touches nothing: how far the target may be from the
             TCP beyond ``LEAD_GROWTH`` times its last step (``_free_lead``), which sets how fast
             the arm speeds up (about 1.5 mm per step per step from rest).
-        free_yaw_lead: rad, the same for the yaw.
+        free_angle_lead: rad, the same for the yaw and the tilt.
     """
 
     timestep: float = 0.002
@@ -73,13 +96,13 @@ class ControlConfig:
     reach_centre: tuple = (0.0, 0.0, -0.19)
     reach_radius: float = 0.88
     max_lead: float = 0.001
-    max_yaw_lead: float = 0.0005
+    max_angle_lead: float = 0.0005
     free_lead: float = 0.002
-    free_yaw_lead: float = 0.01
+    free_angle_lead: float = 0.01
 
     def __post_init__(self):
         for name in ("timestep", "max_translation", "max_rotation", "damping", "reach_radius", "max_lead",
-                     "max_yaw_lead", "free_lead", "free_yaw_lead"):
+                     "max_angle_lead", "free_lead", "free_angle_lead"):
             value = getattr(self, name)
             if isinstance(value, bool) or not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
                 raise ValueError(f"{name}: expected a positive finite number (SI units), got {value!r}")
@@ -128,6 +151,17 @@ def rotation_error(target_quat, quat) -> np.ndarray:
     error = np.empty(3)
     mujoco.mju_quat2Vel(error, difference, 1.0)
     return error
+
+
+def yawed_by(quat, rotation) -> np.ndarray:
+    """(4,) the orientation ``quat`` (4,) turned by the world-frame rotation vector ``rotation`` (3,) rad."""
+    angle = float(np.linalg.norm(rotation))
+    turn = np.array([1.0, 0.0, 0.0, 0.0])
+    if angle > 0:
+        mujoco.mju_axisAngle2Quat(turn, np.asarray(rotation, dtype=np.float64) / angle, angle)
+    result = np.empty(4)
+    mujoco.mju_mulQuat(result, turn, np.asarray(quat, dtype=np.float64))
+    return result
 
 
 def yawed(quat, yaw: float) -> np.ndarray:
@@ -213,6 +247,8 @@ class EndEffectorController:
         self.target_pos = np.array(target_pos, dtype=np.float64)
         self.target_yaw = 0.0
         self._base_quat = np.array(target_quat, dtype=np.float64)
+        self.command_quat = self._base_quat.copy()
+        self._free_steps = CONTACT_MEMORY + 1  # steps since the gripper last touched anything
         self._last_pos, self._last_quat = self.target_pos.copy(), self._base_quat.copy()  # measured TCP
 
     def _in_workspace(self, point: np.ndarray) -> np.ndarray:
@@ -236,20 +272,24 @@ class EndEffectorController:
     def _move(self, action: np.ndarray, tcp_pos: np.ndarray, tcp_quat: np.ndarray, touching: bool) -> None:
         """Move the target by ``action`` (5,), then hold it to the workspace and to the leads
         over the measured TCP ``tcp_pos`` (3,) m, ``tcp_quat`` (4,): the contact leads when the
-        gripper is ``touching`` anything, else the free ones."""
+        gripper is ``touching`` anything or was during the last ``CONTACT_MEMORY`` steps, else
+        the free ones."""
         config = self.config
         travel = tcp_pos - self._last_pos
         turn = rotation_error(tcp_quat, self._last_quat)[2:]  # (1,) rad about world z
         self._last_pos, self._last_quat = tcp_pos.copy(), tcp_quat.copy()
-        if touching:
-            lead, limit, yaw_limit = _contact_lead, config.max_lead, config.max_yaw_lead
+        self._free_steps = 0 if touching else self._free_steps + 1
+        if self._free_steps <= CONTACT_MEMORY:
+            lead, limit, angle_limit = _contact_lead, config.max_lead, config.max_angle_lead
         else:
-            lead, limit, yaw_limit = _free_lead, config.free_lead, config.free_yaw_lead
+            lead, limit, angle_limit = _free_lead, config.free_lead, config.free_angle_lead
         target = self.target_pos + self._braked_step(action[:3])
         self.target_pos = self._in_workspace(tcp_pos + lead(target - tcp_pos, travel, limit))
         self.target_yaw += config.max_rotation * action[3]
-        yaw_offset = rotation_error(self.target_quat, tcp_quat)[2:]  # (1,) rad, target minus measured
-        self.target_yaw -= float(yaw_offset[0] - lead(yaw_offset, turn, yaw_limit)[0])
+        offset = rotation_error(self.target_quat, tcp_quat)  # (3,) rad, world frame, target from measured
+        yaw = lead(offset[2:], turn, angle_limit)
+        self.target_yaw -= float(offset[2] - yaw[0])
+        self.command_quat = yawed_by(tcp_quat, np.concatenate([_clip_norm(offset[:2], angle_limit), yaw]))
 
     def step(self, action: np.ndarray, tcp_pos: np.ndarray, tcp_quat: np.ndarray,
              touching: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -260,5 +300,5 @@ class EndEffectorController:
         config = self.config
         max_step = UR5_MAX_SPEED * config.control_period / config.iterations
         previous = self.q_command
-        self.q_command = self.solve(previous, self.target_pos, self.target_quat, config.iterations, max_step)
+        self.q_command = self.solve(previous, self.target_pos, self.command_quat, config.iterations, max_step)
         return self.q_command, (self.q_command - previous) / config.control_period

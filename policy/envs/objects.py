@@ -23,6 +23,10 @@ _GEOM_TYPES = {
     "ellipsoid": mujoco.mjtGeom.mjGEOM_ELLIPSOID, "mesh": mujoco.mjtGeom.mjGEOM_MESH,
 }
 _X_AXIS = (np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0)  # turns a part's z axis onto x
+# m, rolling resistance of every object (MuJoCo's torque per unit normal force): a round
+# object set down rolls to a stop within centimetres, as on a real table, instead of rolling
+# on for ever (a rolling-resistance coefficient of 0.036 for the 28 mm bulb).
+ROLLING_FRICTION = 0.001
 
 
 @dataclass(frozen=True)
@@ -172,5 +176,5 @@ def add_object(spec: mujoco.MjSpec, shape: ObjectShape, body_name: str = "object
             kwargs["meshname"] = mesh_name
         body.add_geom(name=f"{body_name}_{i}", type=_GEOM_TYPES[part.kind], size=list(part.size),
                       pos=list(part.pos), quat=list(part.quat), rgba=list(shape.rgba), density=shape.density,
-                      friction=[shape.friction, 0.005, 0.0001], condim=4, **kwargs)
+                      friction=[shape.friction, 0.005, ROLLING_FRICTION], condim=6, **kwargs)
     return body

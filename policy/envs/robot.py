@@ -53,7 +53,7 @@ RIGID_SOLREF = (0.005, 1.0)
 # Impedance of the finger joints' end stops: nearly rigid from the first 0.1 mm (MuJoCo's
 # default, 0.9-0.95 over 1 mm, lets a finger that hits a fixture pass its stop by millimetres).
 FINGER_LIMIT_SOLIMP = (0.99, 0.999, 0.0001, 0.5, 2.0)
-FINGER_LIMIT_MARGIN = 0.0005  # m, the stops act this far inside the range, so a moving finger stays in it
+FINGER_LIMIT_MARGIN = 0.001  # m, the stops act this far inside the range, so a moving finger stays in it
 
 
 def default_pad_config() -> GelSightPadConfig:

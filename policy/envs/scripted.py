@@ -34,6 +34,7 @@ YAW_GAIN = 10.0  # action per rad
 CLOSING = 0.042  # m, finger opening below which the gripper is closing on the object
 FULLY_CLOSED = 0.002  # m, finger opening at which a close has missed the object
 CARRY_CLEARANCE = 0.06  # m, object above the goal table while carrying
+LOWER_XY = 0.02  # m, object-to-goal distance across below which the carry turns to lowering
 RELEASE_XY = 0.01  # m, object-to-goal distance across below which the gripper lets go...
 RELEASE_Z = 0.01  # m, ...once the object is less than this above the goal
 
@@ -117,12 +118,12 @@ def pick_place_controller(obs: dict) -> np.ndarray:
     obj, goal = state[STATE["object_pos"]], state[STATE["goal"]]
     offset = goal - obj
     carry = goal[2] + CARRY_CLEARANCE
-    if np.linalg.norm(offset[:2]) > 0.01:
+    if np.linalg.norm(offset[:2]) > LOWER_XY:
         move = np.array([offset[0], offset[1], carry - obj[2]])
         if obj[2] < carry - 0.02:  # not yet above the goal table's edge: rise first
             move[:2] = 0.0
         return _action(move, 0.0, 1.0)
-    return _action(offset, 0.0, 1.0)
+    return _action(offset, 0.0, 1.0)  # over the goal table: lower onto the goal, correcting across
 
 
 def pull_controller(obs: dict) -> np.ndarray:

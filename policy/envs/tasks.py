@@ -10,9 +10,11 @@ at its handle.
 
 Progress (the reward's shaping, ``policy.envs.base``): Lift, the height gained over
 ``LIFT_HEIGHT``; Pick and Place, ``1 - d / d0`` (d the object's distance to the goal, d0 at
-the start), and once the object lies within ``PLACE_TOLERANCE`` of the goal the grasp terms
-count as earned, so letting go costs nothing; Pull Drawer and Open Door, the opening over its
-threshold. Each is clipped to [0, 1] and counts only while both pads touch.
+the start); Pull Drawer and Open Door, the opening over its threshold. Each is clipped to
+[0, 1] and counts only while both pads touch. Pick and Place also pays for letting go: with
+the object within ``PLACE_TOLERANCE`` of the goal, the grasp terms count as earned while the
+gripper still holds it, and once no part of the gripper touches it the step pays 1 (what
+success pays), so opening the gripper on the goal never lowers the reward.
 
 Pose randomisation: free objects are placed uniformly within +-0.15 m in x and y of their
 centre and +-0.785 rad in yaw. The drawer cabinet and the door frame are placed by their
@@ -169,9 +171,11 @@ class PickPlaceEnv(ObjectTask):
         return bool(np.linalg.norm(velocity[:3]) < REST_SPEED and np.linalg.norm(velocity[3:]) < REST_SPIN)
 
     def _shaping(self, contact):
-        if self._distance() < PLACE_TOLERANCE:  # placed: the grasp is no longer needed
-            contact = np.ones(2, dtype=bool)
-        return super()._shaping(contact)
+        if self._distance() >= PLACE_TOLERANCE:
+            return super()._shaping(contact)
+        if not self.gripper_touching(self._body):
+            return 1.0  # let go on the goal: what success pays, until it comes to rest
+        return super()._shaping(np.ones(2, dtype=bool))  # on the goal, still held: the grasp terms are earned
 
     def _success(self, both_contact):
         return (self._distance() < PLACE_TOLERANCE and self._on_goal_table() and self._at_rest()
