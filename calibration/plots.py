@@ -35,8 +35,9 @@ def force_vs_time(table, path, title: str = "") -> Path:
     invalid = ~np.asarray(table.valid, dtype=bool)
     if invalid.any():
         for k, axis in enumerate(axes):
+            label = f"invalid frame ({invalid.sum()})" if k == 0 else None
             axis.plot(table.t_s[invalid], np.zeros(invalid.sum()), "|", color="red", markersize=10,
-                      transform=axis.get_xaxis_transform(), label=f"invalid frame ({invalid.sum()})" if k == 0 else None)
+                      transform=axis.get_xaxis_transform(), label=label)
     axes[0].legend(loc="upper left")
     axes[0].set_title(title or "net contact force, sensor mesh frame")
     figure.tight_layout()

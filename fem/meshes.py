@@ -49,7 +49,8 @@ def elliptic_dome(n_vertices: int = 390, semi_axes: tuple[float, float] = (0.057
     for name, value, positive in (("semi_axes", semi_axes, True), ("centre", centre, False)):
         values = np.asarray(value, dtype=np.float64)
         if values.shape != (2,) or not np.all(np.isfinite(values)) or (positive and np.any(values <= 0)):
-            raise ValueError(f"{name}: expected two finite{' positive' if positive else ''} numbers in m, got {value!r}")
+            kind = "finite positive" if positive else "finite"
+            raise ValueError(f"{name}: expected two {kind} numbers in m, got {value!r}")
     if not (np.isfinite(height) and height > 0) or not np.isfinite(rim_z):
         raise ValueError(f"height, rim_z: expected a finite height > 0 m and a finite rim_z, got {height!r}, {rim_z!r}")
     a, b = semi_axes

@@ -82,7 +82,8 @@ def _describe_os_error(error: OSError) -> str:
 def main(argv: list[str] | None = None) -> int:
     """Run one ``tars`` command; every failure it can foresee ends with one line on stderr and a
     non-zero exit: bad input (``ValueError``: arguments, files, recordings; a missing file or a
-    folder where a file is wanted) 2, another operating-system error (permission, disk full) 1, Ctrl-C 130 and SIGTERM 143
+    folder where a file is wanted) 2, another operating-system error (permission, disk full) 1,
+    Ctrl-C 130 and SIGTERM 143
     (both leave any earlier output as it was: `tactile.files`), and anything else 1 with a hint
     (``TARS_TRACEBACK=1`` shows the traceback)."""
     import signal
@@ -114,7 +115,8 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_INPUT
     except OSError as error:
         print(f"{name}: error: {_describe_os_error(error)}", file=sys.stderr)
-        return EXIT_INPUT if isinstance(error, (FileNotFoundError, IsADirectoryError, NotADirectoryError)) else EXIT_ERROR
+        path_error = isinstance(error, (FileNotFoundError, IsADirectoryError, NotADirectoryError))
+        return EXIT_INPUT if path_error else EXIT_ERROR
     except MemoryError:
         print(f"{name}: error: out of memory", file=sys.stderr)
         return EXIT_ERROR

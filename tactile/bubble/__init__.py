@@ -12,6 +12,7 @@ from tactile.bubble.recording import Recording, RecordingError, open_recording
 from tactile.bubble.sensor import (BubbleFrame, BubbleSensor, FrontEndConfig, InvalidFrameError, QualityConfig,
                                    reading_from_estimate)
 
-__all__ = ["BubbleFrame", "BubbleSensor", "DomeFit", "InvalidFrameError", "QualityConfig", "FlowConfig", "ForceTorqueMount", "FrontEndConfig", "LiftConfig",
+__all__ = ["BubbleFrame", "BubbleSensor", "DomeFit", "InvalidFrameError", "QualityConfig",
+           "FlowConfig", "ForceTorqueMount", "FrontEndConfig", "LiftConfig",
            "Observation", "Recording", "RecordingError", "SensorDescription", "SensorDescriptionError",
            "fit_reference_mesh", "load_sensor", "open_recording", "reading_from_estimate"]

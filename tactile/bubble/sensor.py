@@ -408,7 +408,8 @@ class BubbleSensor:
                 reason = (f"the printed pattern is seen at only {seen_pattern:.0%} of the membrane (a dark, saturated "
                           "or covered colour image)")
             else:
-                reason = f"only {seen:.0%} of the membrane tracked (flow lost, or displacements beyond the outlier bounds)"
+                reason = (f"only {seen:.0%} of the membrane tracked (flow lost, or displacements beyond the outlier "
+                          "bounds)")
         return ReadingQuality(seen >= need, seen, need, reason,
                               (("depth", depth), ("pattern", seen_pattern), ("tracked", seen)))
 

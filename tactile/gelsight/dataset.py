@@ -210,7 +210,8 @@ def _check_arrays(directory: Path, arrays: dict) -> None:
             raise ValueError(f"data: {directory / (name + '.npy')}: expected uint8 RGB images (grey levels 0-255), got "
                              f"{array.dtype}{hint}")
         if array.ndim != 4 or array.shape[3] != 3:
-            raise ValueError(f"data: {directory / (name + '.npy')}: expected (N, H, W, 3) images, got shape {array.shape}")
+            raise ValueError(f"data: {directory / (name + '.npy')}: expected (N, H, W, 3) images, got shape "
+                             f"{array.shape}")
     if images.shape != references.shape:
         raise ValueError(f"data: images.npy {images.shape} and references.npy {references.shape} in {str(directory)!r} "
                          "differ in shape")
@@ -225,7 +226,8 @@ def _check_arrays(directory: Path, arrays: dict) -> None:
     for name in ("height_maps", "masks"):
         array = arrays[name]
         if array.ndim != 3:
-            raise ValueError(f"data: {directory / (name + '.npy')}: expected (N, rows, columns), got shape {array.shape}")
+            raise ValueError(f"data: {directory / (name + '.npy')}: expected (N, rows, columns), got shape "
+                             f"{array.shape}")
 
 
 def concatenate(datasets: list[Dataset]) -> Dataset:

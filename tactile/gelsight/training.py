@@ -154,8 +154,9 @@ def train(data: Dataset, config: TrainConfig, out_dir, command: str = "", progre
             loss = model.loss(x_train[batch].float(), y_train[batch], weights)
             if not bool(torch.isfinite(loss)):
                 raise TrainingDiverged(
-                    f"training diverged: the loss is {loss.item()} at epoch {epoch + 1}, step {step + 1} (learning rate "
-                    f"{schedule.get_last_lr()[0]:.3g}); nothing was written. Lower --learning-rate or check the data")
+                    f"training diverged: the loss is {loss.item()} at epoch {epoch + 1}, step {step + 1} "
+                    f"(learning rate {schedule.get_last_lr()[0]:.3g}); nothing was written. Lower --learning-rate "
+                    "or check the data")
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()

@@ -14,7 +14,8 @@ import numpy as np
 # Indenter sizes, m: sphere radius, cylinder face radius, box-edge half-length, plate
 # half-width (40 x 30 mm plate), irregular cluster radius.
 INDENTER_SIZES = {"sphere": 0.008, "cylinder": 0.006, "box_edge": 0.015, "plate": 0.02, "irregular": 0.012}
-SIMULATE_OUTPUTS = ("sim-*",)  # `tars simulate bubble`'s set in --out: sim-bubble.json and the sim-<kind>-<k>/ recordings
+# `tars simulate bubble`'s set in --out: sim-bubble.json and the sim-<kind>-<k>/ recordings
+SIMULATE_OUTPUTS = ("sim-*",)
 
 
 def simulate_recordings(out: str | Path, presses: int = 3, seed: int = 0, width: int = 320,

@@ -8,7 +8,7 @@ import pytest
 
 pytest.importorskip("cv2")
 
-from fault_helpers import (SIM_CALIBRATION, SIM_RECORDING, SIM_SENSOR, copy_recording, edited_json,  # noqa: E402
+from fault_helpers import (SIM_CALIBRATION, SIM_RECORDING, copy_recording, edited_json,  # noqa: E402
                            estimate_args, leftovers, tars)
 
 

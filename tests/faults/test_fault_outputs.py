@@ -70,7 +70,8 @@ def no_samples(directory):
 
 @pytest.mark.parametrize("edit, message", [
     (nan_label, "wrenches.npy: sample 3 has a NaN or inf label"),
-    (float_images, "images.npy: expected uint8 RGB images (grey levels 0-255), got float64 (an image scaled to [0, 1]?)"),
+    (float_images, "images.npy: expected uint8 RGB images (grey levels 0-255), got float64 (an image scaled to "
+                   "[0, 1]?)"),
     (no_samples, "meta.json: samples: missing"),
 ])
 def test_bad_training_data_is_refused_before_training(gelsight_dataset, tmp_path, capsys, edit, message):
@@ -139,7 +140,8 @@ def test_outputs_that_cannot_be_written_are_refused_before_the_work(tmp_path, ca
          tmp_path / "a_file" / "cal.json"),
         (estimate_args(SIM_RECORDING, tmp_path / "a_file"), "--out {}: is a file; expected an output folder",
          tmp_path / "a_file"),
-        ((*TRAIN, "--data", gelsight_dataset, "--out", tmp_path / "a_file"), "--out {}: is a file", tmp_path / "a_file"),
+        ((*TRAIN, "--data", gelsight_dataset, "--out", tmp_path / "a_file"), "--out {}: is a file",
+         tmp_path / "a_file"),
     ]
     for argv, message, path in cases:
         code, out, err = tars(capsys, *argv)

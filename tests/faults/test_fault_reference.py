@@ -9,7 +9,7 @@ import pytest
 pytest.importorskip("cv2")
 
 from fault_helpers import (SIM_CALIBRATION, SIM_RECORDING, SIM_SENSOR, copy_recording, edited_json,  # noqa: E402
-                           estimate_args, leftovers, read_rows, tars)
+                           estimate_args, leftovers, tars)
 from tactile.bubble import BubbleSensor, load_sensor, open_recording  # noqa: E402
 
 
