@@ -14,6 +14,8 @@ def read_json(path: str | os.PathLike, what: str) -> dict:
         data = json.loads(path.read_text())
     except OSError as error:
         raise ValueError(f"{path}: cannot read the {what} ({error.strerror})") from error
+    except UnicodeDecodeError as error:
+        raise ValueError(f"{path}: not a text (JSON) file for a {what} ({error.reason})") from error
     except json.JSONDecodeError as error:
         raise ValueError(f"{path}: not valid JSON for a {what} ({error})") from error
     if not isinstance(data, dict):

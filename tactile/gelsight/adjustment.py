@@ -83,4 +83,9 @@ def load_adjustment(path) -> GelSightAdjustment:
         raise ValueError(f"adjustment: {str(path)!r} is not valid JSON: {error}") from error
     if not isinstance(payload, dict) or payload.get("kind") != KIND or payload.get("format_version") != FORMAT_VERSION:
         raise ValueError(f"adjustment: {str(path)!r} is not a {KIND} file of format {FORMAT_VERSION}")
-    return GelSightAdjustment(payload["matrix"], payload["bias"])
+    try:
+        return GelSightAdjustment(payload["matrix"], payload["bias"])
+    except KeyError as error:
+        raise ValueError(f"adjustment: {str(path)!r} has no {error.args[0]!r} field") from error
+    except ValueError as error:
+        raise ValueError(f"adjustment: {str(path)!r}: {error}") from error

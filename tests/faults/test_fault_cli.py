@@ -79,3 +79,13 @@ def test_a_numpy_broadcast_error_is_stopped_at_the_entry(gelsight_dataset, tmp_p
     np.save(data / "references.npy", np.load(data / "references.npy")[:, :120])
     assert_one_line(*tars(capsys, "evaluate", "gelsight", "--data", data), 2,
                     "images.npy (12, 240, 320, 3) and references.npy (12, 120, 320, 3)", "differ in shape")
+
+
+def test_a_binary_file_where_json_is_wanted_is_named(tmp_path, capsys):
+    garbage = tmp_path / "cal.json"
+    garbage.write_bytes(bytes(range(128, 256)))
+    assert_one_line(*tars(capsys, *estimate_args(SIM_RECORDING, tmp_path / "out", calibration=garbage)), 2,
+                    f"tars estimate: error: {garbage}: not a text (JSON) file for a bubble calibration")
+    assert_one_line(*tars(capsys, *estimate_args(SIM_RECORDING, tmp_path / "out", sensor=garbage)), 2,
+                    f"tars estimate: error: {garbage}: not a text (JSON) file")
+    assert not (tmp_path / "out").exists()
