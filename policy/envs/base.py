@@ -158,7 +158,8 @@ class TarsEnv(gym.Env):
         self.home_q = self.controller.solve(HOME_SEED, np.array(HOME_POS), np.array(HOME_QUAT), 300)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (ACTION_DIM,), dtype=np.float32)
         self.observation_space = self._make_observation_space()
-        self._gripper_bodies = np.array([self.model.body(n).id for n in (FLANGE,) + FINGERS + PADS])
+        self._is_gripper = np.zeros(self.model.nbody, dtype=bool)  # body id -> part of the gripper
+        self._is_gripper[[self.model.body(n).id for n in (FLANGE,) + FINGERS + PADS]] = True
         self.readings: tuple[TactileReading, ...] | None = None
         self._noise_rng: np.random.Generator | None = None
         self._elapsed = 0  # steps since the last reset
@@ -221,12 +222,12 @@ class TarsEnv(gym.Env):
 
     def _gripper_in_contact(self) -> bool:
         """Whether any part of the gripper touches anything."""
-        return bool(np.any(np.isin(self._contact_bodies(), self._gripper_bodies)))
+        return bool(self.data.ncon) and bool(np.any(self._is_gripper[self._contact_bodies()]))
 
     def gripper_touching(self, body: int) -> bool:
         """Whether any part of the gripper (palm, fingers, pads) has a contact with ``body``."""
         pairs = self._contact_bodies()
-        gripper = np.isin(pairs, self._gripper_bodies)
+        gripper = self._is_gripper[pairs]
         return bool(np.any((gripper[:, 0] & (pairs[:, 1] == body)) | (gripper[:, 1] & (pairs[:, 0] == body))))
 
     def pads_touching(self, body: int) -> np.ndarray:
