@@ -72,7 +72,8 @@ class ControlConfig:
             keeps the fingertips (13 mm below the TCP) about 3 mm above the table.
         reach_centre, reach_radius: (3,) m and m, ball the TCP target is also kept in: what
             the arm reaches with the tool pointing down, moving there continuously from home
-            (0.90 m from the base axis at the table, 0.61 m at 0.5 m height), with 2-6 cm to spare.
+            (0.90 m from the base axis at the table, 0.61 m at 0.5 m height), with about 5 cm
+            to spare.
         max_lead: m, while the gripper touches anything: how far the target may be from the
             TCP's last step repeated (``_contact_lead``). A blocked arm presses with about its
             servo stiffness (15-25 kN/m at the TCP) times this lead.
@@ -81,7 +82,7 @@ class ControlConfig:
             with the wrists' full stiffness.
         free_lead: m, while the gripper touches nothing: how far the target may be from the
             TCP beyond ``LEAD_GROWTH`` times its last step (``_free_lead``), which sets how fast
-            the arm speeds up (about 1.5 mm per step per step from rest).
+            the arm speeds up (from rest: 1.4, 3.4, 5.9, 9.3 mm, then 1 cm per step).
         free_angle_lead: rad, the same for the yaw and the tilt.
     """
 
@@ -153,20 +154,12 @@ def rotation_error(target_quat, quat) -> np.ndarray:
     return error
 
 
-def yawed_by(quat, rotation) -> np.ndarray:
+def turned(quat, rotation) -> np.ndarray:
     """(4,) the orientation ``quat`` (4,) turned by the world-frame rotation vector ``rotation`` (3,) rad."""
     angle = float(np.linalg.norm(rotation))
     turn = np.array([1.0, 0.0, 0.0, 0.0])
     if angle > 0:
         mujoco.mju_axisAngle2Quat(turn, np.asarray(rotation, dtype=np.float64) / angle, angle)
-    result = np.empty(4)
-    mujoco.mju_mulQuat(result, turn, np.asarray(quat, dtype=np.float64))
-    return result
-
-
-def yawed(quat, yaw: float) -> np.ndarray:
-    """(4,) the orientation ``quat`` (4,) turned by ``yaw`` rad about world z."""
-    turn = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
     result = np.empty(4)
     mujoco.mju_mulQuat(result, turn, np.asarray(quat, dtype=np.float64))
     return result
@@ -215,7 +208,7 @@ class EndEffectorController:
     @property
     def target_quat(self) -> np.ndarray:
         """(4,) the target orientation: the reset orientation turned by ``target_yaw``."""
-        return yawed(self._base_quat, self.target_yaw)
+        return turned(self._base_quat, [0.0, 0.0, self.target_yaw])
 
     def tcp_pose(self, q) -> tuple[np.ndarray, np.ndarray]:
         """Forward kinematics: ((3,) m position, (4,) quaternion) of the TCP at arm joints ``q`` (6,) rad."""
@@ -289,7 +282,7 @@ class EndEffectorController:
         offset = rotation_error(self.target_quat, tcp_quat)  # (3,) rad, world frame, target from measured
         yaw = lead(offset[2:], turn, angle_limit)
         self.target_yaw -= float(offset[2] - yaw[0])
-        self.command_quat = yawed_by(tcp_quat, np.concatenate([_clip_norm(offset[:2], angle_limit), yaw]))
+        self.command_quat = turned(tcp_quat, np.concatenate([_clip_norm(offset[:2], angle_limit), yaw]))
 
     def step(self, action: np.ndarray, tcp_pos: np.ndarray, tcp_quat: np.ndarray,
              touching: bool) -> tuple[np.ndarray, np.ndarray]:
