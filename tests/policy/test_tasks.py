@@ -7,11 +7,11 @@ import pytest
 
 from policy.envs import TASKS, env_id, scripted_policy
 from policy.envs.base import CONTACT_FORCE, PROPRIO_DIM, STATE, STATE_DIM
-from policy.envs.tasks import PLACE_TOLERANCE, REST_SPEED
-from tactile import TactileReading
 from policy.envs.cloud import CloudConfig
 from policy.envs.fixtures import FIXTURE_TOP, GOAL_TABLE_HEIGHT, HANDLE_RADIUS
 from policy.envs.robot import FINGERS, PADS
+from policy.envs.tasks import PLACE_TOLERANCE, REST_SPEED
+from tactile import TactileReading
 
 ALL_TASKS = sorted(TASKS)
 SCRIPTED_EPISODES = 10
@@ -259,7 +259,7 @@ def test_bad_configuration_names_the_argument():
 
 @pytest.mark.parametrize("task", ALL_TASKS)
 def test_reward_says_reach_grasp_progress_and_success(task, full_episodes):
-    env, _, infos, rewards, readings = full_episodes[task]
+    env, _, _, rewards, readings = full_episodes[task]
     # Shaping (reach <= 1, 0.5 per pad in contact, progress <= 2 only while both pads hold) / 4,
     # in [0, 1]; the succeeding step pays 1 for itself and each step left of the horizon.
     horizon = env.unwrapped.horizon
