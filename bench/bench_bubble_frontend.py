@@ -4,9 +4,17 @@ Run: ``TARS_PUNYO_PRESS=../shared/datasets/punyo-press .venv/bin/python bench/be
 (add ``--frames 20`` for a quicker run; ``--accuracy`` also prints the shipped calibration's errors
 against the wrist F/T on the frames it was not fitted on). One core: BLAS and OpenCV limited to one thread. The
 frames are decoded beforehand (PNG decoding is the recording's cost, not the sensor's), then
-streamed through the sensor in order with the shipped calibration (data/calibrations/
-punyo-press.json): flow, lifting (flow sampling + depth lifting + outlier tests), zero-force
-fill and the sparse solve are timed separately, and their sum per frame gives the frame rate.
+streamed in order with the shipped calibration (data/calibrations/punyo-press.json) twice, each
+time through a freshly built sensor:
+
+1. stage by stage, the steps of `BubbleSensor.process` timed separately: input checks (image,
+   depth and pressure validation), flow (grey conversion + DIS), lifting (flow sampling + depth
+   lifting + outlier tests), the quality verdict (local-contrast map, the printed pattern seen at
+   the reference and the tracked pixels, the seen fraction), zero-force fill and the sparse
+   solve; their sum per frame gives the stage total;
+2. end to end, `BubbleSensor.read` per frame: what a user pays (the stages plus the reading's
+   construction). The two passes must agree frame by frame (verdicts and wrenches), so the
+   stage-by-stage mirror cannot drift from the sensor's own code.
 """
 
 import argparse
@@ -19,6 +27,54 @@ import common  # noqa: F401  (sets single-threaded BLAS before numpy loads)
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+STAGES = ("input checks", "flow", "lifting", "verdict", "fill", "sparse solve")
+
+
+def staged_process(sensor, color, depth, pressure):
+    """`BubbleSensor.process` of one frame, step by step (the calls of `BubbleSensor.observe` and
+    `process`, in their order); returns ``((quality, estimate or None), seconds per stage in
+    STAGES order)``. `main` checks it against `BubbleSensor.read` frame by frame."""
+    import dataclasses
+
+    from tactile.bubble.lifting import Observation, window_depth
+    from tactile.bubble.sensor import check_color, check_depth
+
+    flow, tracker, need = sensor.flow, sensor.tracker, sensor.config.quality.min_seen_fraction
+    t0 = time.perf_counter()
+    delta_p = sensor.delta_p(pressure)
+    color = check_color(color, sensor.image_shape)
+    depth = check_depth(depth, sensor.image_shape, unit_m=sensor.description.depth_unit_m)
+    t1 = time.perf_counter()
+    gray = flow.gray(color)
+    t2 = time.perf_counter()
+    contrast = flow.contrast(gray)
+    pattern = sensor._pattern_seen(contrast, tracker.pixels)
+    t3 = time.perf_counter()
+    if sensor._share(pattern) < need:  # the image shows too little of the pattern: not tracked
+        depth_valid = tracker.visible & np.isfinite(window_depth(depth, tracker.pixels, tracker.config))
+        nothing = np.zeros(sensor.model.n_vertices, dtype=bool)
+        quality = sensor._verdict(Observation(np.zeros((sensor.model.n_vertices, 3)), nothing, depth_valid), pattern)
+        return (quality, None), (t1 - t0, t2 - t1, 0.0, time.perf_counter() - t2, 0.0, 0.0)
+    warm = flow.warm_state()
+    dense = flow.flow_of_gray(gray)
+    t4 = time.perf_counter()
+    pixel_flow = flow.sample(dense, tracker.pixels)
+    observation = tracker.observe(pixel_flow, depth)
+    t5 = time.perf_counter()
+    quality = sensor._verdict(observation, sensor._pattern_seen(contrast, tracker.pixels + pixel_flow))
+    measures = dict(quality.measures)
+    if not quality.valid and (measures["pattern"] < need or measures["depth"] >= need):
+        flow.restore(warm)  # an invalid frame leaves the flow's warm start as it was
+    t6 = time.perf_counter()
+    checks, flow_s, lifting, verdict = t1 - t0, (t2 - t1) + (t4 - t3), t5 - t4, (t3 - t2) + (t6 - t5)
+    if not quality.valid:
+        return (quality, None), (checks, flow_s, lifting, verdict, 0.0, 0.0)
+    displacements = sensor.displacements(dataclasses.replace(observation, quality=quality), delta_p)
+    t7 = time.perf_counter()
+    estimate = sensor.model.estimate(displacements, delta_p, sparsity=sensor.sparsity, initial=sensor.last_estimate)
+    sensor.last_estimate = estimate
+    t8 = time.perf_counter()
+    return (quality, estimate), (checks, flow_s, lifting, verdict, t7 - t6, t8 - t7)
 
 
 def main() -> int:
@@ -39,34 +95,46 @@ def main() -> int:
     calibration = Calibration.load(ROOT / "data" / "calibrations" / "punyo-press.json")
     description = calibration.sensor_description(load_sensor(ROOT / "data" / "sensors" / "punyo-press.json"))
     recording = open_recording(dataset)
-    sensor = BubbleSensor.from_recording(recording, description, calibration.config.reference_frames,
-                                         stiffness=calibration.stiffness, poisson=calibration.poisson,
-                                         sparsity=calibration.sparsity, config=calibration.front_end_config())
+
+    def new_sensor():
+        return BubbleSensor.from_recording(recording, description, calibration.reference_rows(recording),
+                                           stiffness=calibration.stiffness, poisson=calibration.poisson,
+                                           sparsity=calibration.sparsity, config=calibration.front_end_config())
+
     rows = list(range(40, min(40 + args.frames, recording.n_frames)))
     start = time.perf_counter()
     colors = [recording.color(recording.frames[r]) for r in rows]
     depths = [recording.depth(recording.frames[r], description.depth_unit_m) for r in rows]
     decode = (time.perf_counter() - start) / len(rows)
     pressures = description.pressure_pa(recording.column(description.pressure_column))[rows]
-    stages = {"flow": [], "lifting": [], "fill": [], "sparse solve": []}
-    previous = None
+
+    sensor = new_sensor()
+    stages, staged = {name: [] for name in STAGES}, []
+    for color, depth, pressure in zip(colors, depths, pressures):
+        frame, seconds = staged_process(sensor, color, depth, float(pressure))
+        staged.append(frame)
+        for name, value in zip(STAGES, seconds):
+            stages[name].append(value)
+
+    sensor = new_sensor()
+    read_seconds, readings = [], []
     for color, depth, pressure in zip(colors, depths, pressures):
         t0 = time.perf_counter()
-        dense = sensor.flow(color)
-        t1 = time.perf_counter()
-        observation = sensor.tracker.observe(sensor.flow.sample(dense, sensor.tracker.pixels), depth)
-        t2 = time.perf_counter()
-        delta_p = float(pressure - sensor.reference_pressure_pa)
-        displacements = sensor.fill(observation, sensor.model.pressure_load(delta_p))
-        t3 = time.perf_counter()
-        previous = sensor.model.estimate(displacements, delta_p, sparsity=sensor.sparsity, initial=previous)
-        t4 = time.perf_counter()
-        for name, seconds in zip(stages, (t1 - t0, t2 - t1, t3 - t2, t4 - t3)):
-            stages[name].append(seconds)
+        readings.append(sensor.read(color, depth, float(pressure)))
+        read_seconds.append(time.perf_counter() - t0)
+    for k, ((quality, estimate), reading) in enumerate(zip(staged, readings)):
+        same = quality.valid == reading.valid and (estimate is None or np.allclose(estimate.wrench, reading.wrench,
+                                                                                    rtol=1e-9, atol=1e-12))
+        if not same:
+            print(f"the stage-by-stage pass disagrees with BubbleSensor.read at row {rows[k]}: the bench no longer "
+                  "mirrors BubbleSensor.process", file=sys.stderr)
+            return 1
+
     print(common.machine_line() + ", OpenCV threads=1")
     print(f"{len(rows)} frames of {description.width}x{description.height} px (rows {rows[0]}-{rows[-1]}), "
           f"flow scale {sensor.config.flow.scale}, DIS preset {sensor.config.flow.preset}, "
-          f"{sensor.model.n_vertices} vertices, sparsity {sensor.sparsity:.3g} m^2/N")
+          f"{sensor.model.n_vertices} vertices, sparsity {sensor.sparsity:.3g} m^2/N, "
+          f"{sum(r.valid for r in readings)} valid")
     print(f"  (PNG decoding, not counted: {decode * 1e3:.1f} ms/frame)")
     total = np.sum([stages[name] for name in stages], axis=0)
     for name, seconds in stages.items():
@@ -74,6 +142,10 @@ def main() -> int:
         print(f"  {name:<13} median {np.median(seconds) * 1e3:7.2f} ms   p90 {np.percentile(seconds, 90) * 1e3:7.2f} ms")
     print(f"  {'total':<13} median {np.median(total) * 1e3:7.2f} ms   p90 {np.percentile(total, 90) * 1e3:7.2f} ms"
           f"   -> {1.0 / np.median(total):.1f} frames/s (median)")
+    read_seconds = np.array(read_seconds)
+    print(f"  {'read()':<13} median {np.median(read_seconds) * 1e3:7.2f} ms   p90 "
+          f"{np.percentile(read_seconds, 90) * 1e3:7.2f} ms   -> {1.0 / np.median(read_seconds):.1f} frames/s "
+          "(median; BubbleSensor.read end to end)")
     if args.accuracy:
         print_accuracy(recording, description, calibration)
     return 0

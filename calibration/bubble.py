@@ -73,13 +73,16 @@ class CalibrationConfig:
         if not self.reference_frames or not all(
                 isinstance(r, (int, np.integer)) and not isinstance(r, bool) and r >= 0 for r in self.reference_frames):
             raise ValueError(f"reference_frames: expected one or more rows >= 0, got {self.reference_frames!r}")
+        # Within the ranges `Calibration.load` accepts: a fit never writes a file it cannot read back.
         low, high = self.stiffness_bounds
-        if not 0 < low < high:
-            raise ValueError(f"stiffness_bounds: expected 0 < low < high N/m, got {self.stiffness_bounds}")
+        if not STIFFNESS_RANGE[0] <= low < high <= STIFFNESS_RANGE[1]:
+            raise ValueError(f"stiffness_bounds: expected {STIFFNESS_RANGE[0]:g} <= low < high <= "
+                             f"{STIFFNESS_RANGE[1]:g} N/m, got {self.stiffness_bounds}")
         if any(not 0.0 <= nu <= 0.5 for nu in self.poisson_grid) or not self.poisson_grid:
             raise ValueError(f"poisson_grid: expected values in [0, 0.5], got {self.poisson_grid}")
-        if any(s < 0 for s in self.sparsity_scales_m) or not self.sparsity_scales_m:
-            raise ValueError(f"sparsity_scales_m: expected values >= 0 m, got {self.sparsity_scales_m}")
+        if any(not 0.0 <= s <= MAX_SPARSITY_SCALE_M for s in self.sparsity_scales_m) or not self.sparsity_scales_m:
+            raise ValueError(f"sparsity_scales_m: expected values in [0, {MAX_SPARSITY_SCALE_M:g}] m, got "
+                             f"{self.sparsity_scales_m}")
         if self.stiffness_steps < 2 or self.huber_n <= 0 or not 1 <= self.min_frames <= self.max_frames:
             raise ValueError(f"calibration config: stiffness_steps >= 2, huber_n > 0 N, "
                              f"1 <= min_frames <= max_frames; got {self}")
@@ -154,7 +157,8 @@ class Calibration:
                                  f"{recording.n_frames} frames of {recording.directory}")
             return rows
         frames = recording.frames
-        missing = [n for n in numbers if n not in set(frames.tolist())]
+        present = set(frames.tolist())
+        missing = [n for n in numbers if n not in present]
         if missing:
             raise ValueError(f"{self.source}: reference_frames: the calibration's reference frame(s) {missing} are not "
                              f"in {recording.directory} (frames {int(frames.min())}-{int(frames.max())}); a trimmed "

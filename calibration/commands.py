@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import csv
 import io
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -93,8 +94,6 @@ def run_calibrate(args: argparse.Namespace) -> int:
                          "(give it once, or once per recording)")
     calibration = calibrate(list(zip(recordings, rows)), description, config, front_end=front_end, progress=True,
                             command=command_line())
-    import sys
-
     for item in calibration.report.get("invalid_frames", []):
         print(f"warning: {item['recording']} frame {item['frame']} left out of the calibration: invalid, "
               f"{item['reason']}", file=sys.stderr)
@@ -157,7 +156,10 @@ def estimates_csv(table) -> str:
     for k in range(len(table.frames)):
         valid = bool(table.valid[k])
         row = [int(table.frames[k]), f"{table.t_s[k]:.6f}"]
-        row += [f"{v:.6f}" for v in table.wrench[k]] + [f"{table.contact_area[k]:.8f}"] if valid else [""] * 7
+        if valid:
+            row += [f"{v:.6f}" for v in table.wrench[k]] + [f"{table.contact_area[k]:.8f}"]
+        else:
+            row += [""] * (len(ESTIMATE_COLUMNS) - 2)  # no force, no contact area
         if table.truth is not None:
             row += [f"{v:.6f}" for v in table.truth[k]]
         row += [int(valid), f"{table.seen[k]:.3f}", int(bool(table.converged[k])) if valid else "", table.reasons[k]]
@@ -189,8 +191,6 @@ def write_estimates(table, out: Path, title: str = "") -> list[Path]:
 def run_estimate(args: argparse.Namespace) -> int:
     """Estimate every frame of a recording and write the CSV and pictures; invalid frames and
     solves that stopped at their bound are counted on stderr and left out of the summary."""
-    import sys
-
     from calibration.bubble import Calibration
     from calibration.bubble_estimates import estimate_recording
     from tactile.bubble import load_sensor, open_recording

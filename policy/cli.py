@@ -71,6 +71,20 @@ def _one_line(error: BaseException) -> str:
     return text or type(error).__name__
 
 
+OWN_PACKAGES = ("fem", "tactile", "calibration", "policy")
+
+
+def _missing_extra(error: BaseException) -> bool:
+    """Whether ``error`` is a module outside this project that is not installed (an optional
+    extra: torch, mujoco, ...), met when a command's module loads or when its work imports it."""
+    return isinstance(error, ModuleNotFoundError) and (error.name or "").partition(".")[0] not in OWN_PACKAGES
+
+
+def _extra_hint(name: str, error: BaseException) -> str:
+    return (f"{name}: error: this command needs an optional part that is not installed ({_one_line(error)}); "
+            "install the project with its extras: pip install -e '.[all]'")
+
+
 def _describe_os_error(error: OSError) -> str:
     if error.filename is not None:
         reason = error.strerror or type(error).__name__
@@ -83,8 +97,8 @@ def main(argv: list[str] | None = None) -> int:
     """Run one ``tars`` command; every failure it can foresee ends with one line on stderr and a
     non-zero exit: bad input (``ValueError``: arguments, files, recordings; a missing file or a
     folder where a file is wanted) 2, another operating-system error (permission, disk full) 1,
-    Ctrl-C 130 and SIGTERM 143
-    (both leave any earlier output as it was: `tactile.files`), and anything else 1 with a hint
+    Ctrl-C 130 and SIGTERM 143 (both leave any earlier output as it was: `tactile.files`), a
+    missing optional extra 1 with the install line, and anything else 1 with a hint
     (``TARS_TRACEBACK=1`` shows the traceback)."""
     import signal
     import threading
@@ -100,9 +114,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         try:
             run = getattr(importlib.import_module(args._module), args._run)
-        except ImportError as error:
-            print(f"{name}: error: this command needs an optional part that is not installed ({_one_line(error)}); "
-                  "install the project with its extras: pip install -e '.[all]'", file=sys.stderr)
+        except ImportError as error:  # a missing extra, or one whose own libraries fail to load
+            print(_extra_hint(name, error), file=sys.stderr)
             return EXIT_ERROR
         result = run(args)
     except KeyboardInterrupt as interrupt:
@@ -121,6 +134,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name}: error: out of memory", file=sys.stderr)
         return EXIT_ERROR
     except Exception as error:  # noqa: BLE001 - the last line of defence: one line, not a traceback
+        if _missing_extra(error):  # imported by the command's work (e.g. torch by tars train gelsight)
+            print(_extra_hint(name, error), file=sys.stderr)
+            return EXIT_ERROR
         if os.environ.get("TARS_TRACEBACK"):
             raise
         print(f"{name}: unexpected error: {type(error).__name__}: {_one_line(error)} (this is a bug; set "

@@ -66,9 +66,7 @@ def check_output_file(path, option: str = "--out") -> Path:
     path = Path(path)
     if path.is_dir():
         raise ValueError(f"{option} {path}: is a folder; expected the path of a file to write")
-    if path.exists() and not os.access(path, os.W_OK) and not os.access(path.parent, os.W_OK):
-        raise ValueError(f"{option} {path}: cannot be replaced, no write permission")
-    _check_parent(path, option)
+    _check_parent(path, option)  # an existing file is replaced by a rename: its folder must be writable
     return path
 
 
@@ -77,23 +75,21 @@ def check_output_folder(path, patterns, option: str = "--out") -> Path:
     existing file there, a file above it, no permission, or other folders inside it
     (`tactile.files.replace_output_set` keeps other files, and replaces the set whole).
     Returns the path."""
-    from tactile.files import foreign_entries
+    from tactile.files import (WORKING_DIRECTORY_REFUSED, foreign_entries, foreign_folders_message,
+                               holds_working_directory)
 
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise ValueError(f"{option} {path}: is a file; expected an output folder")
-    absolute = Path(os.path.abspath(path))
-    if Path.cwd() == absolute or absolute in Path.cwd().parents:
-        raise ValueError(f"{option} {path}: is the working directory or holds it; give an output folder of its own")
+    if holds_working_directory(path):
+        raise ValueError(f"{option} {path}: {WORKING_DIRECTORY_REFUSED}")
     _check_parent(path, option)
     if path.is_dir():
         if not os.access(path, os.R_OK | os.X_OK):
             raise ValueError(f"{option} {path}: cannot be read, no permission")
         folders = foreign_entries(path, patterns)[1]
         if folders:
-            shown = ", ".join(folders[:5]) + (f" and {len(folders) - 5} more" if len(folders) > 5 else "")
-            raise ValueError(f"{option} {path}: holds folders this command did not write ({shown}); give an output "
-                             "folder of its own (new, empty, or an earlier output of the same command)")
+            raise ValueError(f"{option} {path}: {foreign_folders_message(folders)}")
     return path
 
 

@@ -59,10 +59,11 @@ def number(source: str, name: str, value, low: float | None = None, high: float 
     expected = f"{kind}{bounds}{' ' + unit if unit else ''}"
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         _fail(error, source, name, expected, value)
-    if integer and (not float(value).is_integer() if np.isfinite(float(value)) else True):
-        _fail(error, source, name, expected, value)
-    number_ = float(value)
-    if not np.isfinite(number_):
+    try:
+        number_ = float(value)
+    except OverflowError:  # an integer beyond any float
+        number_ = float("inf")
+    if not np.isfinite(number_) or (integer and not number_.is_integer()):
         _fail(error, source, name, expected, value)
     if low is not None and (number_ <= low if low_open else number_ < low):
         _fail(error, source, name, expected, value)

@@ -27,6 +27,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 HELD_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+WORKING_DIRECTORY_REFUSED = "is the working directory or holds it; give an output folder of its own"
 
 
 @contextmanager
@@ -149,11 +150,11 @@ def replace_output_set(path: str | os.PathLike, patterns):
     path = Path(os.path.abspath(path))
     if path.exists() and not path.is_dir():
         raise ValueError(f"{path}: is a file; expected an output folder")
-    if Path.cwd() == path or path in Path.cwd().parents:
-        raise ValueError(f"{path}: is the working directory or holds it; give an output folder of its own")
-    files, folders = foreign_entries(path, patterns)
+    if holds_working_directory(path):
+        raise ValueError(f"{path}: {WORKING_DIRECTORY_REFUSED}")
+    folders = foreign_entries(path, patterns)[1]
     if folders:
-        raise ValueError(_foreign_message(path, folders, "folders"))
+        raise ValueError(f"{path}: {foreign_folders_message(folders)}")
     with atomic_directory(path) as staging:
         yield staging
         for name in foreign_entries(path, patterns)[0]:
@@ -165,9 +166,17 @@ def replace_output_set(path: str | os.PathLike, patterns):
                 shutil.copy2(path / name, staging / name, follow_symlinks=False)
 
 
-def _foreign_message(path: Path, names: list[str], kind: str) -> str:
-    shown = ", ".join(names[:5]) + (f" and {len(names) - 5} more" if len(names) > 5 else "")
-    return (f"{path}: holds {kind} this command did not write ({shown}); give an output folder of its own "
+def holds_working_directory(path: str | os.PathLike) -> bool:
+    """Whether the folder ``path`` is the working directory or one above it (swapping it would
+    strand the process and take everything below with it)."""
+    path, cwd = Path(os.path.abspath(path)), Path.cwd()
+    return path == cwd or path in cwd.parents
+
+
+def foreign_folders_message(folders: list[str]) -> str:
+    """The end of the message refusing an output folder that holds ``folders`` a command did not write."""
+    shown = ", ".join(folders[:5]) + (f" and {len(folders) - 5} more" if len(folders) > 5 else "")
+    return (f"holds folders this command did not write ({shown}); give an output folder of its own "
             "(new, empty, or an earlier output of the same command)")
 
 

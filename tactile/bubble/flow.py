@@ -94,11 +94,15 @@ class DenseFlow:
         """(h, w, 2) float32 flow at the reduced scale, in reduced pixels (x then y)."""
         return self.flow_of_gray(self.gray(color))
 
-    def contrast_at(self, image: np.ndarray, pixels: np.ndarray) -> np.ndarray:
-        """(P,) grey levels: the local contrast (standard deviation over a small window) of a `gray`
-        image at full-resolution pixels (P, 2) (x, y); about zero where the printed pattern is not
-        seen (a dark, saturated or covered image)."""
-        return bilinear(local_contrast(image), pixels * self.config.scale)
+    def contrast(self, image: np.ndarray) -> np.ndarray:
+        """(h, w) float32 grey levels: the local contrast (standard deviation over a small window)
+        of a `gray` image; about zero where the printed pattern is not seen (a dark, saturated or
+        covered image). Compute it once per image and sample it with `contrast_at`."""
+        return local_contrast(image)
+
+    def contrast_at(self, contrast: np.ndarray, pixels: np.ndarray) -> np.ndarray:
+        """(P,) grey levels: a `contrast` map at full-resolution pixels (P, 2) (x, y)."""
+        return bilinear(contrast, pixels * self.config.scale)
 
     def sample(self, flow: np.ndarray, pixels: np.ndarray) -> np.ndarray:
         """(P, 2) full-resolution px: the flow at full-resolution pixel positions (P, 2) (x, y)."""

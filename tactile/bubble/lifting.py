@@ -19,7 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse.linalg as spla
 
+from tactile import fields
 from tactile.bubble.flow import bilinear
+from tactile.reading import ReadingQuality
 
 FILL_CACHE_SIZE = 64  # factorisations kept for distinct unobserved sets
 
@@ -48,8 +50,13 @@ class LiftConfig:
     neighbour_tolerance_m: float = 0.004
 
     def __post_init__(self):
-        if self.window < 0 or not 0.0 < self.min_valid <= 1.0 or self.border < 0:
-            raise ValueError(f"lift config: window >= 0, min_valid in (0, 1], border >= 0; got {self}")
+        # window and border index pixels: stored as ints (a file's 3.0 would fail as an index later)
+        for name, high in (("window", 50), ("border", None)):
+            object.__setattr__(self, name, fields.number("lift config", name, getattr(self, name), 0, high, "px",
+                                                         integer=True))
+        fields.number("lift config", "min_valid", self.min_valid, 0.0, 1.0, low_open=True)
+        for name in ("visible_tolerance_m", "max_displacement_m", "neighbour_tolerance_m"):
+            fields.number("lift config", name, getattr(self, name), 0.0, 1.0, "m", low_open=True)
         near, far = self.depth_range_m
         if not 0.0 < near < far:
             raise ValueError(f"lift config: depth_range_m must be 0 < near < far m, got {self.depth_range_m}")
@@ -106,7 +113,7 @@ class Observation:
     displacements: np.ndarray
     observed: np.ndarray
     depth_valid: np.ndarray | None = None
-    quality: object = None
+    quality: ReadingQuality | None = None
 
 
 class VertexTracker:

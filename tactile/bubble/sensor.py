@@ -68,7 +68,9 @@ class QualityConfig:
             fields.number("quality config", name, getattr(self, name), 0.0, 1.0)
         fields.number("quality config", "reference_dent_m", self.reference_dent_m, 0.0, 0.1, "m", low_open=True)
         fields.number("quality config", "reference_dent_ratio", self.reference_dent_ratio, 1.0, 100.0)
-        fields.number("quality config", "reference_check_frames", self.reference_check_frames, 0, 1000, integer=True)
+        # stored as an int: a file's 12.0 is a count, which np.linspace would refuse later
+        object.__setattr__(self, "reference_check_frames", fields.number(
+            "quality config", "reference_check_frames", self.reference_check_frames, 0, 1000, integer=True))
 
 
 @dataclass(frozen=True)
@@ -164,12 +166,15 @@ def check_depth(depth, shape: tuple[int, int], name: str = "depth", unit_m: floa
         raise ValueError(f"{name}: expected a numeric depth image in m, got {raw.dtype}") from error
     if depth.shape != shape:
         raise ValueError(f"{name}: expected a {shape[1]}x{shape[0]} depth image, got shape {depth.shape}")
-    if not np.all(np.isfinite(depth)):
+    if not depth.size:
+        return depth
+    low, high = depth.min(), depth.max()  # NaN and inf show in these: two reductions, no temporary masks
+    if not (np.isfinite(low) and np.isfinite(high)):
         raise ValueError(f"{name}: contains NaN or inf; mark missing depth with 0 m")
-    if np.any(depth < 0):
+    if low < 0:
         raise ValueError(f"{name}: negative depth values (expected m, 0 = no depth)")
-    if unit_m is not None and depth.size and depth.max() > DEPTH_COUNTS * unit_m * (1 + 1e-9):
-        raise ValueError(f"{name}: depth up to {depth.max():.6g} m, beyond the {DEPTH_COUNTS * unit_m:.6g} m that "
+    if unit_m is not None and high > DEPTH_COUNTS * unit_m * (1 + 1e-9):
+        raise ValueError(f"{name}: depth up to {high:.6g} m, beyond the {DEPTH_COUNTS * unit_m:.6g} m that "
                          f"16-bit depth counts of {unit_m:g} m can give; counts or millimetres passed as metres?")
     return depth
 
@@ -206,7 +211,8 @@ class BubbleSensor:
         self.last_estimate: Estimate | None = None
         # The printed pattern's local contrast at each vertex's reference pixel: a frame shows the
         # pattern at a vertex when its own contrast there is a share of this.
-        self.reference_contrast = self.flow.contrast_at(self.flow.reference_gray, tracker.pixels)  # (M,)
+        self.reference_contrast = self.flow.contrast_at(self.flow.contrast(self.flow.reference_gray),
+                                                        tracker.pixels)  # (M,)
 
     @classmethod
     def from_reference(cls, description: SensorDescription, colors, depths, pressures_pa, ray_x, ray_y,
@@ -279,7 +285,8 @@ class BubbleSensor:
         """
         quality = self.config.quality
         rows = sorted(int(r) for r in rows)
-        others = [k for k in range(recording.n_frames) if k not in set(rows)]
+        chosen = set(rows)
+        others = [k for k in range(recording.n_frames) if k not in chosen]
         if not others or quality.reference_check_frames == 0:
             return
         picks = np.unique(np.linspace(0, len(others) - 1, min(quality.reference_check_frames, len(others)))
@@ -365,7 +372,8 @@ class BubbleSensor:
         depth = check_depth(depth, self.image_shape, unit_m=self.description.depth_unit_m)
         gray = self.flow.gray(color)
         quality, tracker = self.config.quality, self.tracker
-        pattern = self.flow.contrast_at(gray, tracker.pixels) > quality.texture_ratio * self.reference_contrast
+        contrast = self.flow.contrast(gray)  # one map, sampled at the reference and the tracked pixels
+        pattern = self._pattern_seen(contrast, tracker.pixels)
         if self._share(pattern) < quality.min_seen_fraction:
             depth_valid = tracker.visible & np.isfinite(window_depth(depth, tracker.pixels, tracker.config))
             nothing = np.zeros(self.model.n_vertices, dtype=bool)
@@ -374,8 +382,7 @@ class BubbleSensor:
         warm = self.flow.warm_state()
         pixel_flow = self.flow.sample(self.flow.flow_of_gray(gray), tracker.pixels)
         observation = tracker.observe(pixel_flow, depth)
-        pattern = self.flow.contrast_at(gray, tracker.pixels + pixel_flow) > (
-            quality.texture_ratio * self.reference_contrast)
+        pattern = self._pattern_seen(contrast, tracker.pixels + pixel_flow)
         verdict = self._verdict(observation, pattern)
         measures = dict(verdict.measures)
         if not verdict.valid and (measures["pattern"] < quality.min_seen_fraction
@@ -385,6 +392,11 @@ class BubbleSensor:
             # came from a good image.
             self.flow.restore(warm)
         return dataclasses.replace(observation, quality=verdict)
+
+    def _pattern_seen(self, contrast: np.ndarray, pixels: np.ndarray) -> np.ndarray:
+        """(M,) bool: the vertices whose pixels (M, 2) show the printed pattern in a frame whose
+        `DenseFlow.contrast` map is ``contrast`` (see `QualityConfig.texture_ratio`)."""
+        return self.flow.contrast_at(contrast, pixels) > self.config.quality.texture_ratio * self.reference_contrast
 
     def _share(self, mask: np.ndarray) -> float:
         """The share of the reference-visible vertices in ``mask``."""

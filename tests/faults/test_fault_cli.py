@@ -59,6 +59,10 @@ def test_a_dataset_without_its_sample_count_is_named(gelsight_dataset, tmp_path,
     (OSError(28, "No space left on device"), 1, ("tars estimate: error: [Errno 28] No space left on device",)),
     (KeyError("samples"), 1, ("tars estimate: unexpected error: KeyError: 'samples'", "TARS_TRACEBACK=1")),
     (MemoryError(), 1, ("tars estimate: error: out of memory",)),
+    (ModuleNotFoundError("No module named 'torch'", name="torch"), 1,  # an extra imported by the work itself
+     ("tars estimate: error: this command needs an optional part that is not installed", "pip install")),
+    (ModuleNotFoundError("No module named 'tactile.gone'", name="tactile.gone"), 1,  # ours: a bug, not an extra
+     ("tars estimate: unexpected error: ModuleNotFoundError", "TARS_TRACEBACK=1")),
 ])
 def test_other_failures_end_with_one_line(tmp_path, capsys, monkeypatch, error, code, fragments):
     def fails(args):

@@ -2,6 +2,7 @@
 and the field: the calibration JSON as strictly as the sensor description, and mesh sizes bounded."""
 
 import json
+import re
 import time
 
 import numpy as np
@@ -32,6 +33,9 @@ def mount(key, value):
     (lambda d: d.update(front_end="x"), "front_end", "a JSON object"),
     (lambda d: d["front_end"]["flow"].update(scal=0.5), "front_end.flow", "unknown field(s) ['scal']"),
     (lambda d: d["front_end"]["flow"].update(scale=7.0), "front_end.flow", "flow scale: expected a factor in [0.1, 1]"),
+    (lambda d: d["front_end"]["lift"].update(window=3.5), "front_end.lift", "window: expected an integer in [0, 50]"),
+    (lambda d: d["front_end"]["lift"].update(max_displacement_m=float("nan")), "front_end.lift",
+     "max_displacement_m: expected a finite number in (0, 1] m"),
     (lambda d: d["config"].update(reference_frames=[-1]), "config", "reference_frames: expected one or more rows"),
     (lambda d: d["data"][0].update(rows="4:20"), "data[0].rows", "a list of integers"),
     (lambda d: d.update(sensor=None), "sensor", "a non-empty string"),
@@ -42,6 +46,37 @@ def test_calibration_fields_are_checked_by_name(tmp_path, edit, field, expected)
         Calibration.load(path)
     message = str(caught.value)
     assert message.startswith(f"{path}: {field}") and expected in message, message
+
+
+@pytest.mark.parametrize("settings, field", [
+    ({"stiffness_bounds": (5.0, 2.0e5)}, "stiffness_bounds: expected 10 <= low < high <= 100000 N/m"),
+    ({"sparsity_scales_m": (0.0, 0.5)}, "sparsity_scales_m: expected values in [0, 0.1] m"),
+])
+def test_a_fit_is_refused_the_ranges_its_calibration_could_not_be_read_back_with(settings, field):
+    """`Calibration.load` bounds stiffness and lambda * E*t: a search beyond them is refused up front,
+    not after minutes of fitting that write a file no command can read."""
+    from calibration.bubble import CalibrationConfig
+
+    with pytest.raises(ValueError, match=re.escape(field)):
+        CalibrationConfig(**settings)
+
+
+def test_whole_numbers_written_as_floats_are_taken_as_counts(tmp_path):
+    """A file's 3.0 px window and 12.0 reference check frames are accepted and used as integers
+    (the reference check's frame picks and the depth windows index with them)."""
+    from tactile.bubble import BubbleSensor, open_recording
+
+    def edit(d):
+        d["front_end"]["lift"].update(window=3.0, border=4.0)
+        d["front_end"].setdefault("quality", {})["reference_check_frames"] = 12.0
+
+    calibration = Calibration.load(edited_json(SIM_CALIBRATION, tmp_path / "cal.json", edit))
+    config = calibration.front_end_config()
+    assert [type(v) for v in (config.lift.window, config.lift.border, config.quality.reference_check_frames)] == [
+        int, int, int]
+    recording = open_recording(SIM_RECORDING)
+    description = calibration.sensor_description(load_sensor(SIM_SENSOR))
+    BubbleSensor.from_recording(recording, description, calibration.reference_rows(recording), config=config)
 
 
 def test_a_bad_calibration_stops_the_command_with_one_line(tmp_path, capsys):
