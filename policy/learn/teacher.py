@@ -1,13 +1,23 @@
 """Training a SAC teacher on a task's privileged state (stable-baselines3), resumably.
 
 Reads top to bottom: the environment seen by the learner (the flattened ``state``, episodes on
-the teacher seed block), the scripted demonstrations put beside the online replay (sampled
+the teacher seed block, the success reward raised to ``success_reward``), the scripted demonstrations put beside the online replay (sampled
 50/50, LayerNorm critics: RLPD's recipe for learning from demonstrations), then SB3's SAC,
 trained in chunks between which the run evaluates itself on fixed seeds, logs, checkpoints
 and keeps its best policy. A run stopped at any point resumes from its last checkpoint
 (model, replay buffer, episode counter, log) and reaches the same total.
 
 Output folder::
+
+Why the learner's success reward differs from the environment's: SB3 bootstraps through the
+time limit (a truncated episode is not terminal), and the state carries no clock, so to the
+critic an episode that hovers just short of success earns its shaping, up to 1 a step, for
+ever: up to ``1 / (1 - gamma)``, 100 at gamma 0.99. The environment's success pays
+``horizon - t`` (right for episode returns), which is less than that for any success after
+step ``horizon - 100``, and Lift's horizon is 120: measured, a teacher trained on it plateaued
+near 60% success with its failures holding the object 7-9 cm up. The learner is paid
+``success_reward`` (default ``2 / (1 - gamma)``) on the step that succeeds instead, twice what
+any sequence of steps that do not succeed can be worth to it.
 
     teacher.zip          the best policy so far (SB3 SAC, no replay): what `TeacherPolicy` loads
     config.json          task, TeacherConfig, command, steps and wall time at the best policy
@@ -50,6 +60,7 @@ class TeacherConfig:
         learning_rate: Adam learning rate of actor, critics and entropy coefficient.
         batch_size: transitions per gradient step.
         gamma: discount factor.
+        success_reward: reward the learner gets on the step that succeeds (0: ``2 / (1 - gamma)``).
         tau: Polyak coefficient of the target critics.
         hidden: widths of the hidden layers of the actor and of each critic.
         layer_norm: LayerNorm after each hidden layer of the critics.
@@ -69,6 +80,7 @@ class TeacherConfig:
     learning_rate: float = 3e-4
     batch_size: int = 256
     gamma: float = 0.99
+    success_reward: float = 0.0
     tau: float = 0.005
     hidden: tuple = (256, 256)
     layer_norm: bool = True
@@ -95,8 +107,16 @@ class TeacherConfig:
         if not (self.learning_rate > 0 and 0 < self.gamma < 1 and 0 < self.tau <= 1 and self.demo_noise >= 0):
             raise ValueError(f"learning_rate > 0, 0 < gamma < 1, 0 < tau <= 1, demo_noise >= 0 expected; got "
                              f"{self.learning_rate!r}, {self.gamma!r}, {self.tau!r}, {self.demo_noise!r}")
+        if not (np.isfinite(self.success_reward) and self.success_reward >= 0):
+            raise ValueError(f"success_reward: expected a finite reward >= 0 (0: 2 / (1 - gamma)), got "
+                             f"{self.success_reward!r}")
         if not self.hidden or any(int(h) != h or h < 1 for h in self.hidden):
             raise ValueError(f"hidden: expected positive layer widths, got {self.hidden!r}")
+
+    @property
+    def learner_success_reward(self) -> float:
+        """The reward the learner sees on a succeeding step."""
+        return self.success_reward or 2.0 / (1.0 - self.gamma)
 
     @classmethod
     def from_dict(cls, data: dict) -> "TeacherConfig":
@@ -130,13 +150,27 @@ class SeededResets(gym.Wrapper):
         return self.env.reset(seed=episode_seed, options=options)
 
 
-def learner_env(task: str, run_seed: int, episodes_started: int = 0):
-    """The training environment: state mode, seeded resets, flattened state, SB3's Monitor."""
+class SuccessReward(gym.RewardWrapper):
+    """Pays ``value`` on the step that succeeds (the environment's reward elsewhere)."""
+
+    def __init__(self, env, value: float):
+        super().__init__(env)
+        self.value = value
+
+    def step(self, action):
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        return observation, self.value if info["is_success"] else reward, terminated, truncated, info
+
+
+def learner_env(task: str, config: TeacherConfig, episodes_started: int = 0):
+    """The training environment: state mode, seeded resets, the learner's success reward,
+    flattened state, SB3's Monitor (whose episode returns are therefore the learner's)."""
     from stable_baselines3.common.monitor import Monitor
 
     from policy.rollout.episodes import make_env
 
-    return Monitor(StateObservation(SeededResets(make_env(task, "state"), run_seed, episodes_started)))
+    env = SeededResets(make_env(task, "state"), config.seed, episodes_started)
+    return Monitor(StateObservation(SuccessReward(env, config.learner_success_reward)))
 
 
 def evaluate_model(model, task: str, episodes: int) -> dict:
@@ -214,7 +248,7 @@ def train_teacher(task: str, config: TeacherConfig, out, resume: bool = False, c
     if resume:
         state = _resumable_state(checkpoint, task, config)
         state.setdefault("resumed_with", []).append(command)
-        env = learner_env(task, config.seed, state["episodes"])
+        env = learner_env(task, config, state["episodes"])
         model = SAC.load(checkpoint / "model.zip", env=env, device="cpu")
         model.load_replay_buffer(checkpoint / "replay.pkl")
     else:
@@ -224,7 +258,7 @@ def train_teacher(task: str, config: TeacherConfig, out, resume: bool = False, c
         demonstrations = None
         if config.demonstrations:
             demonstrations = _demonstrations(task, config, progress)
-        env = learner_env(task, config.seed)
+        env = learner_env(task, config)
         model = build_model(task, config, env, demonstrations)
         state = {"task": task, "config": asdict(config), "steps": 0, "episodes": 0, "wall_s": 0.0, "log": [],
                  "best": None, "command": command,
@@ -279,6 +313,8 @@ def _demonstrations(task: str, config: TeacherConfig, progress: bool) -> dict:
     from policy.learn.demonstrations import scripted_transitions
 
     demonstrations = scripted_transitions(task, config.demonstrations, config.demo_noise, progress)
+    succeeded = demonstrations["dones"] > 0  # episodes end early only on success
+    demonstrations["rewards"][succeeded] = config.learner_success_reward
     if not demonstrations["successes"].any():
         raise ValueError(f"demonstrations: none of the {config.demonstrations} scripted {task} episodes "
                          "succeeded; the scripted controller or the task is broken")
