@@ -62,11 +62,6 @@ class TeacherPolicy:
                                        deterministic=self.deterministic)
         return action.astype(np.float64)
 
-    def actions(self, states: np.ndarray) -> np.ndarray:
-        """(N, ACTION_DIM) actions for (N, STATE_DIM) states, batched."""
-        action, _ = self.model.predict(np.asarray(states, dtype=np.float32), deterministic=self.deterministic)
-        return action.astype(np.float64)
-
 
 def load_policy(name: str, env, deterministic: bool = True):
     """``"scripted"`` or a teacher path -> a policy for ``env`` (a `policy.envs` task)."""

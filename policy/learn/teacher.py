@@ -175,24 +175,18 @@ def learner_env(task: str, config: TeacherConfig, episodes_started: int = 0):
 
 def evaluate_model(model, task: str, episodes: int) -> dict:
     """Deterministic episodes of ``model`` on the teacher-evaluation seeds: success rate, mean
-    return and mean length."""
-    from policy.rollout.episodes import make_env
+    return and mean length (`policy.rollout.run_episode`, the environment's own reward)."""
+    from policy.rollout.episodes import make_env, run_episode
+
+    def act(observation):
+        return model.predict(observation["state"].astype(np.float32), deterministic=True)[0]
 
     env = make_env(task, "state")
-    successes, returns, lengths = [], [], []
-    for k in range(episodes):
-        observation, info = env.reset(seed=seed_ranges.TEACHER_EVALUATION + k)
-        total, steps, done = 0.0, 0, False
-        while not done:
-            action, _ = model.predict(observation["state"].astype(np.float32), deterministic=True)
-            observation, reward, terminated, truncated, info = env.step(action)
-            total, steps, done = total + reward, steps + 1, terminated or truncated
-        successes.append(bool(info["is_success"]))
-        returns.append(total)
-        lengths.append(steps)
+    runs = [run_episode(env, act, seed_ranges.TEACHER_EVALUATION + k, task, "training") for k in range(episodes)]
     env.close()
-    return {"success": float(np.mean(successes)), "return": float(np.mean(returns)),
-            "length": float(np.mean(lengths))}
+    return {"success": float(np.mean([e.success for e in runs])),
+            "return": float(np.mean([e.discounted_return() for e in runs])),
+            "length": float(np.mean([e.length for e in runs]))}
 
 
 def build_model(task: str, config: TeacherConfig, env, demonstrations: dict | None):
