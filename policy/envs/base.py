@@ -38,14 +38,20 @@ Observation (a dict; ``obs_mode="state"`` keeps only the first two keys):
   ``tactile_mask`` (2, K) int8 (K = ``GelSightPadConfig.num_points``, 64), and
   ``tactile_wrench`` (2, 6) N, N*m, left pad first.
 
+``tactile_source="gelsight"`` (full mode only; the state mode rejects it) reads each pad through
+the sensor model instead of the ray-cast geometry (``tactile.sim.gelsight_sensing``): contact
+points from its rendered image against a reference image captured at every reset (on the gel
+plane, ``z = 0``), ``tactile_wrench`` from the wrench CNN; ``state``'s pad forces stay the
+simulator's.
+
 ``info`` carries ``is_success`` (plain data only, so the episode's infos compare and copy
 like any gymnasium info). In full mode ``env.unwrapped.readings`` holds the two pads'
 ``TactileReading``s of the latest observation.
 
 Randomness: ``reset(seed=s)`` seeds the task's generator (placements, goals: ``np_random``)
 and, from a spawned child of ``SeedSequence(s)``, a separate sensor-noise generator (the
-tactile contact points and the cloud's sampling), so a seed fixes the episode whatever the
-observation mode, also over later unseeded resets.
+tactile contact points, the cloud's sampling, the GelSight source's image noise), so a seed
+fixes the episode whatever the observation mode, also over later unseeded resets.
 """
 
 from __future__ import annotations
@@ -75,6 +81,7 @@ HOME_QUAT = (0.0, 1.0, 0.0, 0.0)  # tool z pointing down, tool x along world x
 HOME_SEED = (np.pi, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0)  # rad, IK seed of the home pose
 SETTLE_TIME = 0.2  # s of physics after placing the objects, before the first observation
 REACH_SCALE = 10.0  # 1/m, of the reaching term 1 - tanh(REACH_SCALE * d)
+TACTILE_SOURCES = ("oracle", "gelsight")  # pad readings from the ray-cast geometry, or from the sensor model
 
 
 def state_slices() -> dict[str, slice]:
@@ -111,6 +118,7 @@ class TarsEnv(gym.Env):
     ``horizon``: steps of the time limit (default: the task's registered
     ``max_episode_steps``); the succeeding step is paid for the steps left of it. Pass the
     same value as ``max_episode_steps`` when overriding the time limit in ``gymnasium.make``.
+    ``tactile_source``: one of ``TACTILE_SOURCES`` (see the module docstring).
     """
 
     default_horizon = 100
@@ -119,11 +127,17 @@ class TarsEnv(gym.Env):
 
     def __init__(self, obs_mode: str = "full", cloud: CloudConfig | None = None,
                  control: ControlConfig | None = None, robot: RobotConfig | None = None,
-                 render_mode: str | None = None, horizon: int | None = None):
+                 render_mode: str | None = None, horizon: int | None = None,
+                 tactile_source: str = "oracle"):
         if obs_mode not in ("full", "state"):
             raise ValueError(f"obs_mode: expected 'full' or 'state', got {obs_mode!r}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode: expected None or 'rgb_array', got {render_mode!r}")
+        if not isinstance(tactile_source, str) or tactile_source not in TACTILE_SOURCES:
+            raise ValueError(f"tactile_source: expected one of {TACTILE_SOURCES}, got {tactile_source!r}")
+        if tactile_source != "oracle" and obs_mode != "full":
+            raise ValueError(f"tactile_source: {tactile_source!r} needs obs_mode='full' (the state observation "
+                             f"has no tactile readings), got obs_mode={obs_mode!r}")
         horizon = self.default_horizon if horizon is None else horizon
         if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
             raise ValueError(f"horizon: expected a positive integer (the time limit, steps), got {horizon!r}")
@@ -147,6 +161,12 @@ class TarsEnv(gym.Env):
         self.controller = EndEffectorController(self.model, self.control_config)
         self.pads = tuple(GelSightPad(self.model, name, self.robot_config.pad) for name in PADS)
         self.camera = DepthCamera(self.model, self.cloud_config) if obs_mode == "full" else None
+        self.tactile_source = tactile_source
+        self._gelsight = None
+        if tactile_source == "gelsight":
+            from tactile.sim.gelsight_sensing import GelSightSensing  # torch and OpenCV: only for this source
+
+            self._gelsight = GelSightSensing(self.pads)
         self._arm_qpos = np.array([self.model.joint(n).qposadr[0] for n in JOINTS])
         self._arm_dof = np.array([self.model.joint(n).dofadr[0] for n in JOINTS])
         self._finger_qpos = np.array([self.model.joint(n).qposadr[0] for n in FINGERS])
@@ -247,9 +267,16 @@ class TarsEnv(gym.Env):
     def _read_pad(self, index: int, rng: np.random.Generator) -> TactileReading:
         """Pad ``index``'s reading. The gel can only be indented by a geom that penetrates it,
         which MuJoCo reports as a contact, so a pad without contacts reads no contact without
-        casting its rays (the same frame the rays would give)."""
+        casting its rays (the same frame the rays would give); with the GelSight source it reads
+        its reference image against itself, without rendering (see
+        ``tactile.sim.gelsight_sensing``)."""
         pad, body = self.pads[index], self._pad_bodies[index]
-        if np.any(self._contact_bodies() == body):
+        touching = bool(np.any(self._contact_bodies() == body))
+        if self._gelsight is not None:
+            if touching:
+                return self._gelsight.read(index, self.data, rng)
+            return self._gelsight.read_untouched(index, self.data)
+        if touching:
             return pad.read(self.data, rng)
         empty = np.zeros(pad.config.geometry.grid_shape)
         frame = frame_from_height_map(empty, np.zeros(6), pad.config, rng, pad.pose(self.data))
@@ -303,6 +330,8 @@ class TarsEnv(gym.Env):
         super().reset(seed=seed)
         if seed is not None or self._noise_rng is None:
             self._noise_rng = np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
+        if self._gelsight is not None:
+            self._gelsight.capture_references(self._noise_rng)  # the gripper is open: the gel untouched
         self._elapsed = 0
         model, data = self.model, self.data
         mujoco.mj_resetData(model, data)
