@@ -35,8 +35,12 @@ COMMANDS = [
      "evaluate the GelSight pipeline on a dataset"),
     (("train", "teacher"), "policy.commands", "add_train_teacher_arguments", "run_train_teacher",
      "train a SAC teacher on a task's privileged state (resumable)"),
+    (("train", "vta"), "policy.student_commands", "add_train_vta_arguments", "run_train_vta",
+     "train the visuo-tactile affordance network (VTA) on a teacher's rollouts (resumable)"),
+    (("train", "student"), "policy.student_commands", "add_train_student_arguments", "run_train_student",
+     "distil a teacher into the point-cloud student (VTP) with DAgger (resumable)"),
     (("evaluate", "policy"), "policy.commands", "add_evaluate_policy_arguments", "run_evaluate_policy",
-     "evaluate a policy (scripted or a teacher) on seeded episodes"),
+     "evaluate a policy (scripted, a teacher or a student) on seeded episodes"),
     (("render",), "policy.envs.commands", "add_render_arguments", "run_render",
      "render an episode of a manipulation task (scripted controller) to PNG frames"),
 ]

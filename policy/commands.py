@@ -47,13 +47,18 @@ def add_evaluate_policy_arguments(parser: argparse.ArgumentParser) -> None:
     """``tars evaluate policy --task T --policy PATH|scripted --episodes N --seed S --out DIR``."""
     parser.add_argument("--task", choices=_task_choices(), required=True, help="which TARS task")
     parser.add_argument("--policy", required=True,
-                        help="'scripted' (the task's scripted controller) or a teacher folder or zip")
+                        help="'scripted' (the task's scripted controller), a teacher folder or zip, or a student folder")
     parser.add_argument("--episodes", type=int, default=100, help="episodes to run (default: 100)")
     parser.add_argument("--seed", type=int, default=0,
                         help="first episode seed; episodes use seed, seed+1, ... (evaluation seeds lie below "
                              "10,000,000: training uses the blocks above, see policy.seeds)")
     parser.add_argument("--out", type=Path, required=True, help="output folder")
-    parser.add_argument("--sample", action="store_true", help="sample actions instead of acting deterministically")
+    parser.add_argument("--sample", action="store_true",
+                        help="sample actions (a teacher's Gaussian, a student's mixture) instead of acting "
+                             "deterministically (a student: its most likely component's mean)")
+    parser.add_argument("--downsample", type=int, default=1, metavar="K",
+                        help="a student reads K times fewer cloud points and tactile slots, same weights "
+                             "(the DS test: 4); default 1")
     parser.add_argument("--ray", default=None, metavar="ADDRESS",
                         help="run the episodes on Ray: 'auto' (a running cluster), 'local' (start one here) "
                              "or a cluster address")
@@ -65,7 +70,7 @@ def run_evaluate_policy(args: argparse.Namespace) -> int:
     from policy.rollout.episodes import PolicySpec
 
     name = args.policy if args.policy == "scripted" else str(Path(args.policy))
-    summary, episodes = evaluate(args.task, PolicySpec(name, deterministic=not args.sample), args.episodes,
+    summary, episodes = evaluate(args.task, PolicySpec(name, deterministic=not args.sample, downsample=args.downsample), args.episodes,
                                  args.seed, ray_address=args.ray)
     written = write_evaluation(args.out, summary, episodes, command=command_line())
     print(markdown_table(summary), end="")

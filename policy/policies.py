@@ -6,7 +6,8 @@ dict (an (ACTION_DIM,) float array in [-1, 1]); one that keeps state across step
 ``observation["state"]``; students read only the cloud and proprioception.
 
 `load_policy` turns a command-line name into a policy: ``scripted`` (the task's scripted
-controller) or the path of a teacher folder (``teacher.zip`` inside) or zip file.
+controller), the path of a teacher folder (``teacher.zip`` inside) or zip file, or a student
+folder (``student.pt`` inside, `policy.student.student`).
 """
 
 from __future__ import annotations
@@ -64,7 +65,12 @@ class TeacherPolicy:
 
 
 def load_policy(name: str, env, deterministic: bool = True):
-    """``"scripted"`` or a teacher path -> a policy for ``env`` (a `policy.envs` task)."""
+    """``"scripted"``, a teacher path or a student folder -> a policy for ``env`` (a
+    `policy.envs` task; a student needs it in full mode with its cloud)."""
+    from policy.student.student import StudentPolicy, is_student_folder
+
     if name == "scripted":
         return ScriptedPolicy(env)
+    if is_student_folder(name):
+        return StudentPolicy(name, deterministic=deterministic)
     return TeacherPolicy(name, deterministic=deterministic)

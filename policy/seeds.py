@@ -11,7 +11,9 @@ seeds                  used by
 10,000,000 + ...       teacher training episodes: ``+ 100,000 * seed + k``
 20,000,000 + k         scripted demonstrations put in a teacher's replay buffer
 30,000,000 + k         a teacher's own evaluations while it trains (checkpoint choice)
-40,000,000 + ...       student (DAgger) collection
+40,000,000 + k         student (DAgger) collection episodes
+45,000,000 + k         teacher episodes recorded to train an affordance network (VTA)
+50,000,000 + k         a student's own evaluations while it trains (checkpoint choice)
 =====================  ==========================================================
 """
 
@@ -23,6 +25,8 @@ TEACHER_RUN_STRIDE = 100_000  # episodes a teacher run may use per training seed
 DEMONSTRATIONS = 20_000_000
 TEACHER_EVALUATION = 30_000_000
 STUDENT_COLLECTION = 40_000_000
+AFFORDANCE_EPISODES = 45_000_000
+STUDENT_EVALUATION = 50_000_000
 
 
 def teacher_episode_seed(run_seed: int, episode: int) -> int:

@@ -19,16 +19,29 @@ RISE = 0.01  # m above its resting height at which a lifted object counts as ris
 
 @dataclass(frozen=True)
 class PolicySpec:
-    """What to run, by name, so that a worker process can build it: ``"scripted"`` or a
-    teacher path (`policy.policies.load_policy`), acting deterministically or sampling."""
+    """What to run, by name, so that a worker process can build it: ``"scripted"``, a teacher
+    path or a student folder (`policy.policies.load_policy`), acting deterministically or
+    sampling; a student reads ``downsample`` times fewer cloud points (the DS test)."""
 
     name: str
     deterministic: bool = True
+    downsample: int = 1
 
     def build(self, env):
         from policy.policies import load_policy
 
         return load_policy(self.name, env, deterministic=self.deterministic)
+
+    def environment(self) -> tuple[str, dict]:
+        """(observation mode, environment keywords) the policy needs: the privileged state for
+        the scripted controllers and teachers, full mode with its cloud for a student."""
+        from policy.student.student import is_student_folder, student_environment
+
+        if self.name != "scripted" and is_student_folder(self.name):
+            return student_environment(self.name, self.downsample)
+        if self.downsample != 1:
+            raise ValueError(f"downsample: only a student reads a cloud; {self.name!r} is not a student folder")
+        return "state", {}
 
 
 @dataclass(frozen=True)
@@ -97,16 +110,21 @@ def make_env(task: str, obs_mode: str = "state", **kwargs):
     return gym.make(env_id(task), obs_mode=obs_mode, **kwargs)
 
 
-def run_episode(env, policy, seed: int, task: str, policy_name: str) -> Episode:
-    """Reset ``env`` with ``seed`` and run ``policy`` until the episode ends."""
+def run_episode(env, policy, seed: int, task: str, policy_name: str, observe=None) -> Episode:
+    """Reset ``env`` with ``seed`` and run ``policy`` until the episode ends; ``observe``, if
+    given, is called with every observation (the first after reset included)."""
     if hasattr(policy, "reset"):
         policy.reset()
     observation, info = env.reset(seed=int(seed))
+    if observe is not None:
+        observe(observation)
     states, actions, rewards = [observation["state"].copy()], [], []
     terminated = truncated = False
     while not (terminated or truncated):
         action = np.asarray(policy(observation), dtype=np.float64)
         observation, reward, terminated, truncated, info = env.step(action)
+        if observe is not None:
+            observe(observation)
         states.append(observation["state"].copy())
         actions.append(action)
         rewards.append(float(reward))
@@ -118,21 +136,23 @@ def run_episode(env, policy, seed: int, task: str, policy_name: str) -> Episode:
 class EpisodeWorker:
     """An environment and a policy, running episodes by seed (the body of a Ray actor)."""
 
-    def __init__(self, task: str, spec: PolicySpec, obs_mode: str = "state", env_kwargs: dict | None = None):
+    def __init__(self, task: str, spec: PolicySpec):
         import torch
 
         torch.set_num_threads(1)
         self.task, self.spec = task, spec
-        self.env = make_env(task, obs_mode, **(env_kwargs or {}))
+        obs_mode, env_kwargs = spec.environment()
+        self.env = make_env(task, obs_mode, **env_kwargs)
         self.policy = spec.build(self.env.unwrapped)
 
     def run(self, seed: int) -> Episode:
         return run_episode(self.env, self.policy, seed, self.task, self.spec.name)
 
 
-def collect(task: str, spec: PolicySpec, seeds, obs_mode: str = "state", env_kwargs: dict | None = None,
-            ray_address: str | None = None, progress: bool = True) -> list[Episode]:
-    """Episodes of ``spec`` on ``task``, one per seed, in the order of ``seeds``.
+def collect(task: str, spec: PolicySpec, seeds, ray_address: str | None = None,
+            progress: bool = True) -> list[Episode]:
+    """Episodes of ``spec`` on ``task``, one per seed, in the order of ``seeds``, in the
+    observation mode the policy reads (`PolicySpec.environment`).
 
     Args:
         ray_address: None runs here, in this process; ``"auto"``, ``"local"`` or a cluster
@@ -143,13 +163,13 @@ def collect(task: str, spec: PolicySpec, seeds, obs_mode: str = "state", env_kwa
 
     seeds = [int(s) for s in seeds]
     if ray_address is None:
-        worker = EpisodeWorker(task, spec, obs_mode, env_kwargs)
+        worker = EpisodeWorker(task, spec)
         return [worker.run(seed) for seed in progress_bar(seeds, desc=f"{task} episodes", unit="episode",
                                                         disable=not progress)]
-    return _collect_on_ray(task, spec, seeds, obs_mode, env_kwargs, ray_address, progress)
+    return _collect_on_ray(task, spec, seeds, ray_address, progress)
 
 
-def _collect_on_ray(task, spec, seeds, obs_mode, env_kwargs, address, progress) -> list[Episode]:
+def _collect_on_ray(task, spec, seeds, address, progress) -> list[Episode]:
     import ray
     from ray.util import ActorPool
 
@@ -160,7 +180,7 @@ def _collect_on_ray(task, spec, seeds, obs_mode, env_kwargs, address, progress) 
                  log_to_driver=False, configure_logging=False)
     workers = max(1, min(len(seeds), int(ray.available_resources().get("CPU", 1))))
     remote = ray.remote(num_cpus=1)(EpisodeWorker)
-    pool = ActorPool([remote.remote(task, spec, obs_mode, env_kwargs) for _ in range(workers)])
+    pool = ActorPool([remote.remote(task, spec) for _ in range(workers)])
     episodes = []
     bar = progress_bar(total=len(seeds), desc=f"{task} episodes (ray, {workers} actors)", unit="episode",
                        disable=not progress)

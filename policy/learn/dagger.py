@@ -1,0 +1,369 @@
+"""Distilling a teacher into the point-cloud student with DAgger and a replay buffer (resumable).
+
+Reads top to bottom. One environment runs in full observation mode with the student's cloud.
+At every step the teacher labels the visited state with its deterministic action (it reads the
+privileged ``state``; the student never does), and the executed action is the teacher's with
+probability ``beta``, else the student's. The student's inputs (`policy.student.inputs`, with
+the frozen VTA's affordance when there is one) and the teacher's label go into a ring buffer;
+once ``learning_starts`` samples are in, the student (`policy.networks.vtp`) takes one Adam step
+on a uniform batch of the mixture's negative log-likelihood every ``update_every`` environment
+steps. Every ``eval_every`` steps the student alone runs ``eval_episodes`` episodes on the
+student-evaluation seeds; the best evaluation is kept.
+
+Two schedules for ``beta``:
+
+- ``tars``: the TARS code's cycle, beta = 0.6, 0.7, ..., 1.0 on successive updates: the teacher
+  acts on 80% of the steps on average, for ever.
+- ``decay``: beta falls linearly from 1 to 0 over ``beta_decay_steps`` environment steps and
+  stays 0: the run ends with the student in control, visiting the states it will meet alone.
+
+A run resumes from its checkpoint (network, optimiser, buffer, generators, counters, log); the
+episode that was running when it stopped is not resumed: the next one starts.
+
+Output folder::
+
+    student.pt, config.json, vta/   the best student so far (`policy.student.student.StudentPolicy`)
+    reference.json                  a stored observation's network inputs and the student's action on them
+    training.csv                    one row per evaluation: steps, updates, wall time, beta, loss, success
+    learning_curve.png              student success against DAgger steps
+    checkpoint/                     state.pt, buffer.npz: what --resume needs (not shipped)
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import shutil
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from policy import seeds as seed_ranges
+from tactile.files import atomic_path, write_json_atomic, write_text_atomic, write_torch_atomic
+
+LOG_COLUMNS = ("steps", "episodes", "updates", "wall_s", "beta", "loss", "train_success", "eval_success",
+               "eval_return", "eval_length")
+SEED_STRIDE = 1_000_000  # collection episodes per training seed
+
+
+@dataclass(frozen=True)
+class StudentConfig:
+    """Settings of a DAgger run (saved with it).
+
+    Attributes:
+        steps: environment steps of DAgger collection.
+        points: rows of the student cloud (`policy.student.inputs.student_cloud`).
+        beta: ``decay`` (teacher share 1 -> 0, then the student alone) or ``tars`` (0.6-1.0 cycle).
+        beta_decay_steps: environment steps over which ``decay`` brings beta to 0.
+        buffer_size: samples kept (the oldest are overwritten).
+        batch_size: samples per gradient step.
+        learning_rate: Adam learning rate.
+        update_every: environment steps per gradient step.
+        learning_starts: samples collected before the first gradient step.
+        eval_every: environment steps between evaluations (and checkpoints).
+        eval_episodes: student episodes per evaluation, on fixed seeds.
+        sample: the student samples from its mixture (else acts with the most likely mean).
+        hidden: widths of the MLP after the cloud code and proprioception.
+        components: Gaussians in the action mixture.
+        scale_floor: smallest standard deviation of a mixture component (action units).
+        seed: seeds the network, the coin flips, batches and the collection episode block.
+        threads: torch CPU threads.
+    """
+
+    steps: int = 20_000
+    points: int = 640
+    beta: str = field(default="decay", metadata={"choices": ("decay", "tars")})
+    beta_decay_steps: int = 10_000
+    buffer_size: int = 20_000
+    batch_size: int = 64
+    learning_rate: float = 3e-4
+    update_every: int = 1
+    learning_starts: int = 1_000
+    eval_every: int = 2_000
+    eval_episodes: int = 20
+    sample: bool = False
+    hidden: tuple = (512, 512, 512)
+    components: int = 8
+    scale_floor: float = 0.02
+    seed: int = 0
+    threads: int = 2
+
+    def __post_init__(self):
+        from policy.student.inputs import student_cloud
+
+        student_cloud(self.points)
+        for name in ("steps", "beta_decay_steps", "buffer_size", "batch_size", "update_every", "learning_starts",
+                     "eval_every", "eval_episodes", "threads"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name}: expected a positive integer, got {value!r}")
+        if self.beta not in ("decay", "tars"):
+            raise ValueError(f"beta: expected 'decay' or 'tars', got {self.beta!r}")
+        if not 0 <= self.seed < 5:
+            raise ValueError(f"seed: expected an integer in [0, 5) (each picks a block of collection seeds), "
+                             f"got {self.seed!r}")
+        if not self.learning_rate > 0:
+            raise ValueError(f"learning_rate: expected > 0, got {self.learning_rate!r}")
+        if self.learning_starts > self.buffer_size:
+            raise ValueError(f"learning_starts: expected at most buffer_size={self.buffer_size}, got "
+                             f"{self.learning_starts}")
+        self.network_config()  # validates hidden, components and scale_floor
+
+    def network_config(self):
+        from policy.networks.vtp import VTPConfig
+        from policy.student.inputs import PROPRIO_DIM
+
+        return VTPConfig(proprio_dim=PROPRIO_DIM, hidden=tuple(self.hidden), components=self.components,
+                         scale_floor=self.scale_floor)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "StudentConfig":
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
+
+
+def beta_at(config: StudentConfig, steps: int, updates: int) -> float:
+    """The probability that the teacher's action is executed, after ``steps`` environment steps
+    and ``updates`` gradient steps."""
+    if config.beta == "tars":
+        return (6 + updates % 5) / 10
+    return max(0.0, 1.0 - steps / config.beta_decay_steps)
+
+
+class StudentBuffer:
+    """Ring buffer of student inputs and teacher labels (``capacity`` samples of a cloud of
+    ``points`` rows); points and features are kept as float16."""
+
+    def __init__(self, capacity: int, points: int, proprio_dim: int, action_dim: int):
+        self.arrays = {"points": np.zeros((capacity, points, 3), np.float16),
+                       "features": np.zeros((capacity, points, 3), np.float16),
+                       "mask": np.zeros((capacity, points), bool),
+                       "proprio": np.zeros((capacity, proprio_dim), np.float32),
+                       "actions": np.zeros((capacity, action_dim), np.float32)}
+        self.capacity, self.size, self.next = capacity, 0, 0
+
+    def add(self, inputs: dict, action: np.ndarray) -> None:
+        for key, value in inputs.items():
+            self.arrays[key][self.next] = value
+        self.arrays["actions"][self.next] = action
+        self.next = (self.next + 1) % self.capacity
+        self.size = min(self.size + 1, self.capacity)
+
+    def sample(self, rng: np.random.Generator, count: int) -> dict:
+        """A uniform batch as float32 / bool torch tensors."""
+        import torch
+
+        rows = rng.integers(0, self.size, size=count)
+        return {key: torch.as_tensor(value[rows].astype(np.float32) if value.dtype == np.float16 else value[rows])
+                for key, value in self.arrays.items()}
+
+    def save(self, path: Path) -> None:
+        with atomic_path(path) as temporary:
+            np.savez(temporary, size=self.size, next=self.next, **self.arrays)
+
+    def load(self, path: Path) -> None:
+        with np.load(path) as archive:
+            for key in self.arrays:
+                self.arrays[key][...] = archive[key]
+            self.size, self.next = int(archive["size"]), int(archive["next"])
+
+
+def evaluate_student(policy, task: str, episodes: int, points: int) -> dict:
+    """``policy`` (a `StudentNetworkPolicy`) alone on the student-evaluation seeds."""
+    from policy.rollout.episodes import make_env, run_episode
+    from policy.student.inputs import student_cloud
+
+    env = make_env(task, "full", cloud=student_cloud(points))
+    runs = [run_episode(env, policy, seed_ranges.STUDENT_EVALUATION + k, task, "training") for k in range(episodes)]
+    env.close()
+    return {"success": float(np.mean([e.success for e in runs])),
+            "return": float(np.mean([e.discounted_return() for e in runs])),
+            "length": float(np.mean([e.length for e in runs]))}
+
+
+def train_student(task: str, config: StudentConfig, out, teacher: str, vta: str | None = None,
+                  resume: bool = False, command: str = "", progress: bool = True) -> dict:
+    """Distil ``teacher`` (a teacher path, or ``"scripted"``) into a student for ``task`` in
+    ``out`` with DAgger, with the affordance network in folder ``vta`` (None: without);
+    returns the run state.
+
+    Raises:
+        ValueError: ``out`` holds a run and ``resume`` is False; ``resume`` finds no checkpoint
+            or one of another task, teacher, VTA or settings (``steps`` may grow).
+    """
+    import torch
+
+    from policy.networks.vtp import VTPNetwork
+    from policy.policies import load_policy
+    from policy.rollout.episodes import make_env
+    from policy.student.affordance import AffordanceModel
+    from policy.student.inputs import student_cloud
+    from policy.student.student import StudentNetworkPolicy
+    from tactile.progress import progress_bar
+
+    out = Path(out)
+    checkpoint = out / "checkpoint"
+    torch.set_num_threads(config.threads)
+    torch.manual_seed(config.seed)
+    network_config = config.network_config()
+    network = VTPNetwork(network_config)
+    optimiser = torch.optim.Adam(network.parameters(), lr=config.learning_rate)
+    affordance = AffordanceModel.load(vta) if vta else None
+    student = StudentNetworkPolicy(network, affordance, deterministic=not config.sample, seed=config.seed)
+    buffer = StudentBuffer(config.buffer_size, student_cloud(config.points).num_points, network_config.proprio_dim,
+                           network_config.action_dim)
+    rng = np.random.default_rng(config.seed)
+    identity = {"task": task, "teacher": teacher, "vta": vta}
+    if resume:
+        state = _load_checkpoint(checkpoint, identity, config, network, optimiser, rng, buffer, student)
+        state["resumed_with"].append(command)
+    else:
+        if (checkpoint / "state.pt").exists() or (out / "student.pt").exists():
+            raise ValueError(f"out: {str(out)!r} already holds a student run; pass --resume or choose another folder")
+        state = {**identity, "steps": 0, "episodes": 0, "updates": 0, "wall_s": 0.0, "log": [], "best": None,
+                 "command": command, "normalised": False}
+    env = make_env(task, "full", cloud=student_cloud(config.points))
+    expert = load_policy(teacher, env.unwrapped)
+    bar = progress_bar(total=config.steps, initial=state["steps"], desc=f"{task} student (DAgger)", unit="step",
+                       disable=not progress)
+    losses, outcomes = [], []
+    observation, episode_over = None, True
+    chunk_start = time.perf_counter()
+    while state["steps"] < config.steps:
+        if episode_over:
+            if hasattr(expert, "reset"):
+                expert.reset()
+            seed = seed_ranges.STUDENT_COLLECTION + SEED_STRIDE * config.seed + state["episodes"]
+            observation, _ = env.reset(seed=seed)
+            state["episodes"] += 1
+        inputs = student.inputs(observation)
+        label = np.asarray(expert(observation), dtype=np.float64)
+        buffer.add(inputs, label)
+        beta = beta_at(config, state["steps"], state["updates"])
+        action = label if rng.random() < beta else student.act(inputs)
+        observation, _, terminated, truncated, info = env.step(action)
+        episode_over = terminated or truncated
+        if episode_over:
+            outcomes.append(bool(info["is_success"]))
+        state["steps"] += 1
+        if buffer.size >= config.learning_starts and state["steps"] % config.update_every == 0:
+            if not state["normalised"]:
+                network.set_normalisation(torch.as_tensor(buffer.arrays["proprio"][:buffer.size]))
+                state["normalised"] = True
+            losses.append(_update(network, optimiser, buffer.sample(rng, config.batch_size)))
+            state["updates"] += 1
+        bar.update(1)
+        if state["steps"] % config.eval_every == 0 or state["steps"] == config.steps:
+            evaluation = evaluate_student(student, task, config.eval_episodes, config.points)
+            state["wall_s"] += time.perf_counter() - chunk_start
+            chunk_start = time.perf_counter()
+            row = {"steps": state["steps"], "episodes": state["episodes"], "updates": state["updates"],
+                   "wall_s": round(state["wall_s"], 1), "beta": round(beta, 3),
+                   "loss": round(float(np.mean(losses)), 4) if losses else float("nan"),
+                   "train_success": round(float(np.mean(outcomes)), 3) if outcomes else 0.0,
+                   "eval_success": evaluation["success"], "eval_return": round(evaluation["return"], 3),
+                   "eval_length": evaluation["length"]}
+            losses, outcomes = [], []
+            state["log"].append(row)
+            best = state["best"]
+            if best is None or (row["eval_success"], row["eval_return"]) > (best["eval_success"], best["eval_return"]):
+                state["best"] = row
+                _save_student(out, network, config, state, affordance, vta, env)
+            _save_checkpoint(checkpoint, config, network, optimiser, rng, buffer, student, state)
+            _write_log(out, state["log"], task)
+            bar.set_postfix(beta=f"{beta:.2f}", loss=f"{row['loss']:.2f}", eval=f"{row['eval_success']:.2f}")
+            episode_over = True  # evaluation ran its own env; start the next collection episode afresh
+    bar.close()
+    env.close()
+    return state
+
+
+def _update(network, optimiser, batch: dict) -> float:
+    """One Adam step on the mixture's negative log-likelihood of the teacher's actions."""
+    import torch
+
+    network.train()
+    mixture = network(batch["points"], batch["features"], batch["mask"], batch["proprio"])
+    loss = -mixture.log_prob(batch["actions"]).mean()
+    optimiser.zero_grad()
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(network.parameters(), 1.0)
+    optimiser.step()
+    return float(loss)
+
+
+def _save_student(out: Path, network, config: StudentConfig, state: dict, affordance, vta, env) -> None:
+    """The student folder's files for the current network (see the module docstring)."""
+    write_torch_atomic(out / "student.pt", network.state_dict())
+    if affordance is not None and not (out / "vta" / "vta.pt").exists():
+        (out / "vta").mkdir(parents=True, exist_ok=True)
+        for name in ("vta.pt", "config.json"):
+            with atomic_path(out / "vta" / name) as temporary:
+                shutil.copyfile(Path(vta) / name, temporary)
+    write_json_atomic(out / "config.json", {
+        "format_version": 1, "kind": "vtp_student", "task": state["task"], "teacher": state["teacher"],
+        "vta": "vta" if affordance is not None else None, "vta_source": state["vta"], "points": config.points,
+        "network": config.network_config().to_dict(), "config": asdict(config), "command": state["command"],
+        "resumed_with": state.get("resumed_with", []), "best": state["best"],
+        "observation": "full mode: cloud, cloud_features, cloud_mask, proprio, tactile_wrench (policy.student.inputs)"})
+    _write_reference(out, state["task"], config, network, affordance)
+
+
+def _write_reference(out: Path, task: str, config: StudentConfig, network, affordance) -> None:
+    """Evaluation seed 0's first observation's network inputs and the student's deterministic
+    action on them (a test reloads the folder and checks it)."""
+    from policy.rollout.episodes import make_env
+    from policy.student.inputs import student_cloud
+    from policy.student.student import StudentNetworkPolicy
+
+    observation, _ = make_env(task, "full", cloud=student_cloud(config.points)).reset(seed=0)
+    policy = StudentNetworkPolicy(network, affordance, deterministic=True)
+    inputs = policy.inputs(observation)
+    write_json_atomic(out / "reference.json", {
+        "task": task, "seed": 0, "inputs": {key: np.asarray(value, dtype=float).tolist() for key, value in inputs.items()},
+        "action": policy.act(inputs).tolist()})
+
+
+def _save_checkpoint(checkpoint: Path, config, network, optimiser, rng, buffer, student, state) -> None:
+    """Buffer first, then state.pt: a checkpoint without state.pt is partial."""
+    buffer.save(checkpoint / "buffer.npz")
+    write_torch_atomic(checkpoint / "state.pt", {
+        "config": asdict(config), "network": network.state_dict(), "optimiser": optimiser.state_dict(),
+        "rng": rng.bit_generator.state, "sampling": student.generator.get_state(), "state": state})
+
+
+def _load_checkpoint(checkpoint: Path, identity: dict, config, network, optimiser, rng, buffer, student) -> dict:
+    import torch
+
+    try:
+        stored = torch.load(checkpoint / "state.pt", map_location="cpu", weights_only=False)
+    except (OSError, RuntimeError) as error:
+        raise ValueError(f"resume: no readable student checkpoint in {str(checkpoint)!r} ({error})") from error
+    state = stored["state"]
+    if {key: state[key] for key in identity} != identity:
+        raise ValueError(f"resume: the checkpoint in {str(checkpoint)!r} is of {[state[k] for k in identity]}, "
+                         f"not {list(identity.values())} (task, teacher, vta)")
+    given = {k: v for k, v in asdict(config).items() if k != "steps"}
+    kept = {k: v for k, v in asdict(StudentConfig.from_dict(stored["config"])).items() if k != "steps"}
+    if kept != given:
+        raise ValueError(f"resume: settings {sorted(k for k in given if given[k] != kept[k])} differ from the "
+                         "checkpoint's; only steps may change")
+    network.load_state_dict(stored["network"])
+    optimiser.load_state_dict(stored["optimiser"])
+    rng.bit_generator.state = stored["rng"]
+    student.generator.set_state(stored["sampling"])
+    buffer.load(checkpoint / "buffer.npz")
+    state.setdefault("resumed_with", [])
+    return state
+
+
+def _write_log(out: Path, log: list, task: str) -> None:
+    from policy.learn.teacher import plot_learning_curve
+
+    stream = io.StringIO()
+    writer = csv.DictWriter(stream, LOG_COLUMNS, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(log)
+    write_text_atomic(out / "training.csv", stream.getvalue())
+    plot_learning_curve(out / "learning_curve.png", {"student": log}, f"{task} student (DAgger steps)")

@@ -1,0 +1,84 @@
+"""What the student sees, turned into network inputs: the cloud, point features, proprioception.
+
+The student never reads the privileged ``state``. It reads the visuo-tactile cloud (camera
+points above the table plus the two pads' contact points), the robot's proprioception and the
+normal force each GelSight pad measures (its ``tactile_wrench``), as a real robot would.
+
+Clouds. `student_cloud` builds the student's camera cloud from its total row count: the CPU
+default ``CPU_POINTS`` (512 camera points + 128 tactile slots, as Robot Synesthesia) or the
+paper's ``PAPER_POINTS`` (8192 with 128 tactile; above ``DENSE_CAMERA_FROM`` points the camera
+casts 4x the rays so that there are enough distinct hits). Both drop the table plane (points
+below ``TABLE_CLEARANCE``), as the TARS code keeps only points above its table: on the full crop
+the table takes 75-85% of the camera points and the object 0.5-0.7%. ``downsample`` is the "DS"
+test: the same camera and policy with 4x fewer points and tactile slots.
+
+Coordinates. Points enter the networks relative to the measured TCP and divided by
+``POINT_SCALE``: the policy acts in the gripper's neighbourhood, and relative coordinates let one
+grasp generalise over placements.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from policy.envs.base import STATE
+from policy.envs.cloud import CloudConfig
+
+TABLE_CLEARANCE = 0.005  # m, camera points below this height (the table top is z = 0) are dropped
+POINT_SCALE = 0.25  # m, network xyz = (point - TCP) / POINT_SCALE
+FORCE_SCALE = 10.0  # N, pad normal forces enter the proprioception divided by this
+PROPRIO_DIM = 21 + 2  # the env's ``proprio`` and the two pads' normal forces
+CPU_POINTS = 640
+PAPER_POINTS = 8192
+TACTILE_SLOTS = 128
+DENSE_CAMERA_FROM = 2048  # points
+
+
+def student_cloud(points: int = CPU_POINTS, downsample: int = 1) -> CloudConfig:
+    """The student's cloud of ``points`` rows (``TACTILE_SLOTS`` of them tactile), read from a
+    camera that drops the table, with ``downsample`` times fewer rows and tactile slots."""
+    if isinstance(points, bool) or not isinstance(points, int) or points <= TACTILE_SLOTS:
+        raise ValueError(f"points: expected an integer above the {TACTILE_SLOTS} tactile slots, got {points!r}")
+    if isinstance(downsample, bool) or not isinstance(downsample, int) or downsample < 1:
+        raise ValueError(f"downsample: expected a positive integer factor, got {downsample!r}")
+    camera = {"width": 272, "height": 204} if points > DENSE_CAMERA_FROM else {}
+    tactile = 2 * max(1, TACTILE_SLOTS // (2 * downsample))
+    return CloudConfig(num_points=max(points // downsample, tactile + 1), num_tactile=tactile,
+                       crop_low=(0.15, -0.5, TABLE_CLEARANCE), **camera)
+
+
+def pad_normal_forces(observation: dict) -> np.ndarray:
+    """(2,) N, the normal force each pad's reading measures (its wrench presses into the pad: -F_z)."""
+    return np.maximum(0.0, -np.asarray(observation["tactile_wrench"])[:, 2])
+
+
+def proprioception(observation: dict) -> np.ndarray:
+    """(PROPRIO_DIM,) float32: the env's ``proprio`` and the two pads' normal forces / FORCE_SCALE."""
+    return np.concatenate([observation["proprio"], pad_normal_forces(observation) / FORCE_SCALE]).astype(np.float32)
+
+
+def normalised_points(observation: dict) -> np.ndarray:
+    """(N, 3) float32: the cloud relative to the TCP, divided by POINT_SCALE; empty slots at 0."""
+    tcp = np.asarray(observation["proprio"])[STATE["tcp_pos"]]
+    mask = np.asarray(observation["cloud_mask"], dtype=bool)
+    points = (np.asarray(observation["cloud"]) - tcp) / POINT_SCALE
+    return np.where(mask[:, None], points, 0.0).astype(np.float32)
+
+
+def point_features(observation: dict, affordance: np.ndarray | None = None) -> np.ndarray:
+    """(N, 3) float32 ``[affordance, tactile, visual]``; the affordance is 1 on every real point
+    without a VTA (as in the TARS code); all three are 0 on empty slots."""
+    mask = np.asarray(observation["cloud_mask"], dtype=bool)
+    one_hot = np.asarray(observation["cloud_features"], dtype=np.float32)  # [visual, tactile]
+    value = np.ones(len(mask), np.float32) if affordance is None else np.asarray(affordance, np.float32)
+    if value.shape != mask.shape:
+        raise ValueError(f"affordance: expected one value per cloud point {mask.shape}, got {value.shape}")
+    features = np.stack([value, one_hot[:, 1], one_hot[:, 0]], axis=1)
+    return np.where(mask[:, None], features, 0.0).astype(np.float32)
+
+
+def student_inputs(observation: dict, affordance: np.ndarray | None = None) -> dict:
+    """One observation's network inputs: ``points`` (N, 3), ``features`` (N, 3), ``mask`` (N,)
+    bool, ``proprio`` (PROPRIO_DIM,)."""
+    return {"points": normalised_points(observation), "features": point_features(observation, affordance),
+            "mask": np.asarray(observation["cloud_mask"], dtype=bool), "proprio": proprioception(observation)}

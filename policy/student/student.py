@@ -1,0 +1,106 @@
+"""The trained student as a policy: VTA (optional) then VTP on what a real robot sees.
+
+A student folder (written by `policy.learn.dagger.train_student`) holds ``student.pt`` (the
+`VTPNetwork` weights with its proprioception normalisation), ``config.json`` (``kind``
+``"vtp_student"``, the network config, the cloud's point count, the training settings and
+command) and, if it uses an affordance network, ``vta/`` (a copy of that VTA folder), so the
+folder is all a user needs.
+
+Acting: ``deterministic`` returns the mean of the mixture's most likely component; otherwise it
+samples from the mixture (the TARS paper's test-time rule) with its own seeded generator.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from policy.student.inputs import student_cloud, student_inputs
+
+KIND = "vtp_student"
+
+
+def is_student_folder(path) -> bool:
+    """Whether ``path`` is a folder holding a student (``student.pt``)."""
+    return (Path(path) / "student.pt").is_file()
+
+
+def read_student_config(path) -> dict:
+    """A student folder's ``config.json``; ``ValueError`` naming it when unreadable or foreign."""
+    file = Path(path) / "config.json"
+    try:
+        info = json.loads(file.read_text())
+    except (OSError, json.JSONDecodeError) as error:
+        raise ValueError(f"policy: {str(file)!r} is not a readable student config ({error})") from error
+    if info.get("kind") != KIND:
+        raise ValueError(f"policy: {str(path)!r} holds a {info.get('kind')!r}, not a {KIND}")
+    return info
+
+
+def student_environment(path, downsample: int = 1) -> tuple[str, dict]:
+    """(observation mode, environment keywords) the student in folder ``path`` reads: full mode
+    with its cloud, ``downsample`` times fewer points for the DS test."""
+    return "full", {"cloud": student_cloud(int(read_student_config(path)["points"]), downsample)}
+
+
+class StudentNetworkPolicy:
+    """A `VTPNetwork` (and optional affordance model) acting on full observations.
+
+    Args:
+        network: the student network.
+        vta: an `AffordanceModel` or None (affordance 1 on every real point).
+        deterministic: most likely component's mean (True) or a sample of the mixture.
+        seed: seeds the sampling generator.
+    """
+
+    def __init__(self, network, vta=None, deterministic: bool = True, seed: int = 0):
+        import torch
+
+        self.network = network
+        self.vta = vta
+        self.deterministic = deterministic
+        self.generator = torch.Generator().manual_seed(seed)
+
+    def inputs(self, observation: dict) -> dict:
+        """`policy.student.inputs.student_inputs` with this student's affordance."""
+        affordance = None if self.vta is None else self.vta.predict(observation)
+        return student_inputs(observation, affordance)
+
+    def act(self, inputs: dict) -> np.ndarray:
+        """(ACTION_DIM,) float64 action from one observation's network inputs."""
+        import torch
+
+        self.network.eval()
+        batch = {key: torch.as_tensor(value)[None] for key, value in inputs.items()}
+        with torch.no_grad():
+            mixture = self.network(batch["points"], batch["features"], batch["mask"], batch["proprio"])
+        action = mixture.mode() if self.deterministic else mixture.sample(self.generator)
+        return action[0].double().numpy()
+
+    def __call__(self, observation: dict) -> np.ndarray:
+        return self.act(self.inputs(observation))
+
+
+class StudentPolicy(StudentNetworkPolicy):
+    """A shipped or trained student folder as a policy (see the module docstring)."""
+
+    def __init__(self, path, deterministic: bool = True, seed: int = 0):
+        import torch
+
+        from policy.networks.vtp import VTPConfig, VTPNetwork
+        from policy.student.affordance import AffordanceModel
+
+        path = Path(path)
+        info = read_student_config(path)
+        network = VTPNetwork(VTPConfig.from_dict(info["network"]))
+        try:
+            network.load_state_dict(torch.load(path / "student.pt", map_location="cpu", weights_only=True))
+        except (OSError, RuntimeError) as error:
+            raise ValueError(f"policy: {str(path / 'student.pt')!r} does not hold this student's weights "
+                             f"({error})") from error
+        vta = AffordanceModel.load(path / "vta") if info.get("vta") else None
+        super().__init__(network, vta, deterministic, seed)
+        self.name = str(path)
+        self.info = info

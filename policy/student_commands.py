@@ -1,0 +1,85 @@
+"""``tars train vta`` and ``tars train student`` (argparse handlers).
+
+Hyper-parameters are the fields of `policy.learn.vta.VTAConfig` and
+`policy.learn.dagger.StudentConfig` (`tactile.commands`), so a default is written once.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from tactile.commands import add_config_arguments, command_line, config_from_arguments, shipped_data_dir
+
+
+def _add_common(parser: argparse.ArgumentParser, kind: str) -> None:
+    from policy.envs import TASKS
+
+    parser.add_argument("--task", choices=sorted(TASKS), required=True, help="which TARS task")
+    parser.add_argument("--teacher", default=None,
+                        help="teacher folder, or 'scripted' (default: the shipped data/policies/TASK/teacher)")
+    parser.add_argument("--out", type=Path, default=None, help=f"output folder (default: out/{kind}/TASK)")
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+
+
+def _teacher(args) -> str:
+    if args.teacher is not None:
+        return args.teacher if args.teacher == "scripted" else str(Path(args.teacher))
+    shipped = shipped_data_dir() / "policies" / args.task / "teacher"
+    if not (shipped / "teacher.zip").is_file():
+        raise ValueError(f"teacher: no shipped {args.task} teacher at {str(shipped)!r}; pass --teacher PATH "
+                         "(a `tars train teacher` folder) or --teacher scripted")
+    return str(shipped)
+
+
+def add_train_vta_arguments(parser: argparse.ArgumentParser) -> None:
+    """``tars train vta --task T [--teacher PATH] [--label contact|hindsight] [--out DIR] [--resume] ...``."""
+    from policy.learn.vta import VTAConfig
+
+    _add_common(parser, "vta")
+    add_config_arguments(parser.add_argument_group("training (VTAConfig)"), VTAConfig)
+
+
+def run_train_vta(args: argparse.Namespace) -> int:
+    """Record, label and train a VTA; print its held-out metrics."""
+    from policy.learn.vta import VTAConfig, train_vta
+
+    config = config_from_arguments(VTAConfig, args)
+    out = args.out or Path("out/vta") / f"{args.task}-{config.label}"
+    info = train_vta(args.task, config, out, _teacher(args), resume=args.resume, command=command_line())
+    own = info["metrics"]["own"]
+    print(f"{args.task} VTA ({config.label} label): {info['steps']} steps, {info['wall_s'] / 60:.1f} min; held-out "
+          f"AUROC {own['auroc']:.3f}, precision {own['precision']:.3f}, recall {own['recall']:.3f} at 0.5 "
+          f"({own['positives']} positives of {own['points']} points)")
+    if "camera_hindsight" in info["metrics"]:
+        camera = info["metrics"]["camera_hindsight"]
+        print(f"  camera points against the hindsight label: AUROC {camera['auroc']:.3f}, precision "
+              f"{camera['precision']:.3f}, recall {camera['recall']:.3f}")
+    print(f"wrote {out / 'vta.pt'}, {out / 'config.json'}, {out / 'training.csv'}, {out / 'affordance.png'}")
+    return 0
+
+
+def add_train_student_arguments(parser: argparse.ArgumentParser) -> None:
+    """``tars train student --task T [--teacher PATH] [--vta PATH] [--points N] [--out DIR] [--resume] ...``."""
+    from policy.learn.dagger import StudentConfig
+
+    _add_common(parser, "students")
+    parser.add_argument("--vta", default=None, help="affordance network folder (`tars train vta`); default: none "
+                                                    "(affordance 1 on every point)")
+    add_config_arguments(parser.add_argument_group("training (StudentConfig)"), StudentConfig)
+
+
+def run_train_student(args: argparse.Namespace) -> int:
+    """Train or resume a student; print the best evaluation and the wall time."""
+    from policy.learn.dagger import StudentConfig, train_student
+
+    config = config_from_arguments(StudentConfig, args)
+    out = args.out or Path("out/students") / args.task
+    vta = None if args.vta is None else str(Path(args.vta))
+    state = train_student(args.task, config, out, _teacher(args), vta, resume=args.resume, command=command_line())
+    best = state["best"]
+    print(f"{args.task} student: {state['steps']} DAgger steps, {state['updates']} updates, "
+          f"{state['wall_s'] / 60:.1f} min of training; best evaluation {100 * best['eval_success']:.0f}% success "
+          f"({config.eval_episodes} episodes) at {best['steps']} steps, {best['wall_s'] / 60:.1f} min")
+    print(f"wrote {out / 'student.pt'}, {out / 'training.csv'}, {out / 'learning_curve.png'}")
+    return 0
