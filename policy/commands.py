@@ -59,6 +59,9 @@ def add_evaluate_policy_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--downsample", type=int, default=1, metavar="K",
                         help="a student reads K times fewer cloud points and tactile slots, same weights "
                              "(the DS test: 4); default 1")
+    parser.add_argument("--tactile-source", choices=("oracle", "gelsight"), default="oracle",
+                        help="a student's pads: 'oracle' (contact points from the simulated geometry, the default) "
+                             "or 'gelsight' (rendered images, the contact detector and the wrench CNN)")
     parser.add_argument("--ray", default=None, metavar="ADDRESS",
                         help="run the episodes on Ray: 'auto' (a running cluster), 'local' (start one here) "
                              "or a cluster address")
@@ -70,8 +73,9 @@ def run_evaluate_policy(args: argparse.Namespace) -> int:
     from policy.rollout.episodes import PolicySpec
 
     name = args.policy if args.policy == "scripted" else str(Path(args.policy))
-    summary, episodes = evaluate(args.task, PolicySpec(name, deterministic=not args.sample, downsample=args.downsample), args.episodes,
-                                 args.seed, ray_address=args.ray)
+    spec = PolicySpec(name, deterministic=not args.sample, downsample=args.downsample,
+                      tactile_source=args.tactile_source)
+    summary, episodes = evaluate(args.task, spec, args.episodes, args.seed, ray_address=args.ray)
     written = write_evaluation(args.out, summary, episodes, command=command_line())
     print(markdown_table(summary), end="")
     for path in written:

@@ -56,8 +56,11 @@ def evaluate(task: str, spec: PolicySpec, episodes: int, seed: int, ray_address:
     if episodes < 1:
         raise ValueError(f"episodes: expected at least 1, got {episodes}")
     seed_ranges.check_evaluation_seed(seed, episodes)
+    spec.environment()  # a setting the policy cannot take fails before any episode runs
     runs = collect(task, spec, range(seed, seed + episodes), ray_address=ray_address, progress=progress)
-    return summarise(task, spec.name, seed, runs, spec.deterministic), runs
+    summary = summarise(task, spec.name, seed, runs, spec.deterministic)
+    summary.update(downsample=spec.downsample, tactile_source=spec.tactile_source)
+    return summary, runs
 
 
 def episodes_csv(episodes: list[Episode]) -> str:

@@ -290,7 +290,7 @@ def _update(network, optimiser, batch: dict) -> float:
     loss.backward()
     torch.nn.utils.clip_grad_norm_(network.parameters(), 1.0)
     optimiser.step()
-    return float(loss)
+    return loss.item()
 
 
 def _save_student(out: Path, network, config: StudentConfig, state: dict, affordance, vta, env) -> None:

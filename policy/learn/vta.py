@@ -14,6 +14,7 @@ Both are also scored on a common yardstick, the hindsight label of the held-out 
 Output folder::
 
     vta.pt, config.json    the network and its label, config, command and held-out metrics
+    reference.json         a stored cloud and the network's affordance on it (a test checks it)
     training.csv           loss and held-out AUROC against training steps
     affordance.png         a held-out cloud before contact: label beside prediction
     frames.npz             the recorded teacher frames (reused by --resume; not shipped)
@@ -32,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from policy import seeds as seed_ranges
-from tactile.files import atomic_path, save_figure_atomic, write_text_atomic, write_torch_atomic
+from tactile.files import atomic_path, save_figure_atomic, write_json_atomic, write_text_atomic, write_torch_atomic
 
 LOG_COLUMNS = ("step", "wall_s", "loss", "held_out_auroc")
 
@@ -231,7 +232,7 @@ def train_vta(task: str, config: VTAConfig, out, teacher: str, resume: bool = Fa
     torch.manual_seed(config.seed)
     model = AffordanceModel(config.label)
     optimiser = torch.optim.Adam(model.network.parameters(), lr=config.learning_rate)
-    state = {"step": 0, "wall_s": 0.0, "log": []}
+    state = {"step": 0, "wall_s": 0.0, "log": [], "command": command}
     rng = np.random.default_rng(config.seed)
     if resume:
         state = _load_checkpoint(out, task, config, teacher, model, optimiser, rng)
@@ -266,7 +267,7 @@ def train_vta(task: str, config: VTAConfig, out, teacher: str, resume: bool = Fa
         optimiser.zero_grad()
         loss.backward()
         optimiser.step()
-        losses.append(float(loss))
+        losses.append(loss.item())
         state["step"] += 1
         state["wall_s"] += time.perf_counter() - start
         bar.update(1)
@@ -281,17 +282,32 @@ def train_vta(task: str, config: VTAConfig, out, teacher: str, resume: bool = Fa
             _save_checkpoint(out, task, config, teacher, model, optimiser, rng, state)
             _write_log(out, state["log"])
     bar.close()
-    info = {"task": task, "teacher": teacher, "config": asdict(config), "command": command,
+    info = {"task": task, "teacher": teacher, "config": asdict(config), "command": state["command"],
             "resumed_with": state.get("resumed_with", []), "steps": state["step"],
             "wall_s": round(state["wall_s"], 1), "frames": {"train": int(len(train_rows)),
                                                             "held_out": int((test & used).sum())},
             "held_out_episodes": int(test[np.searchsorted(frames["episode"], np.arange(episodes))].sum()),
             "metrics": state["metrics"]}
     model.save(out, info)
+    _write_reference(out, task, config, model)
     first_frames = np.flatnonzero(np.diff(frames["episode"], prepend=-1) != 0)
     shown = [row for row in first_frames if test[row] and frames["success"][frames["episode"][row]]]
     plot_affordance(out / "affordance.png", model, frames, labels, shown[0] if shown else first_frames[-1], task)
     return info
+
+
+def _write_reference(out: Path, task: str, config: VTAConfig, model) -> None:
+    """Evaluation seed 0's first cloud (network inputs) and the VTA's affordance on it (a test
+    reloads the folder and checks it)."""
+    from policy.rollout.episodes import make_env
+    from policy.student.inputs import normalised_points, student_cloud
+
+    observation, _ = make_env(task, "full", cloud=student_cloud(config.points)).reset(seed=0)
+    write_json_atomic(out / "reference.json", {
+        "task": task, "seed": 0, "points": normalised_points(observation).astype(float).tolist(),
+        "one_hot": np.asarray(observation["cloud_features"], dtype=float).tolist(),
+        "mask": np.asarray(observation["cloud_mask"], dtype=int).tolist(),
+        "affordance": model.predict(observation).astype(float).tolist()})
 
 
 def _save_checkpoint(out: Path, task, config, teacher, model, optimiser, rng, state) -> None:
@@ -309,9 +325,12 @@ def _load_checkpoint(out: Path, task, config, teacher, model, optimiser, rng) ->
         raise ValueError(f"resume: no readable VTA checkpoint in {str(out)!r} ({error})") from error
     stored = {k: v for k, v in checkpoint["config"].items() if k != "steps"}
     given = {k: v for k, v in asdict(config).items() if k != "steps"}
-    if checkpoint["task"] != task or checkpoint["teacher"] != teacher or stored != given:
-        raise ValueError(f"resume: the checkpoint in {str(out)!r} was made for another task, teacher or settings "
-                         "(only steps may change)")
+    if (checkpoint["task"], checkpoint["teacher"]) != (task, teacher):
+        raise ValueError(f"resume: the checkpoint in {str(out)!r} is of task {checkpoint['task']!r} and teacher "
+                         f"{checkpoint['teacher']!r}, not {task!r} and {teacher!r}")
+    if stored != given:
+        raise ValueError(f"resume: settings {sorted(k for k in given if given[k] != stored[k])} differ from the "
+                         "checkpoint's; only steps may change")
     model.network.load_state_dict(checkpoint["network"])
     optimiser.load_state_dict(checkpoint["optimiser"])
     rng.bit_generator.state = checkpoint["rng"]

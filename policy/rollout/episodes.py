@@ -21,11 +21,13 @@ RISE = 0.01  # m above its resting height at which a lifted object counts as ris
 class PolicySpec:
     """What to run, by name, so that a worker process can build it: ``"scripted"``, a teacher
     path or a student folder (`policy.policies.load_policy`), acting deterministically or
-    sampling; a student reads ``downsample`` times fewer cloud points (the DS test)."""
+    sampling; a student reads ``downsample`` times fewer cloud points (the DS test) and its
+    pads through ``tactile_source`` (`policy.envs.base.TACTILE_SOURCES`)."""
 
     name: str
     deterministic: bool = True
     downsample: int = 1
+    tactile_source: str = "oracle"
 
     def build(self, env):
         from policy.policies import load_policy
@@ -38,9 +40,10 @@ class PolicySpec:
         from policy.student.student import is_student_folder, student_environment
 
         if self.name != "scripted" and is_student_folder(self.name):
-            return student_environment(self.name, self.downsample)
-        if self.downsample != 1:
-            raise ValueError(f"downsample: only a student reads a cloud; {self.name!r} is not a student folder")
+            return student_environment(self.name, self.downsample, self.tactile_source)
+        if self.downsample != 1 or self.tactile_source != "oracle":
+            raise ValueError(f"downsample, tactile_source: only a student reads a cloud and the pads; {self.name!r} "
+                             "is not a student folder")
         return "state", {}
 
 

@@ -39,10 +39,12 @@ def read_student_config(path) -> dict:
     return info
 
 
-def student_environment(path, downsample: int = 1) -> tuple[str, dict]:
+def student_environment(path, downsample: int = 1, tactile_source: str = "oracle") -> tuple[str, dict]:
     """(observation mode, environment keywords) the student in folder ``path`` reads: full mode
-    with its cloud, ``downsample`` times fewer points for the DS test."""
-    return "full", {"cloud": student_cloud(int(read_student_config(path)["points"]), downsample)}
+    with its cloud, ``downsample`` times fewer points for the DS test, the pads read through
+    ``tactile_source``."""
+    return "full", {"cloud": student_cloud(int(read_student_config(path)["points"]), downsample),
+                    "tactile_source": tactile_source}
 
 
 class StudentNetworkPolicy:

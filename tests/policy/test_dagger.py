@@ -1,0 +1,125 @@
+"""DAgger and the student folder, at a tiny scale with the scripted controller as the teacher:
+beta schedules, the ring buffer, a run that writes a loadable student and resumes, a VTA run
+whose network the student carries, and the collector running a student in its own cloud."""
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+
+import torch  # noqa: E402
+
+from policy.learn.dagger import StudentBuffer, StudentConfig, beta_at, train_student  # noqa: E402
+from policy.learn.vta import VTAConfig, train_vta  # noqa: E402
+from policy.rollout.episodes import PolicySpec, collect  # noqa: E402
+from policy.student.affordance import AffordanceModel  # noqa: E402
+from policy.student.student import StudentPolicy  # noqa: E402
+
+TINY = dict(points=160, buffer_size=200, batch_size=8, learning_starts=20, eval_episodes=1, hidden=(16,),
+            components=2, threads=1)
+
+
+def test_beta_schedules():
+    decay = StudentConfig(beta="decay", beta_decay_steps=100)
+    assert [beta_at(decay, s, 0) for s in (0, 50, 100, 400)] == [1.0, 0.5, 0.0, 0.0]
+    tars = StudentConfig(beta="tars")
+    assert [beta_at(tars, 0, u) for u in range(7)] == [0.6, 0.7, 0.8, 0.9, 1.0, 0.6, 0.7]
+
+
+def test_buffer_overwrites_the_oldest_and_returns_what_was_stored():
+    buffer = StudentBuffer(capacity=3, points=4, proprio_dim=2, action_dim=1)
+    for k in range(5):
+        inputs = {"points": np.full((4, 3), k), "features": np.full((4, 3), 0.5), "mask": np.ones(4, bool),
+                  "proprio": np.full(2, k)}
+        buffer.add(inputs, np.array([k]))
+    assert buffer.size == 3
+    assert sorted(buffer.arrays["actions"][:, 0]) == [2.0, 3.0, 4.0]
+    batch = buffer.sample(np.random.default_rng(0), 50)
+    torch.testing.assert_close(batch["points"][:, 0, 0], batch["actions"][:, 0])  # rows stay together
+
+
+@pytest.mark.parametrize("field, value", [("beta", "always"), ("learning_starts", 50_000), ("points", 64),
+                                          ("seed", 7), ("update_every", 0)])
+def test_bad_settings_are_refused(field, value):
+    with pytest.raises(ValueError, match=field):
+        StudentConfig(**{field: value})
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("student")
+    config = StudentConfig(steps=130, eval_every=65, beta_decay_steps=1_000_000, **TINY)
+    state = train_student("Lift", config, out, "scripted", progress=False)
+    return out, config, state
+
+
+def test_a_run_writes_a_student_that_reloads_to_its_reference(run):
+    out, config, state = run
+    assert state["steps"] == 130 and state["updates"] == 130 - TINY["learning_starts"] + 1
+    log = (out / "training.csv").read_text().splitlines()
+    assert len(log) == 3 and (out / "learning_curve.png").stat().st_size > 1000
+    # beta ~ 1: the scripted controller acted, and it lifts the bulb (~58 steps an episode)
+    assert float(log[1].split(",")[6]) == 1.0
+    reference = json.loads((out / "reference.json").read_text())
+    student = StudentPolicy(out)
+    inputs = {key: np.asarray(value, dtype=np.float32) for key, value in reference["inputs"].items()}
+    inputs["mask"] = inputs["mask"].astype(bool)
+    np.testing.assert_allclose(student.act(inputs), reference["action"], atol=1e-6)
+    assert student.info["points"] == 160 and student.info["vta"] is None
+
+
+def test_resume_continues_and_checks_its_settings(run, tmp_path):
+    out, config, state = run
+    with pytest.raises(ValueError, match="already holds"):
+        train_student("Lift", config, out, "scripted", progress=False)
+    with pytest.raises(ValueError, match="batch_size"):
+        train_student("Lift", StudentConfig(**{**config.__dict__, "batch_size": 4}), out, "scripted", resume=True,
+                      progress=False)
+    with pytest.raises(ValueError, match="no readable"):
+        train_student("Lift", config, tmp_path, "scripted", resume=True, progress=False)
+    longer = StudentConfig(**{**config.__dict__, "steps": 195})
+    resumed = train_student("Lift", longer, out, "scripted", resume=True, command="again", progress=False)
+    assert resumed["steps"] == 195 and resumed["updates"] == state["updates"] + 65
+    assert resumed["resumed_with"] == ["again"] and len(resumed["log"]) == 3
+
+
+def test_the_collector_runs_a_student_in_its_cloud(run):
+    out, _, _ = run
+    episode = collect("Lift", PolicySpec(str(out)), [5], progress=False)[0]
+    assert episode.length >= 1 and episode.policy == str(out)
+    from policy.student.student import student_environment
+
+    mode, kwargs = student_environment(out, downsample=4)
+    assert mode == "full" and kwargs["cloud"].num_points == 40 and kwargs["cloud"].num_tactile == 32
+    downsampled = collect("Lift", PolicySpec(str(out), downsample=4), [5], progress=False)[0]
+    assert downsampled.length >= 1
+    with pytest.raises(ValueError, match="downsample"):
+        PolicySpec("scripted", downsample=4).environment()
+
+
+def test_a_vta_run_and_a_student_that_carries_it(tmp_path):
+    vta_dir = tmp_path / "vta"
+    config = VTAConfig(label="hindsight", episodes=2, points=160, steps=4, eval_every=2, batch_size=2, threads=1)
+    info = train_vta("Lift", config, vta_dir, "scripted", progress=False)
+    assert info["metrics"]["own"]["positives"] > 0 and 0.0 <= info["metrics"]["own"]["auroc"] <= 1.0
+    assert (vta_dir / "affordance.png").stat().st_size > 1000
+    with pytest.raises(ValueError, match="label"):
+        train_vta("Lift", VTAConfig(**{**config.__dict__, "label": "contact"}), vta_dir, "scripted", resume=True,
+                  progress=False)
+    model = AffordanceModel.load(vta_dir)
+    from policy.rollout.episodes import make_env
+    from policy.student.inputs import student_cloud
+
+    observation, _ = make_env("Lift", "full", cloud=student_cloud(160)).reset(seed=2)
+    affordance = model.predict(observation)
+    empty = observation["cloud_mask"] == 0
+    assert empty.any() and np.all(affordance[empty] == 0) and np.all((0 <= affordance) & (affordance <= 1))
+
+    student_dir = tmp_path / "student"
+    train_student("Lift", StudentConfig(steps=30, eval_every=30, **TINY), student_dir, "scripted", str(vta_dir),
+                  progress=False)
+    student = StudentPolicy(student_dir)
+    assert student.vta is not None and student.info["vta"] == "vta"
+    np.testing.assert_allclose(student.vta.predict(observation), affordance, atol=1e-6)
