@@ -7,7 +7,8 @@ normal force each GelSight pad measures (its ``tactile_wrench``), as a real robo
 Clouds. `student_cloud` builds the student's camera cloud from its total row count: the CPU
 default ``CPU_POINTS`` (512 camera points + 128 tactile slots, as Robot Synesthesia) or the
 paper's ``PAPER_POINTS`` (8192 with 128 tactile; above ``DENSE_CAMERA_FROM`` points the camera
-casts 4x the rays so that there are enough distinct hits). Both drop the table plane (points
+casts 8x the rays, 384 x 288, which see about 8,000 points above the table in Lift, the cloud's
+camera share; the default camera sees about 1,000). Both drop the table plane (points
 below ``TABLE_CLEARANCE``), as the TARS code keeps only points above its table: on the full crop
 the table takes 75-85% of the camera points and the object 0.5-0.7%. ``downsample`` is the "DS"
 test: the same camera and policy with 4x fewer points and tactile slots.
@@ -41,7 +42,7 @@ def student_cloud(points: int = CPU_POINTS, downsample: int = 1) -> CloudConfig:
         raise ValueError(f"points: expected an integer above the {TACTILE_SLOTS} tactile slots, got {points!r}")
     if isinstance(downsample, bool) or not isinstance(downsample, int) or downsample < 1:
         raise ValueError(f"downsample: expected a positive integer factor, got {downsample!r}")
-    camera = {"width": 272, "height": 204} if points > DENSE_CAMERA_FROM else {}
+    camera = {"width": 384, "height": 288} if points > DENSE_CAMERA_FROM else {}
     tactile = 2 * max(1, TACTILE_SLOTS // (2 * downsample))
     return CloudConfig(num_points=max(points // downsample, tactile + 1), num_tactile=tactile,
                        crop_low=(0.15, -0.5, TABLE_CLEARANCE), **camera)

@@ -123,3 +123,25 @@ def test_a_vta_run_and_a_student_that_carries_it(tmp_path):
     student = StudentPolicy(student_dir)
     assert student.vta is not None and student.info["vta"] == "vta"
     np.testing.assert_allclose(student.vta.predict(observation), affordance, atol=1e-6)
+
+
+def test_the_paper_configuration_runs_at_tiny_scale():
+    """8192 points (128 tactile) from the 8x camera, which sees about as many points above the
+    table as the cloud has camera rows; the student's network and the VTA take the whole cloud."""
+    from policy.learn.dagger import StudentConfig
+    from policy.networks.vtp import VTPNetwork
+    from policy.rollout.episodes import make_env
+    from policy.student.inputs import student_cloud
+    from policy.student.student import StudentNetworkPolicy
+
+    env = make_env("Lift", "full", cloud=student_cloud(8192))
+    observation, _ = env.reset(seed=1)
+    hits, _ = env.unwrapped.camera.points(env.unwrapped.data)
+    assert len(hits) > 0.9 * 8064  # the default camera: about 1,000
+    assert observation["cloud"].shape == (8192, 3) and observation["cloud_mask"][:8064].all()
+    assert observation["cloud"][:8064, 2].min() >= 0.005  # no table plane
+    torch.manual_seed(0)
+    student = StudentNetworkPolicy(VTPNetwork(StudentConfig(points=8192, hidden=(16,)).network_config()),
+                                   AffordanceModel("hindsight"))
+    action = student(observation)
+    assert action.shape == (5,) and np.all(np.abs(action) <= 1)

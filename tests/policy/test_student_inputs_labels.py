@@ -55,7 +55,7 @@ def test_student_clouds_drop_the_table_and_downsample():
     ds = student_cloud(640, downsample=4)
     assert (ds.num_points, ds.num_tactile, ds.width) == (160, 32, cpu.width)
     paper = student_cloud(8192)
-    assert paper.width * paper.height == 4 * cpu.width * cpu.height
+    assert paper.width * paper.height > 7.9 * cpu.width * cpu.height
     for bad in (100, 640.0, True):
         with pytest.raises(ValueError, match="points"):
             student_cloud(bad)
