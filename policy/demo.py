@@ -5,6 +5,9 @@
 5.   The shipped SAC teachers (``data/policies/<task>/teacher``): 10 episodes of each task
      on evaluation seeds 0-9 in state mode, success rates printed, and one Lift episode of
      its teacher written as a PNG strip.
+6.   The shipped Lift student (``data/policies/Lift/student``): a few episodes in full mode
+     from the cloud and touch alone, and one PNG of the cloud coloured by its affordance at
+     the first step both pads touch, the tactile points marked.
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from pathlib import Path
 
 STRIP_FRAMES = 8
 DEMO_EPISODES = 10
+STUDENT_EPISODES = 5
 
 
 def add_demo_arguments(parser: argparse.ArgumentParser) -> None:
@@ -75,11 +79,49 @@ def lift_strip(teacher: Path, path: Path, seed: int = 0) -> Path:
     return write_png_atomic(path, frame_strip([frames[i] for i in chosen], labels))
 
 
+def run_student(out: Path, folder: Path) -> float | None:
+    """The Lift student in ``folder`` on ``STUDENT_EPISODES`` seeded episodes; a PNG of its
+    cloud's affordance at the first step with both pads in contact. Returns the success rate
+    (None when there is no student)."""
+    from policy.rollout.episodes import make_env, run_episode
+    from policy.student.plots import plot_cloud_affordance
+    from policy.student.student import StudentPolicy, is_student_folder, student_environment
+
+    print(f"6. The Lift student (VTA + VTP, cloud and touch only): {STUDENT_EPISODES} episodes "
+          f"(seeds 0-{STUDENT_EPISODES - 1})")
+    if not is_student_folder(folder):
+        print("   none shipped (train one with `tars train student --task Lift`)")
+        return None
+    student = StudentPolicy(folder)
+    mode, kwargs = student_environment(folder)
+    env = make_env("Lift", mode, **kwargs)
+    grasp = {}
+
+    def watch(observation):
+        touching = observation["tactile_mask"].any(axis=1).all()
+        if touching and "observation" not in grasp:
+            grasp["observation"] = observation
+
+    successes = 0
+    for seed in range(STUDENT_EPISODES):
+        episode = run_episode(env, student, seed, "Lift", str(folder), observe=watch if seed == 0 else None)
+        successes += episode.success
+        print(f"   seed {seed}: {'lifted' if episode.success else 'not lifted'} after {episode.length} steps")
+    if grasp:
+        observation = grasp["observation"]
+        affordance = student.vta.predict(observation) if student.vta is not None else observation["cloud_mask"]
+        picture = plot_cloud_affordance(out / "lift_student_affordance.png", observation, affordance,
+                                        "Lift student, seed 0: first step with both pads touching")
+        print(f"   its cloud coloured by affordance at the grasp: {picture}")
+    return successes / STUDENT_EPISODES
+
+
 def run_demo(args: argparse.Namespace) -> int:
     from calibration.demo import run_sensing
 
     start = time.perf_counter()
     run_sensing(args)
     run_policies(Path(args.out), Path(args.data))
+    run_student(Path(args.out), Path(args.data) / "policies" / "Lift" / "student")
     print(f"done in {time.perf_counter() - start:.0f} s; outputs in {args.out}")
     return 0

@@ -273,7 +273,6 @@ def train_student(task: str, config: StudentConfig, out, teacher: str, vta: str 
             _save_checkpoint(checkpoint, config, network, optimiser, rng, buffer, student, state)
             _write_log(out, state["log"], task)
             bar.set_postfix(beta=f"{beta:.2f}", loss=f"{row['loss']:.2f}", eval=f"{row['eval_success']:.2f}")
-            episode_over = True  # evaluation ran its own env; start the next collection episode afresh
     bar.close()
     env.close()
     return state
