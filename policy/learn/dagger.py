@@ -75,20 +75,20 @@ class StudentConfig:
     steps: int = 20_000
     points: int = 640
     beta: str = field(default="decay", metadata={"choices": ("decay", "tars")})
-    beta_decay_steps: int = 10_000
+    beta_decay_steps: int = 5_000
     buffer_size: int = 20_000
-    batch_size: int = 64
+    batch_size: int = 32
     learning_rate: float = 3e-4
     update_every: int = 1
     learning_starts: int = 1_000
-    eval_every: int = 2_000
+    eval_every: int = 1_500
     eval_episodes: int = 20
     sample: bool = False
     hidden: tuple = (512, 512, 512)
     components: int = 8
     scale_floor: float = 0.02
     seed: int = 0
-    threads: int = 2
+    threads: int = 1
 
     def __post_init__(self):
         from policy.student.inputs import student_cloud
