@@ -7,8 +7,6 @@ the training blocks of `policy.seeds`) and `write_evaluation` writes ``evaluatio
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 from pathlib import Path
 
@@ -16,7 +14,7 @@ import numpy as np
 
 from policy import seeds as seed_ranges
 from policy.rollout.episodes import Episode, PolicySpec, collect
-from tactile.files import save_figure_atomic, write_json_atomic, write_text_atomic
+from tactile.files import csv_text, save_figure_atomic, write_json_atomic, write_text_atomic
 
 FORMAT_VERSION = 1
 GAMMA = 0.99  # discount of the reported discounted return
@@ -65,11 +63,7 @@ def evaluate(task: str, spec: PolicySpec, episodes: int, seed: int, ray_address:
 
 def episodes_csv(episodes: list[Episode]) -> str:
     rows = [e.row(GAMMA) for e in episodes]
-    stream = io.StringIO()
-    writer = csv.DictWriter(stream, list(rows[0]), lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(rows)
-    return stream.getvalue()
+    return csv_text(rows[0], rows)
 
 
 def markdown_table(summary: dict) -> str:

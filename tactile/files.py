@@ -15,6 +15,7 @@ Ctrl-C and SIGTERM are held back while a swap is under way (`deferred_signals`).
 
 from __future__ import annotations
 
+import csv
 import fnmatch
 import io
 import json
@@ -190,6 +191,20 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
 def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
     """Write ``text`` (UTF-8) to ``path`` atomically; returns the path."""
     return write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def csv_text(columns, rows) -> str:
+    """``rows`` (dicts keyed by ``columns``) as CSV text with a header line."""
+    stream = io.StringIO()
+    writer = csv.DictWriter(stream, list(columns), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    return stream.getvalue()
+
+
+def write_csv_atomic(path: str | os.PathLike, columns, rows) -> Path:
+    """Write ``rows`` (dicts keyed by ``columns``) as CSV with a header to ``path`` atomically."""
+    return write_text_atomic(path, csv_text(columns, rows))
 
 
 def write_json_atomic(path: str | os.PathLike, payload, indent: int = 2, default=None) -> Path:

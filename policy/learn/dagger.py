@@ -31,8 +31,6 @@ Output folder::
 
 from __future__ import annotations
 
-import csv
-import io
 import shutil
 import time
 from dataclasses import asdict, dataclass, field
@@ -41,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from policy import seeds as seed_ranges
-from tactile.files import atomic_path, write_json_atomic, write_text_atomic, write_torch_atomic
+from tactile.files import atomic_path, write_csv_atomic, write_json_atomic, write_torch_atomic
 
 LOG_COLUMNS = ("steps", "episodes", "updates", "wall_s", "beta", "loss", "train_success", "eval_success",
                "eval_return", "eval_length")
@@ -360,9 +358,5 @@ def _load_checkpoint(checkpoint: Path, identity: dict, config, network, optimise
 def _write_log(out: Path, log: list, task: str) -> None:
     from policy.learn.teacher import plot_learning_curve
 
-    stream = io.StringIO()
-    writer = csv.DictWriter(stream, LOG_COLUMNS, lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(log)
-    write_text_atomic(out / "training.csv", stream.getvalue())
+    write_csv_atomic(out / "training.csv", LOG_COLUMNS, log)
     plot_learning_curve(out / "learning_curve.png", {"student": log}, f"{task} student (DAgger steps)")

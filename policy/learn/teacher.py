@@ -29,7 +29,6 @@ any sequence of steps that do not succeed can be worth to it.
 
 from __future__ import annotations
 
-import csv
 import io
 import json
 import time
@@ -40,7 +39,7 @@ import gymnasium as gym
 import numpy as np
 
 from policy import seeds as seed_ranges
-from tactile.files import atomic_path, save_figure_atomic, write_bytes_atomic, write_json_atomic, write_text_atomic
+from tactile.files import atomic_path, save_figure_atomic, write_bytes_atomic, write_csv_atomic, write_json_atomic
 
 LOG_COLUMNS = ("steps", "episodes", "wall_s", "updates_per_s", "train_success", "eval_success",
                "eval_return", "eval_length")
@@ -351,11 +350,7 @@ def _write_reference(out: Path, task: str, model) -> None:
 
 
 def _write_log(out: Path, log: list, task: str) -> None:
-    stream = io.StringIO()
-    writer = csv.DictWriter(stream, LOG_COLUMNS, lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(log)
-    write_text_atomic(out / "training.csv", stream.getvalue())
+    write_csv_atomic(out / "training.csv", LOG_COLUMNS, log)
     plot_learning_curve(out / "learning_curve.png", {"this run": log}, f"{task} teacher")
 
 

@@ -23,9 +23,6 @@ Output folder::
 
 from __future__ import annotations
 
-import csv
-import io
-import json
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -33,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from policy import seeds as seed_ranges
-from tactile.files import atomic_path, save_figure_atomic, write_json_atomic, write_text_atomic, write_torch_atomic
+from tactile.files import atomic_path, save_figure_atomic, write_csv_atomic, write_json_atomic, write_torch_atomic
 
 LOG_COLUMNS = ("step", "wall_s", "loss", "held_out_auroc")
 
@@ -340,11 +337,7 @@ def _load_checkpoint(out: Path, task, config, teacher, model, optimiser, rng) ->
 
 
 def _write_log(out: Path, log: list) -> None:
-    stream = io.StringIO()
-    writer = csv.DictWriter(stream, LOG_COLUMNS, lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(log)
-    write_text_atomic(out / "training.csv", stream.getvalue())
+    write_csv_atomic(out / "training.csv", LOG_COLUMNS, log)
 
 
 def plot_affordance(path: Path, model, frames: dict, labels: np.ndarray, row: int, task: str) -> Path:
