@@ -6,8 +6,9 @@
      on evaluation seeds 0-9 in state mode, success rates printed, and one Lift episode of
      its teacher written as a PNG strip.
 6.   The shipped Lift student (``data/policies/Lift/student``): a few episodes in full mode
-     from the cloud and touch alone, and one PNG of the cloud coloured by its affordance at
-     the first step both pads touch, the tactile points marked.
+     from the cloud and touch alone, and one PNG of the cloud at the first step both pads
+     touch, coloured by affordance (the student's VTA, else the shipped hindsight VTA), the
+     tactile points marked.
 """
 
 from __future__ import annotations
@@ -79,15 +80,17 @@ def lift_strip(teacher: Path, path: Path, seed: int = 0) -> Path:
     return write_png_atomic(path, frame_strip([frames[i] for i in chosen], labels))
 
 
-def run_student(out: Path, folder: Path) -> float | None:
+def run_student(out: Path, folder: Path, vta_folder: Path | None = None) -> float | None:
     """The Lift student in ``folder`` on ``STUDENT_EPISODES`` seeded episodes; a PNG of its
-    cloud's affordance at the first step with both pads in contact. Returns the success rate
-    (None when there is no student)."""
+    cloud at the first step with both pads in contact, coloured by the student's VTA or, for
+    a student without one, by the VTA in ``vta_folder``. Returns the success rate (None
+    when there is no student)."""
     from policy.rollout.episodes import make_env, run_episode
+    from policy.student.affordance import AffordanceModel
     from policy.student.plots import plot_cloud_affordance
     from policy.student.student import StudentPolicy, is_student_folder, student_environment
 
-    print(f"6. The Lift student (VTA + VTP, cloud and touch only): {STUDENT_EPISODES} episodes "
+    print(f"6. The Lift student (cloud, touch and proprioception only): {STUDENT_EPISODES} episodes "
           f"(seeds 0-{STUDENT_EPISODES - 1})")
     if not is_student_folder(folder):
         print("   none shipped (train one with `tars train student --task Lift`)")
@@ -98,8 +101,7 @@ def run_student(out: Path, folder: Path) -> float | None:
     grasp = {}
 
     def watch(observation):
-        touching = observation["tactile_mask"].any(axis=1).all()
-        if touching and "observation" not in grasp:
+        if "observation" not in grasp and observation["tactile_mask"].any(axis=1).all():
             grasp["observation"] = observation
 
     successes = 0
@@ -107,12 +109,15 @@ def run_student(out: Path, folder: Path) -> float | None:
         episode = run_episode(env, student, seed, "Lift", str(folder), observe=watch if seed == 0 else None)
         successes += episode.success
         print(f"   seed {seed}: {'lifted' if episode.success else 'not lifted'} after {episode.length} steps")
-    if grasp:
-        observation = grasp["observation"]
-        affordance = student.vta.predict(observation) if student.vta is not None else observation["cloud_mask"]
-        picture = plot_cloud_affordance(out / "lift_student_affordance.png", observation, affordance,
-                                        "Lift student, seed 0: first step with both pads touching")
-        print(f"   its cloud coloured by affordance at the grasp: {picture}")
+    vta = student.vta
+    if vta is None and vta_folder is not None and (vta_folder / "vta.pt").is_file():
+        vta = AffordanceModel.load(vta_folder)
+    if grasp and vta is not None:
+        source = "its VTA" if student.vta is not None else f"the {vta.label} VTA ({vta_folder.name}; the student uses none)"
+        picture = plot_cloud_affordance(out / "lift_student_affordance.png", grasp["observation"],
+                                        vta.predict(grasp["observation"]),
+                                        f"Lift student, seed 0, first step with both pads touching: {source}")
+        print(f"   its cloud coloured by affordance at the grasp ({source}): {picture}")
     return successes / STUDENT_EPISODES
 
 
@@ -122,6 +127,7 @@ def run_demo(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     run_sensing(args)
     run_policies(Path(args.out), Path(args.data))
-    run_student(Path(args.out), Path(args.data) / "policies" / "Lift" / "student")
+    lift = Path(args.data) / "policies" / "Lift"
+    run_student(Path(args.out), lift / "student", lift / "vta-hindsight")
     print(f"done in {time.perf_counter() - start:.0f} s; outputs in {args.out}")
     return 0
