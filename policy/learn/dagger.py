@@ -267,7 +267,7 @@ def train_student(task: str, config: StudentConfig, out, teacher: str, vta: str 
             best = state["best"]
             if best is None or (row["eval_success"], row["eval_return"]) > (best["eval_success"], best["eval_return"]):
                 state["best"] = row
-                _save_student(out, network, config, state, affordance, vta, env)
+                _save_student(out, network, config, state, affordance, vta)
             _save_checkpoint(checkpoint, config, network, optimiser, rng, buffer, student, state)
             _write_log(out, state["log"], task)
             bar.set_postfix(beta=f"{beta:.2f}", loss=f"{row['loss']:.2f}", eval=f"{row['eval_success']:.2f}")
@@ -290,7 +290,7 @@ def _update(network, optimiser, batch: dict) -> float:
     return loss.item()
 
 
-def _save_student(out: Path, network, config: StudentConfig, state: dict, affordance, vta, env) -> None:
+def _save_student(out: Path, network, config: StudentConfig, state: dict, affordance, vta) -> None:
     """The student folder's files for the current network (see the module docstring)."""
     write_torch_atomic(out / "student.pt", network.state_dict())
     if affordance is not None and not (out / "vta" / "vta.pt").exists():
