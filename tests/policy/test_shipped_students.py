@@ -29,9 +29,14 @@ def vta_dirs():
     return sorted(str(p.parent.relative_to(POLICIES)) for p in POLICIES.glob("*/vta-*/vta.pt"))
 
 
-@pytest.mark.parametrize("task", sorted(TASKS))
-def test_shipped_student_gives_its_reference_action(task):
-    directory = shipped(task, "student", "student.pt")
+def extra_student_dirs():
+    return sorted(str(p.parent.relative_to(POLICIES)) for p in POLICIES.glob("*/student-*/student.pt"))
+
+
+@pytest.mark.parametrize("relative", [f"{task}/student" for task in sorted(TASKS)] + extra_student_dirs())
+def test_shipped_student_gives_its_reference_action(relative):
+    task, name = relative.split("/")
+    directory = shipped(task, name, "student.pt")
     reference = json.loads((directory / "reference.json").read_text())
     student = StudentPolicy(directory)
     inputs = {key: np.asarray(value, dtype=np.float32) for key, value in reference["inputs"].items()}
@@ -43,9 +48,10 @@ def test_shipped_student_gives_its_reference_action(task):
         assert (directory / name).is_file(), name
 
 
-@pytest.mark.parametrize("task", sorted(TASKS))
-def test_shipped_student_solves_its_task(task):
-    directory = shipped(task, "student", "student.pt")
+@pytest.mark.parametrize("relative", [f"{task}/student" for task in sorted(TASKS)] + extra_student_dirs())
+def test_shipped_student_solves_its_task(relative):
+    task, name = relative.split("/")
+    directory = shipped(task, name, "student.pt")
     episodes = collect(task, PolicySpec(str(directory)), range(100, 110), progress=False)
     assert sum(e.success for e in episodes) >= 7, [e.seed for e in episodes if not e.success]
 
