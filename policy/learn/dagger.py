@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from policy import seeds as seed_ranges
-from tactile.files import atomic_path, write_csv_atomic, write_json_atomic, write_torch_atomic
+from tactile.files import atomic_path, portable_path, write_csv_atomic, write_json_atomic, write_torch_atomic
 
 LOG_COLUMNS = ("steps", "episodes", "updates", "wall_s", "beta", "loss", "train_success", "eval_success",
                "eval_return", "eval_length")
@@ -299,7 +299,7 @@ def _save_student(out: Path, network, config: StudentConfig, state: dict, afford
             with atomic_path(out / "vta" / name) as temporary:
                 shutil.copyfile(Path(vta) / name, temporary)
     write_json_atomic(out / "config.json", {
-        "format_version": 1, "kind": "vtp_student", "task": state["task"], "teacher": state["teacher"],
+        "format_version": 1, "kind": "vtp_student", "task": state["task"], "teacher": portable_path(state["teacher"]),
         "vta": "vta" if affordance is not None else None, "vta_source": state["vta"], "points": config.points,
         "network": config.network_config().to_dict(), "config": asdict(config), "command": state["command"],
         "resumed_with": state.get("resumed_with", []), "best": state["best"],

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from policy import seeds as seed_ranges
-from tactile.files import atomic_path, save_figure_atomic, write_csv_atomic, write_json_atomic, write_torch_atomic
+from tactile.files import atomic_path, portable_path, save_figure_atomic, write_csv_atomic, write_json_atomic, write_torch_atomic
 
 LOG_COLUMNS = ("step", "wall_s", "loss", "held_out_auroc")
 
@@ -279,7 +279,7 @@ def train_vta(task: str, config: VTAConfig, out, teacher: str, resume: bool = Fa
             _save_checkpoint(out, task, config, teacher, model, optimiser, rng, state)
             _write_log(out, state["log"])
     bar.close()
-    info = {"task": task, "teacher": teacher, "config": asdict(config), "command": state["command"],
+    info = {"task": task, "teacher": portable_path(teacher), "config": asdict(config), "command": state["command"],
             "resumed_with": state.get("resumed_with", []), "steps": state["step"],
             "wall_s": round(state["wall_s"], 1), "frames": {"train": int(len(train_rows)),
                                                             "held_out": int((test & used).sum())},
