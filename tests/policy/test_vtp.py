@@ -81,7 +81,7 @@ def test_scale_floor_bounds_the_likelihood():
     bound = 5 * (math.log(floor) + 0.5 * math.log(2 * math.pi))  # NLL of a floor-width Gaussian at its mean
     assert loss.item() >= bound - 1e-4
     assert loss.item() < bound + 1.0  # it did go most of the way there
-    assert float(net(**inputs).scales.min()) >= floor
+    assert net(**inputs).scales.min().item() >= floor
 
 
 def test_mode_is_the_most_likely_components_mean_and_samples_stay_in_the_box():
