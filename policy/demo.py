@@ -113,11 +113,11 @@ def run_student(out: Path, folder: Path, vta_folder: Path | None = None) -> floa
     if vta is None and vta_folder is not None and (vta_folder / "vta.pt").is_file():
         vta = AffordanceModel.load(vta_folder)
     if grasp and vta is not None:
-        source = "its VTA" if student.vta is not None else f"the {vta.label} VTA ({vta_folder.name}; the student uses none)"
+        source = "its VTA" if student.vta is not None else f"the shipped {vta.label} VTA, the student uses none"
         picture = plot_cloud_affordance(out / "lift_student_affordance.png", grasp["observation"],
                                         vta.predict(grasp["observation"]),
                                         f"Lift student, seed 0, first step with both pads touching: {source}")
-        print(f"   its cloud coloured by affordance at the grasp ({source}): {picture}")
+        print(f"   its cloud at the grasp coloured by affordance ({source}): {picture}")
     return successes / STUDENT_EPISODES
 
 
