@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from policy import seeds as seed_ranges
+from policy.learn.resume import check_only_steps_changed
 from tactile.files import atomic_path, portable_path, write_csv_atomic, write_json_atomic, write_torch_atomic
 
 LOG_COLUMNS = ("steps", "episodes", "updates", "wall_s", "beta", "loss", "train_success", "eval_success",
@@ -341,11 +342,7 @@ def _load_checkpoint(checkpoint: Path, identity: dict, config, network, optimise
     if {key: state[key] for key in identity} != identity:
         raise ValueError(f"resume: the checkpoint in {str(checkpoint)!r} is of {[state[k] for k in identity]}, "
                          f"not {list(identity.values())} (task, teacher, vta)")
-    given = {k: v for k, v in asdict(config).items() if k != "steps"}
-    kept = {k: v for k, v in asdict(StudentConfig.from_dict(stored["config"])).items() if k != "steps"}
-    if kept != given:
-        raise ValueError(f"resume: settings {sorted(k for k in given if given[k] != kept[k])} differ from the "
-                         "checkpoint's; only steps may change")
+    check_only_steps_changed(asdict(StudentConfig.from_dict(stored["config"])), asdict(config))
     network.load_state_dict(stored["network"])
     optimiser.load_state_dict(stored["optimiser"])
     rng.bit_generator.state = stored["rng"]

@@ -39,6 +39,7 @@ import gymnasium as gym
 import numpy as np
 
 from policy import seeds as seed_ranges
+from policy.learn.resume import check_only_steps_changed
 from tactile.files import atomic_path, save_figure_atomic, write_bytes_atomic, write_csv_atomic, write_json_atomic
 
 LOG_COLUMNS = ("steps", "episodes", "wall_s", "updates_per_s", "train_success", "eval_success",
@@ -321,11 +322,7 @@ def _resumable_state(checkpoint: Path, task: str, config: TeacherConfig) -> dict
         raise ValueError(f"resume: no complete checkpoint in {str(checkpoint)!r} ({error})") from error
     if state["task"] != task:
         raise ValueError(f"resume: the checkpoint in {str(checkpoint)!r} is of task {state['task']!r}, not {task!r}")
-    stored = {k: v for k, v in TeacherConfig.from_dict(state["config"]).__dict__.items() if k != "steps"}
-    given = {k: v for k, v in config.__dict__.items() if k != "steps"}
-    if stored != given:
-        changed = sorted(k for k in given if given[k] != stored[k])
-        raise ValueError(f"resume: settings {changed} differ from the checkpoint's; only steps may change")
+    check_only_steps_changed(asdict(TeacherConfig.from_dict(state["config"])), asdict(config))
     state["config"] = asdict(config)
     return state
 

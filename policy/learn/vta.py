@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from policy import seeds as seed_ranges
+from policy.learn.resume import check_only_steps_changed
 from tactile.files import atomic_path, portable_path, save_figure_atomic, write_csv_atomic, write_json_atomic, write_torch_atomic
 
 LOG_COLUMNS = ("step", "wall_s", "loss", "held_out_auroc")
@@ -162,12 +163,12 @@ def _tensors(frames: dict, rows: np.ndarray):
     import torch
 
     from policy.envs.base import STATE
-    from policy.student.inputs import POINT_SCALE
+    from policy.student.inputs import tcp_relative_points
 
-    tcp = frames["states"][rows][:, None, STATE["tcp_pos"]]
-    mask = torch.as_tensor(frames["mask"][rows])
-    points = torch.as_tensor(((frames["clouds"][rows] - tcp) / POINT_SCALE).astype(np.float32)) * mask[..., None]
-    return points, torch.as_tensor(frames["one_hot"][rows].astype(np.float32)), mask
+    mask = frames["mask"][rows]
+    points = tcp_relative_points(frames["clouds"][rows], frames["states"][rows][:, STATE["tcp_pos"]], mask)
+    return (torch.as_tensor(points), torch.as_tensor(frames["one_hot"][rows].astype(np.float32)),
+            torch.as_tensor(mask))
 
 
 def predict_frames(model, frames: dict, rows: np.ndarray, batch: int = 32) -> np.ndarray:
@@ -320,14 +321,10 @@ def _load_checkpoint(out: Path, task, config, teacher, model, optimiser, rng) ->
         checkpoint = torch.load(out / "checkpoint.pt", map_location="cpu", weights_only=False)
     except (OSError, RuntimeError) as error:
         raise ValueError(f"resume: no readable VTA checkpoint in {str(out)!r} ({error})") from error
-    stored = {k: v for k, v in checkpoint["config"].items() if k != "steps"}
-    given = {k: v for k, v in asdict(config).items() if k != "steps"}
     if (checkpoint["task"], checkpoint["teacher"]) != (task, teacher):
         raise ValueError(f"resume: the checkpoint in {str(out)!r} is of task {checkpoint['task']!r} and teacher "
                          f"{checkpoint['teacher']!r}, not {task!r} and {teacher!r}")
-    if stored != given:
-        raise ValueError(f"resume: settings {sorted(k for k in given if given[k] != stored[k])} differ from the "
-                         "checkpoint's; only steps may change")
+    check_only_steps_changed(asdict(VTAConfig(**checkpoint["config"])), asdict(config))
     model.network.load_state_dict(checkpoint["network"])
     optimiser.load_state_dict(checkpoint["optimiser"])
     rng.bit_generator.state = checkpoint["rng"]

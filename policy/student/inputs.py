@@ -58,12 +58,17 @@ def proprioception(observation: dict) -> np.ndarray:
     return np.concatenate([observation["proprio"], pad_normal_forces(observation) / FORCE_SCALE]).astype(np.float32)
 
 
+def tcp_relative_points(cloud: np.ndarray, tcp: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """(..., N, 3) float32 network xyz: ``cloud`` (..., N, 3) m relative to ``tcp`` (..., 3) m,
+    divided by POINT_SCALE; 0 where ``mask`` (..., N) is False."""
+    points = (np.asarray(cloud) - np.asarray(tcp)[..., None, :]) / POINT_SCALE
+    return np.where(np.asarray(mask, dtype=bool)[..., None], points, 0.0).astype(np.float32)
+
+
 def normalised_points(observation: dict) -> np.ndarray:
-    """(N, 3) float32: the cloud relative to the TCP, divided by POINT_SCALE; empty slots at 0."""
-    tcp = np.asarray(observation["proprio"])[STATE["tcp_pos"]]
-    mask = np.asarray(observation["cloud_mask"], dtype=bool)
-    points = (np.asarray(observation["cloud"]) - tcp) / POINT_SCALE
-    return np.where(mask[:, None], points, 0.0).astype(np.float32)
+    """(N, 3) float32: one observation's cloud as the networks read it (`tcp_relative_points`)."""
+    return tcp_relative_points(observation["cloud"], np.asarray(observation["proprio"])[STATE["tcp_pos"]],
+                               observation["cloud_mask"])
 
 
 def point_features(observation: dict, affordance: np.ndarray | None = None) -> np.ndarray:
