@@ -9,8 +9,9 @@ reach); Open Door, the door opened by at least ``DOOR_OPENING`` while both pads 
 at its handle.
 
 Progress (the reward's shaping, ``policy.envs.base``): Lift, the height gained over
-``LIFT_HEIGHT``; Pick and Place, ``1 - d / d0`` (d the object's distance to the goal, d0 at
-the start); Pull Drawer and Open Door, the opening over its threshold. Each is clipped to
+``LIFT_HEIGHT``; Pick and Place, the mean of ``1 - d / d0`` and ``1 - tanh(d / PLACE_SCALE)``
+(d the object's distance to the goal, d0 at the start: the first pays for carrying, the second
+for the last centimetres, where the first changes by only 2% a centimetre); Pull Drawer and Open Door, the opening over its threshold. Each is clipped to
 [0, 1] and counts only while both pads touch. Pick and Place also pays for letting go: with
 the object within ``PLACE_TOLERANCE`` of the goal, the grasp terms count as earned while the
 gripper still holds it, and once no part of the gripper touches it the step pays 1 (what
@@ -38,6 +39,7 @@ from policy.envs.objects import TRAIN_OBJECT, add_object, get_object
 
 LIFT_HEIGHT = 0.10  # m
 PLACE_TOLERANCE = 0.03  # m
+PLACE_SCALE = 0.05  # m, distance to the goal at which the placing term of the progress has fallen to 1 - tanh(1)
 DRAWER_OPENING = 0.10  # m
 DOOR_OPENING = 0.2  # rad
 REST_CLEARANCE = 0.002  # m, gap between an object's lowest point and the table at placement
@@ -156,7 +158,9 @@ class PickPlaceEnv(ObjectTask):
         return float(np.linalg.norm(self.data.xpos[self._body] - self.goal))
 
     def _progress(self):
-        return float(np.clip(1.0 - self._distance() / self._start_distance, 0.0, 1.0))
+        distance = self._distance()
+        carried = np.clip(1.0 - distance / self._start_distance, 0.0, 1.0)
+        return float(0.5 * carried + 0.5 * (1.0 - np.tanh(distance / PLACE_SCALE)))
 
     def _on_goal_table(self) -> bool:
         """Whether the object touches the goal table."""
