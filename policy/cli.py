@@ -41,6 +41,8 @@ COMMANDS = [
      "distil a teacher into the point-cloud student (VTP) with DAgger (resumable)"),
     (("evaluate", "policy"), "policy.commands", "add_evaluate_policy_arguments", "run_evaluate_policy",
      "evaluate a policy (scripted, a teacher or a student) on seeded episodes"),
+    (("tables",), "policy.experiments.commands", "add_tables_arguments", "run_tables",
+     "train and evaluate the missing cells of one of the paper's tables (resumable, cached)"),
     (("render",), "policy.envs.commands", "add_render_arguments", "run_render",
      "render an episode of a manipulation task (scripted controller) to PNG frames"),
 ]

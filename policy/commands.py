@@ -62,6 +62,9 @@ def add_evaluate_policy_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tactile-source", choices=("oracle", "gelsight"), default="oracle",
                         help="a student's pads: 'oracle' (contact points from the simulated geometry, the default) "
                              "or 'gelsight' (rendered images, the contact detector and the wrench CNN)")
+    parser.add_argument("--object", default=None, metavar="NAME",
+                        help="Lift and PickPlace: this object of policy.envs.objects instead of the training "
+                             "object (the light bulb); the generalisation test of Table II")
     parser.add_argument("--ray", default=None, metavar="ADDRESS",
                         help="run the episodes on Ray: 'auto' (a running cluster), 'local' (start one here) "
                              "or a cluster address")
@@ -74,7 +77,7 @@ def run_evaluate_policy(args: argparse.Namespace) -> int:
 
     name = args.policy if args.policy == "scripted" else str(Path(args.policy))
     spec = PolicySpec(name, deterministic=not args.sample, downsample=args.downsample,
-                      tactile_source=args.tactile_source)
+                      tactile_source=args.tactile_source, object_name=args.object)
     summary, episodes = evaluate(args.task, spec, args.episodes, args.seed, ray_address=args.ray)
     written = write_evaluation(args.out, summary, episodes, command=command_line())
     print(markdown_table(summary), end="")

@@ -18,6 +18,7 @@ from tactile.files import csv_text, save_figure_atomic, write_json_atomic, write
 
 FORMAT_VERSION = 1
 GAMMA = 0.99  # discount of the reported discounted return
+OBJECT_TASKS = ("Lift", "PickPlace")  # the tasks whose object `PolicySpec.object_name` may replace
 
 
 def wilson_interval(successes: int, trials: int, z: float = 1.959964) -> tuple[float, float]:
@@ -54,10 +55,13 @@ def evaluate(task: str, spec: PolicySpec, episodes: int, seed: int, ray_address:
     if episodes < 1:
         raise ValueError(f"episodes: expected at least 1, got {episodes}")
     seed_ranges.check_evaluation_seed(seed, episodes)
+    if spec.object_name is not None and task not in OBJECT_TASKS:
+        raise ValueError(f"object_name: only {' and '.join(OBJECT_TASKS)} have a free object to swap; got "
+                         f"{spec.object_name!r} for {task}")
     spec.environment()  # a setting the policy cannot take fails before any episode runs
     runs = collect(task, spec, range(seed, seed + episodes), ray_address=ray_address, progress=progress)
     summary = summarise(task, spec.name, seed, runs, spec.deterministic)
-    summary.update(downsample=spec.downsample, tactile_source=spec.tactile_source)
+    summary.update(downsample=spec.downsample, tactile_source=spec.tactile_source, object_name=spec.object_name)
     return summary, runs
 
 

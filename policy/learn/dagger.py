@@ -69,6 +69,9 @@ class StudentConfig:
         scale_floor: smallest standard deviation of a mixture component (action units).
         seed: seeds the network, the coin flips, batches and the collection episode block.
         threads: torch CPU threads.
+        modality_flags: points carry the [tactile, visual] one-hot (False: all read as visual; the
+            VA and PN+MLP baselines).
+        touch: the student reads the pads' contact points and forces (False: vision only).
     """
 
     steps: int = 20_000
@@ -88,6 +91,8 @@ class StudentConfig:
     scale_floor: float = 0.02
     seed: int = 0
     threads: int = 1
+    modality_flags: bool = True
+    touch: bool = True
 
     def __post_init__(self):
         from policy.student.inputs import student_cloud
@@ -209,7 +214,8 @@ def train_student(task: str, config: StudentConfig, out, teacher: str, vta: str 
     network = VTPNetwork(network_config)
     optimiser = torch.optim.Adam(network.parameters(), lr=config.learning_rate)
     affordance = AffordanceModel.load(vta) if vta else None
-    student = StudentNetworkPolicy(network, affordance, deterministic=not config.sample, seed=config.seed)
+    student = StudentNetworkPolicy(network, affordance, deterministic=not config.sample, seed=config.seed,
+                                   modality_flags=config.modality_flags, touch=config.touch)
     buffer = StudentBuffer(config.buffer_size, student_cloud(config.points).num_points, network_config.proprio_dim,
                            network_config.action_dim)
     rng = np.random.default_rng(config.seed)
@@ -316,7 +322,8 @@ def _write_reference(out: Path, task: str, config: StudentConfig, network, affor
     from policy.student.student import StudentNetworkPolicy
 
     observation, _ = make_env(task, "full", cloud=student_cloud(config.points)).reset(seed=0)
-    policy = StudentNetworkPolicy(network, affordance, deterministic=True)
+    policy = StudentNetworkPolicy(network, affordance, deterministic=True, modality_flags=config.modality_flags,
+                                  touch=config.touch)
     inputs = policy.inputs(observation)
     write_json_atomic(out / "reference.json", {
         "task": task, "seed": 0, "inputs": {key: np.asarray(value, dtype=float).tolist() for key, value in inputs.items()},

@@ -22,12 +22,14 @@ class PolicySpec:
     """What to run, by name, so that a worker process can build it: ``"scripted"``, a teacher
     path or a student folder (`policy.policies.load_policy`), acting deterministically or
     sampling; a student reads ``downsample`` times fewer cloud points (the DS test) and its
-    pads through ``tactile_source`` (`policy.envs.base.TACTILE_SOURCES`)."""
+    pads through ``tactile_source`` (`policy.envs.base.TACTILE_SOURCES`); ``object_name``, if
+    given, replaces the task's training object (`policy.envs.objects`; Lift and PickPlace)."""
 
     name: str
     deterministic: bool = True
     downsample: int = 1
     tactile_source: str = "oracle"
+    object_name: str | None = None
 
     def build(self, env):
         from policy.policies import load_policy
@@ -37,14 +39,20 @@ class PolicySpec:
     def environment(self) -> tuple[str, dict]:
         """(observation mode, environment keywords) the policy needs: the privileged state for
         the scripted controllers and teachers, full mode with its cloud for a student."""
+        from policy.envs.objects import get_object
         from policy.student.student import is_student_folder, student_environment
 
+        chosen = {}
+        if self.object_name is not None:
+            get_object(self.object_name)  # an unknown name fails here, naming the catalogue
+            chosen = {"object_name": self.object_name}
         if self.name != "scripted" and is_student_folder(self.name):
-            return student_environment(self.name, self.downsample, self.tactile_source)
+            obs_mode, kwargs = student_environment(self.name, self.downsample, self.tactile_source)
+            return obs_mode, {**kwargs, **chosen}
         if self.downsample != 1 or self.tactile_source != "oracle":
             raise ValueError(f"downsample, tactile_source: only a student reads a cloud and the pads; {self.name!r} "
                              "is not a student folder")
-        return "state", {}
+        return "state", chosen
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,11 @@ below ``TABLE_CLEARANCE``), as the TARS code keeps only points above its table: 
 the table takes 75-85% of the camera points and the object 0.5-0.7%. ``downsample`` is the "DS"
 test: the same camera and policy with 4x fewer points and tactile slots.
 
+Ablations (the paper's baselines, `policy.experiments.methods`): ``modality_flags=False`` gives
+every real point the visual one-hot (the network cannot tell touch from sight), and
+`without_touch` removes the pads' contact points from the cloud and their forces from the
+proprioception (vision only).
+
 Coordinates. Points enter the networks relative to the measured TCP and divided by
 ``POINT_SCALE``: the policy acts in the gripper's neighbourhood, and relative coordinates let one
 grasp generalise over placements.
@@ -71,11 +76,23 @@ def normalised_points(observation: dict) -> np.ndarray:
                                observation["cloud_mask"])
 
 
-def point_features(observation: dict, affordance: np.ndarray | None = None) -> np.ndarray:
+def without_touch(observation: dict) -> dict:
+    """``observation`` as a vision-only robot would have it: the cloud's tactile rows masked out
+    (empty slots) and the pads' wrenches zero."""
+    tactile_rows = np.asarray(observation["cloud_features"])[:, 1] > 0
+    mask = np.asarray(observation["cloud_mask"], dtype=bool) & ~tactile_rows
+    return {**observation, "cloud_mask": mask.astype(np.int8),
+            "tactile_wrench": np.zeros_like(np.asarray(observation["tactile_wrench"], dtype=float))}
+
+
+def point_features(observation: dict, affordance: np.ndarray | None = None, modality_flags: bool = True) -> np.ndarray:
     """(N, 3) float32 ``[affordance, tactile, visual]``; the affordance is 1 on every real point
-    without a VTA (as in the TARS code); all three are 0 on empty slots."""
+    without a VTA (as in the TARS code); without ``modality_flags`` every real point reads as
+    visual ``[., 0, 1]``; all three are 0 on empty slots."""
     mask = np.asarray(observation["cloud_mask"], dtype=bool)
     one_hot = np.asarray(observation["cloud_features"], dtype=np.float32)  # [visual, tactile]
+    if not modality_flags:
+        one_hot = np.tile(np.array([1.0, 0.0], np.float32), (len(mask), 1))
     value = np.ones(len(mask), np.float32) if affordance is None else np.asarray(affordance, np.float32)
     if value.shape != mask.shape:
         raise ValueError(f"affordance: expected one value per cloud point {mask.shape}, got {value.shape}")
@@ -83,8 +100,9 @@ def point_features(observation: dict, affordance: np.ndarray | None = None) -> n
     return np.where(mask[:, None], features, 0.0).astype(np.float32)
 
 
-def student_inputs(observation: dict, affordance: np.ndarray | None = None) -> dict:
+def student_inputs(observation: dict, affordance: np.ndarray | None = None, modality_flags: bool = True) -> dict:
     """One observation's network inputs: ``points`` (N, 3), ``features`` (N, 3), ``mask`` (N,)
     bool, ``proprio`` (PROPRIO_DIM,)."""
-    return {"points": normalised_points(observation), "features": point_features(observation, affordance),
+    return {"points": normalised_points(observation),
+            "features": point_features(observation, affordance, modality_flags),
             "mask": np.asarray(observation["cloud_mask"], dtype=bool), "proprio": proprioception(observation)}

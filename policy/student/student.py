@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from policy.student.inputs import student_cloud, student_inputs
+from policy.student.inputs import student_cloud, student_inputs, without_touch
 
 KIND = "vtp_student"
 
@@ -55,20 +55,27 @@ class StudentNetworkPolicy:
         vta: an `AffordanceModel` or None (affordance 1 on every real point).
         deterministic: most likely component's mean (True) or a sample of the mixture.
         seed: seeds the sampling generator.
+        modality_flags: points carry the [tactile, visual] one-hot (False: all read as visual).
+        touch: the student reads the pads (False: vision only, `policy.student.inputs.without_touch`).
     """
 
-    def __init__(self, network, vta=None, deterministic: bool = True, seed: int = 0):
+    def __init__(self, network, vta=None, deterministic: bool = True, seed: int = 0, modality_flags: bool = True,
+                 touch: bool = True):
         import torch
 
         self.network = network
         self.vta = vta
         self.deterministic = deterministic
         self.generator = torch.Generator().manual_seed(seed)
+        self.modality_flags = modality_flags
+        self.touch = touch
 
     def inputs(self, observation: dict) -> dict:
-        """`policy.student.inputs.student_inputs` with this student's affordance."""
+        """`policy.student.inputs.student_inputs` with this student's affordance and ablations."""
+        if not self.touch:
+            observation = without_touch(observation)
         affordance = None if self.vta is None else self.vta.predict(observation)
-        return student_inputs(observation, affordance)
+        return student_inputs(observation, affordance, self.modality_flags)
 
     def act(self, inputs: dict) -> np.ndarray:
         """(ACTION_DIM,) float64 action from one observation's network inputs."""
@@ -103,6 +110,8 @@ class StudentPolicy(StudentNetworkPolicy):
             raise ValueError(f"policy: {str(path / 'student.pt')!r} does not hold this student's weights "
                              f"({error})") from error
         vta = AffordanceModel.load(path / "vta") if info.get("vta") else None
-        super().__init__(network, vta, deterministic, seed)
+        settings = info.get("config", {})
+        super().__init__(network, vta, deterministic, seed, modality_flags=settings.get("modality_flags", True),
+                         touch=settings.get("touch", True))
         self.name = str(path)
         self.info = info

@@ -45,6 +45,19 @@ def test_evaluation_refuses_training_seeds(tmp_path, capsys):
     assert not any(tmp_path.iterdir())
 
 
+def test_another_object_changes_the_episode_and_a_wrong_one_is_named(tmp_path, capsys):
+    bulb, = collect("Lift", PolicySpec("scripted"), [3])
+    apple, = collect("Lift", PolicySpec("scripted", object_name="apple"), [3])
+    assert not np.allclose(bulb.states[0], apple.states[0])  # another shape rests at another height
+    assert main(["evaluate", "policy", "--task", "Lift", "--policy", "scripted", "--episodes", "1", "--object",
+                 "teapot", "--out", str(tmp_path)]) == 2
+    assert "object_name: expected one of" in capsys.readouterr().err
+    assert main(["evaluate", "policy", "--task", "OpenDoor", "--policy", "scripted", "--episodes", "1", "--object",
+                 "apple", "--out", str(tmp_path)]) == 2
+    assert "only Lift and PickPlace" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
+
+
 def test_episodes_round_trip_through_a_dataset(tmp_path):
     episodes = collect("PullDrawer", PolicySpec("scripted"), [3, 4], progress=False)
     save_episodes(tmp_path / "set", episodes, command="test")

@@ -9,7 +9,7 @@ from scipy.spatial.transform import Rotation
 from policy.envs.base import STATE, STATE_DIM
 from policy.learn.vta import auroc, point_metrics
 from policy.student.inputs import (FORCE_SCALE, POINT_SCALE, TABLE_CLEARANCE, point_features, proprioception,
-                                   student_cloud, student_inputs)
+                                   student_cloud, student_inputs, without_touch)
 from policy.student.labels import contact_labels, hindsight_labels, quaternion_matrices
 
 
@@ -42,6 +42,19 @@ def test_proprioception_carries_the_pads_normal_forces():
     proprio = proprioception(observation())
     assert proprio.shape == (23,)
     np.testing.assert_allclose(proprio[-2:], [4.0 / FORCE_SCALE, 0.0])
+
+
+def test_ablations_hide_the_modality_or_the_touch():
+    obs = observation()
+    blind = student_inputs(obs, modality_flags=False)["features"]
+    np.testing.assert_array_equal(blind[[0, 3, 4, 5]], [[1, 0, 1], [1, 0, 1], [0, 0, 0], [1, 0, 1]])
+    vision = without_touch(obs)
+    np.testing.assert_array_equal(vision["cloud_mask"], [1, 1, 1, 0, 0, 0])  # the two tactile rows are gone
+    np.testing.assert_array_equal(proprioception(vision)[-2:], 0.0)
+    np.testing.assert_array_equal(obs["cloud_mask"], [1, 1, 1, 1, 0, 1])  # the observation itself is untouched
+    inputs = student_inputs(vision)
+    np.testing.assert_array_equal(inputs["points"][[3, 5]], 0.0)
+    np.testing.assert_array_equal(inputs["features"][[3, 5]], 0.0)
 
 
 def test_affordance_must_match_the_cloud():

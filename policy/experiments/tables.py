@@ -1,0 +1,251 @@
+"""The paper's three tables: which cells each needs, running them, and their JSON, Markdown and PNG.
+
+- Table I: success of TARS, RS, VA and PN+MLP on the four tasks, and TARS tested on 4x fewer
+  points (DS).
+- Table II: Lift trained on the light bulb only, tested on it and on six other objects: TARS,
+  vision + affordance and vision only (= PN+MLP without tactile points).
+- Table III: Pick and Place success at 25, 50, 75 and 100% of the training budget: vision
+  only, vision + affordance, vision + tactile (RS) and TARS.
+
+An entry pools its cells over the training seeds (``seeds``): successes over all their
+episodes, with a 95% Wilson interval, and each seed's rate beside it. `run_table` finishes the
+missing cells (`policy.experiments.cells`), writing ``table<N>.json`` after each group of cells
+that share a student, so an interrupted run keeps what it finished. `render_markdown` turns the
+JSON into the README's table; `update_readme` replaces the text between the table's markers.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from policy.experiments.cells import Cell, definition_hash, estimate_seconds, finished, run_cell
+from policy.experiments.methods import get_method
+from tactile.files import save_figure_atomic, write_json_atomic, write_text_atomic
+
+TABLE_FORMAT = 1
+TABLES = (1, 2, 3)
+TASK_ORDER = ("Lift", "PickPlace", "PullDrawer", "OpenDoor")
+TABLE_2_OBJECTS = ("light_bulb", "apple", "can", "bottle", "pear", "duck", "egg")  # the first is the training object
+TABLE_3_FRACTIONS = (0.25, 0.5, 0.75, 1.0)
+TITLES = {1: "Table I: success rate per task", 2: "Table II: Lift, trained on the light bulb, tested on other objects",
+          3: "Table III: Pick and Place success at points of training"}
+
+
+def layout(table: int, seeds: int = 1, **cell_settings) -> list[dict]:
+    """The entries of ``table``: each ``{"row", "column", "method", "cells"}`` with one cell per
+    training seed. ``cell_settings`` override `Cell` fields (tests use a tiny recipe)."""
+    if table not in TABLES:
+        raise ValueError(f"table: expected one of {TABLES}, got {table!r}")
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or not 1 <= seeds <= 5:
+        raise ValueError(f"seeds: expected 1 to 5 training seeds, got {seeds!r}")
+
+    def entry(row, column, method, **fields):
+        merged = {**cell_settings, **fields}
+        return {"row": row, "column": column, "method": method,
+                "cells": [Cell(method=method, seed=seed, **merged) for seed in range(seeds)]}
+
+    budget = cell_settings.pop("steps", Cell.steps)
+    entries = []
+    if table == 1:
+        for method in ("tars", "rs", "va", "pn-mlp"):
+            entries += [entry(get_method(method).label, task, method, task=task, steps=budget) for task in TASK_ORDER]
+        entries += [entry("TARS (DS)", task, "tars", task=task, steps=budget, downsample=4) for task in TASK_ORDER]
+    elif table == 2:
+        for method in ("tars", "vision-affordance", "vision"):
+            entries += [entry(get_method(method).label, name, method, task="Lift", steps=budget,
+                              object_name=None if name == TABLE_2_OBJECTS[0] else name)
+                        for name in TABLE_2_OBJECTS]
+    else:
+        for method in ("vision", "vision-affordance", "rs", "tars"):
+            label = "vision + tactile (RS)" if method == "rs" else get_method(method).label
+            entries += [entry(label, f"{round(100 * f)}%", method, task="PickPlace", steps=round(f * budget))
+                        for f in TABLE_3_FRACTIONS]
+    return entries
+
+
+def all_cells(entries: list[dict]) -> list[Cell]:
+    return [cell for entry in entries for cell in entry["cells"]]
+
+
+def groups(cells: list[Cell]) -> list[list[Cell]]:
+    """Cells grouped by the student run they share, each group in step order (snapshots first)."""
+    grouped = defaultdict(list)
+    for cell in cells:
+        grouped[definition_hash(cell.training_definition())].append(cell)
+    return [sorted(group, key=lambda c: (c.steps, c.downsample, c.object_name or "")) for group in grouped.values()]
+
+
+def missing_teachers(cells: list[Cell]) -> dict[str, str]:
+    """Task -> the reason its cells cannot run (no teacher weights)."""
+    from policy.experiments.cells import missing_teacher
+
+    reasons = {}
+    for cell in cells:
+        reason = missing_teacher(cell)
+        if reason:
+            reasons.setdefault(cell.task, reason)
+    return reasons
+
+
+def run_table(table: int, root, results, seeds: int = 1, tasks=None, ray_address: str | None = None,
+              progress: bool = True, command: str = "", log=print, **cell_settings) -> dict:
+    """Finish ``table``'s missing cells in ``root`` (only those of ``tasks`` when given) and
+    write ``results/table<N>.json`` (and its PNG); returns the table's JSON payload, which lists
+    every entry, finished or not. Cells of a task without a teacher are skipped."""
+    entries = layout(table, seeds, **cell_settings)
+    cells = all_cells(entries)
+    blocked = missing_teachers(cells)
+    for task, reason in blocked.items():
+        log(f"table {table}: skipping the {task} cells: {reason}")
+    runnable = [cell for cell in cells if cell.task not in blocked and (tasks is None or cell.task in tasks)]
+    todo = [cell for cell in runnable if not finished(cell, root)]
+    estimate = sum(estimate_seconds(todo, root))
+    log(f"table {table}: {len(cells)} cells, {len(cells) - len(todo)} finished, {len(todo)} to run; estimated "
+        f"{estimate / 3600:.1f} h on this machine's measured rates (one cell at a time)")
+    write = lambda: write_table(table, entries, root, results, seeds, command)  # noqa: E731
+    if ray_address is None:
+        for group in groups(todo):
+            for cell in group:
+                if progress:
+                    log(f"cell: {cell.describe()}")
+                run_cell(cell, root, cells, progress=progress)
+            write()
+    else:
+        _run_on_ray(todo, cells, root, ray_address, write)
+    return write()
+
+
+def _run_on_ray(todo: list[Cell], cells: list[Cell], root, address: str, write) -> None:
+    """VTAs first (one task each), then one task per group of cells sharing a student; ``root``
+    must be a folder every worker sees (a shared file system)."""
+    import ray
+
+    from policy.experiments.cells import _vta
+
+    if not ray.is_initialized():
+        ray.init(address=None if address == "local" else address, include_dashboard=False, log_to_driver=False,
+                 configure_logging=False)
+    vta_jobs, seen = [], set()
+    for cell in todo:
+        definition = cell.vta_definition()
+        if definition is not None and definition_hash(definition) not in seen:
+            seen.add(definition_hash(definition))
+            vta_jobs.append(ray.remote(num_cpus=1)(_vta).remote(cell, Path(root), False))
+    ray.get(vta_jobs)
+
+    def finish(group):
+        return [run_cell(cell, root, cells, progress=False) for cell in group]
+
+    pending = [ray.remote(num_cpus=1)(finish).remote(group) for group in groups(todo)]
+    while pending:
+        done, pending = ray.wait(pending)
+        ray.get(done)
+        write()
+
+
+def entry_result(entry: dict, root) -> dict:
+    """An entry's pooled result from its finished cells (``finished`` False while any is missing)."""
+    rows = []
+    for cell in entry["cells"]:
+        path = Path(root) / "cells" / f"{cell.key()}.json"
+        if path.is_file():
+            rows.append(json.loads(path.read_text()))
+    from policy.evaluation import wilson_interval
+
+    result = {"row": entry["row"], "column": entry["column"], "method": entry["method"],
+              "keys": [cell.key() for cell in entry["cells"]], "finished": len(rows) == len(entry["cells"])}
+    if rows:
+        successes, episodes = sum(r["successes"] for r in rows), sum(r["episodes"] for r in rows)
+        result.update(successes=successes, episodes=episodes, success_rate=successes / episodes,
+                      success_interval_95=list(wilson_interval(successes, episodes)),
+                      seeds=[r["cell"]["seed"] for r in rows], per_seed=[r["success_rate"] for r in rows],
+                      training_steps=rows[0]["training"]["student_steps"],
+                      training_wall_s=[r["training"]["student_wall_s"] + r["training"]["vta_wall_s"] for r in rows],
+                      commands=[[r["training"]["command"], r["evaluation_command"]] for r in rows],
+                      cells=[{"key": r["key"], "definition": r["definition"]} for r in rows])
+    return result
+
+
+def write_table(table: int, entries: list[dict], root, results, seeds: int, command: str = "") -> dict:
+    """``results/table<N>.json`` and ``.png`` from the finished cells in ``root``."""
+    payload = {"format_version": TABLE_FORMAT, "table": table, "title": TITLES[table], "seeds": seeds,
+               "command": command, "rows": list(dict.fromkeys(e["row"] for e in entries)),
+               "columns": list(dict.fromkeys(e["column"] for e in entries)),
+               "entries": [entry_result(entry, root) for entry in entries]}
+    write_json_atomic(Path(results) / f"table{table}.json", payload)
+    plot_table(Path(results) / f"table{table}.png", payload)
+    return payload
+
+
+def render_markdown(payload: dict) -> str:
+    """The table as Markdown: success % with its 95% interval and episode count; '-' where a cell
+    is not finished."""
+    cells = {(e["row"], e["column"]): e for e in payload["entries"]}
+    lines = [f"| | {' | '.join(payload['columns'])} |", "|---" * (len(payload["columns"]) + 1) + "|"]
+    for row in payload["rows"]:
+        values = []
+        for column in payload["columns"]:
+            entry = cells.get((row, column))
+            if entry is None or not entry["finished"]:
+                values.append("-")
+            else:
+                low, high = entry["success_interval_95"]
+                values.append(f"{100 * entry['success_rate']:.0f}% ({100 * low:.0f}-{100 * high:.0f}, "
+                              f"n={entry['episodes']})")
+        lines.append(f"| {row} | {' | '.join(values)} |")
+    return "\n".join(lines) + "\n"
+
+
+def readme_markers(table: int) -> tuple[str, str]:
+    return f"<!-- table{table}: generated by tars tables from data/results/table{table}.json -->", f"<!-- /table{table} -->"
+
+
+def update_readme(readme, payload: dict) -> bool:
+    """Replace the README's text between the table's markers with `render_markdown`; False when
+    the README has no markers for it."""
+    readme = Path(readme)
+    text = readme.read_text()
+    start, end = readme_markers(payload["table"])
+    if start not in text or end not in text:
+        return False
+    before, rest = text.split(start, 1)
+    _, after = rest.split(end, 1)
+    write_text_atomic(readme, f"{before}{start}\n{render_markdown(payload)}{end}{after}")
+    return True
+
+
+def plot_table(path: Path, payload: dict) -> Path:
+    """Grouped bars (one group per column, one bar per row) with the 95% intervals."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import pyplot as plt
+
+    rows, columns = payload["rows"], payload["columns"]
+    cells = {(e["row"], e["column"]): e for e in payload["entries"]}
+    width = 0.8 / max(1, len(rows))
+    figure, axes = plt.subplots(figsize=(max(6.0, 1.1 * len(columns) * max(1, len(rows)) / 2), 3.6))
+    for k, row in enumerate(rows):
+        x = np.arange(len(columns)) + (k - (len(rows) - 1) / 2) * width
+        rate = np.array([cells[(row, c)]["success_rate"] if cells.get((row, c), {}).get("finished") else np.nan
+                         for c in columns])
+        low = np.array([cells[(row, c)]["success_interval_95"][0] if np.isfinite(r) else np.nan
+                        for c, r in zip(columns, rate)])
+        high = np.array([cells[(row, c)]["success_interval_95"][1] if np.isfinite(r) else np.nan
+                         for c, r in zip(columns, rate)])
+        axes.bar(x, np.nan_to_num(rate), width, label=row, color=f"C{k}")
+        axes.errorbar(x, rate, yerr=[rate - low, high - rate], fmt="none", ecolor="black", capsize=2, linewidth=0.8)
+    axes.set_xticks(np.arange(len(columns)), columns, fontsize=8)
+    axes.set_ylim(0, 1.05)
+    axes.set_ylabel("success rate")
+    axes.set_title(payload["title"], fontsize=10)
+    axes.legend(fontsize=7, ncol=min(len(rows), 3))
+    axes.grid(axis="y", alpha=0.3)
+    try:
+        return save_figure_atomic(figure, path, dpi=100, bbox_inches="tight")
+    finally:
+        plt.close(figure)

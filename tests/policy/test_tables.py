@@ -1,0 +1,159 @@
+"""The paper's tables: methods as input ablations, cells keyed by their whole definition, shared
+runs and snapshots, the cache, and the shipped table JSON checked against today's definitions
+and the README."""
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+
+import torch  # noqa: E402
+
+from policy.experiments import methods  # noqa: E402
+from policy.experiments.cells import Cell, definition_hash, estimate_seconds, run_cell, snapshot_steps  # noqa: E402
+from policy.experiments.tables import (TABLE_3_FRACTIONS, TABLES, all_cells, layout, readme_markers,  # noqa: E402
+                                       render_markdown, update_readme, write_table)
+from policy.networks.vtp import VTPConfig, VTPNetwork  # noqa: E402
+from policy.student.inputs import PROPRIO_DIM  # noqa: E402
+from policy.student.student import StudentNetworkPolicy  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
+TINY_STUDENT = tuple(sorted(dict(points=160, buffer_size=100, batch_size=4, learning_starts=5, eval_every=10,
+                                 eval_episodes=1, beta_decay_steps=10, hidden=(16,), components=2,
+                                 threads=1).items()))
+TINY_VTA = tuple(sorted(dict(label="hindsight", episodes=2, points=160, steps=2, batch_size=2, eval_every=1,
+                             held_out=0.5, threads=1).items()))
+TINY = dict(teacher="scripted", episodes=2, student=TINY_STUDENT, vta=TINY_VTA)
+
+
+def test_the_methods_differ_only_in_what_the_points_carry():
+    assert set(methods.METHODS) == {"tars", "rs", "va", "pn-mlp", "vision", "vision-affordance"}
+    tars, rs, va, pn = (methods.get_method(name) for name in ("tars", "rs", "va", "pn-mlp"))
+    assert (tars.affordance, tars.modality_flags, tars.touch) == (True, True, True)
+    assert (rs.affordance, va.modality_flags, pn.affordance, pn.modality_flags) == (False, False, False, False)
+    assert not methods.get_method("vision").touch
+    with pytest.raises(ValueError, match="method"):
+        methods.get_method("tars-v2")
+
+
+def observation(touching: bool):
+    rng = np.random.default_rng(1)
+    features = np.zeros((8, 2), np.float32)
+    features[:5, 0], features[5:7, 1] = 1, 1  # five camera points, two tactile, one empty slot
+    wrench = np.zeros((2, 6))
+    wrench[:, 2] = -5.0 if touching else 0.0
+    cloud = rng.normal(size=(8, 3))
+    if not touching:
+        cloud[5:7] += 0.3
+    return {"cloud": cloud, "cloud_features": features, "cloud_mask": np.array([1] * 7 + [0], np.int8),
+            "proprio": rng.normal(size=21), "tactile_wrench": wrench}
+
+
+def test_a_vision_only_student_cannot_feel_the_pads():
+    torch.manual_seed(0)
+    network = VTPNetwork(VTPConfig(proprio_dim=PROPRIO_DIM, hidden=(16,), components=2))
+    vision = StudentNetworkPolicy(network, touch=False)
+    np.testing.assert_array_equal(vision(observation(True)), vision(observation(False)))
+    tactile = StudentNetworkPolicy(network)
+    assert not np.allclose(tactile(observation(True)), tactile(observation(False)))
+    blind = StudentNetworkPolicy(network, modality_flags=False)
+    assert not np.allclose(blind(observation(True)), tactile(observation(True)))  # the flags reach the network
+
+
+def test_a_cell_key_covers_its_whole_definition(tmp_path):
+    cell = Cell("tars", "Lift", **TINY)
+    assert cell.key() == Cell("tars", "Lift", **TINY).key()
+    changed = [replace(cell, method="rs"), replace(cell, seed=1), replace(cell, steps=7), replace(cell, episodes=3),
+               replace(cell, object_name="apple"), replace(cell, downsample=4),
+               replace(cell, student=tuple(sorted({**dict(TINY_STUDENT), "learning_rate": 1e-3}.items()))),
+               replace(cell, vta=tuple(sorted({**dict(TINY_VTA), "radius": 0.02}.items())))]
+    assert len({cell.key()} | {c.key() for c in changed}) == len(changed) + 1
+    # the teacher counts by its weights, not only its path
+    teacher = tmp_path / "teacher"
+    teacher.mkdir()
+    (teacher / "teacher.zip").write_bytes(b"one")
+    first = replace(cell, teacher=str(teacher)).key()
+    (teacher / "teacher.zip").write_bytes(b"two")
+    assert replace(cell, teacher=str(teacher)).key() != first
+    # training shares a run across evaluations and step counts, not across methods
+    assert definition_hash(replace(cell, downsample=4, steps=7).training_definition()) == definition_hash(
+        cell.training_definition())
+    assert definition_hash(replace(cell, method="va").training_definition()) != definition_hash(
+        cell.training_definition())
+
+
+def test_the_tables_lay_out_the_papers_cells():
+    one = layout(1)
+    assert len(one) == 20 and {e["column"] for e in one} == {"Lift", "PickPlace", "PullDrawer", "OpenDoor"}
+    assert {e["row"] for e in one} == {"TARS", "RS", "VA", "PN+MLP", "TARS (DS)"}
+    ds = [e for e in one if e["row"] == "TARS (DS)"][0]["cells"][0]
+    assert ds.downsample == 4 and ds.training_definition() == Cell("tars", ds.task).training_definition()
+    two = layout(2, seeds=2)
+    assert len(two) == 21 and all(len(e["cells"]) == 2 for e in two)
+    assert {c.object_name for c in all_cells(two)} == {None, "apple", "can", "bottle", "pear", "duck", "egg"}
+    three = layout(3)
+    tars = [e["cells"][0] for e in three if e["method"] == "tars"]
+    assert [c.steps for c in tars] == [round(f * Cell.steps) for f in TABLE_3_FRACTIONS]
+    assert snapshot_steps(tars[-1], all_cells(three)) == [c.steps for c in tars]  # one run, four snapshots
+    with pytest.raises(ValueError, match="table"):
+        layout(4)
+    with pytest.raises(ValueError, match="seeds"):
+        layout(1, seeds=0)
+
+
+def test_cells_train_once_share_their_student_and_are_cached(tmp_path):
+    short = Cell("tars", "Lift", steps=10, **TINY)
+    long_ds = Cell("tars", "Lift", steps=20, downsample=4, **TINY)
+    cells = [short, long_ds]
+    before = estimate_seconds(cells, tmp_path)
+    assert before[0] > before[1] > 0  # the VTA is counted once, on the first cell
+    first = run_cell(short, tmp_path, cells, progress=False)
+    assert first["episodes"] == 2 and 0 <= first["successes"] <= 2 and first["key"] == short.key()
+    assert first["training"]["student_steps"] == 10 and "--vta" in first["training"]["command"]
+    low, high = first["success_interval_95"]
+    assert low <= first["success_rate"] <= high
+    second = run_cell(long_ds, tmp_path, cells, progress=False)
+    assert second["training"]["student_steps"] == 20  # resumed the shared run from 10 steps
+    runs = list((tmp_path / "students").iterdir())
+    assert len(runs) == 1 and sorted(p.name for p in (runs[0] / "snapshots").iterdir()) == ["10", "20"]
+    assert len(list((tmp_path / "vta").iterdir())) == 1
+    stamp = (tmp_path / "cells" / f"{short.key()}.json").stat().st_mtime_ns
+    assert run_cell(short, tmp_path, cells, progress=False) == first  # cached, not rerun
+    assert (tmp_path / "cells" / f"{short.key()}.json").stat().st_mtime_ns == stamp
+    assert estimate_seconds(cells, tmp_path) == [0.0, 0.0]
+
+
+def test_markdown_comes_from_the_json_and_replaces_only_its_section(tmp_path):
+    entries = layout(3, **TINY)
+    payload = write_table(3, entries, tmp_path / "runs", tmp_path / "results", seeds=1)
+    assert (tmp_path / "results" / "table3.png").is_file()
+    assert not any(e["finished"] for e in payload["entries"])
+    payload["entries"][0].update(finished=True, success_rate=0.5, success_interval_95=[0.3, 0.7], episodes=20)
+    text = render_markdown(payload)
+    assert text.splitlines()[2].startswith(f"| {payload['rows'][0]} | 50% (30-70, n=20) | - |")
+    readme = tmp_path / "README.md"
+    start, end = readme_markers(3)
+    readme.write_text(f"intro\n{start}\nold table\n{end}\nrest\n")
+    assert update_readme(readme, payload)
+    assert readme.read_text() == f"intro\n{start}\n{text}{end}\nrest\n"
+    assert not update_readme(readme, {**payload, "table": 1})
+
+
+@pytest.mark.parametrize("table", TABLES)
+def test_shipped_tables_match_todays_definitions_and_the_readme(table):
+    path = ROOT / "data" / "results" / f"table{table}.json"
+    if not path.is_file():
+        pytest.skip(f"table {table} has no results yet")
+    payload = json.loads(path.read_text())
+    current = {(e["row"], e["column"]): [c.key() for c in e["cells"]] for e in layout(table, payload["seeds"])}
+    for entry in payload["entries"]:
+        assert entry["keys"] == current[(entry["row"], entry["column"])], (entry["row"], entry["column"])
+        for cell in entry.get("cells", []):
+            assert definition_hash(cell["definition"]) == cell["key"]  # nothing edited by hand
+    start, end = readme_markers(table)
+    readme = (ROOT / "README.md").read_text()
+    assert f"{start}\n{render_markdown(payload)}{end}" in readme
