@@ -70,6 +70,9 @@ class TeacherConfig:
         eval_episodes: deterministic episodes per evaluation, on fixed seeds.
         stop_success: an evaluation success rate at which training stops (above 1: never).
         threads: torch CPU threads.
+        bc_steps: behaviour-cloning steps of the actor on the demonstrations before online
+            training (0: none; `pretrain_actor`).
+        initial_entropy: the entropy coefficient's starting value (SB3 tunes it from there).
     """
 
     steps: int = 150_000
@@ -90,6 +93,8 @@ class TeacherConfig:
     eval_episodes: int = 30
     stop_success: float = 1.0
     threads: int = 1
+    bc_steps: int = 0
+    initial_entropy: float = 1.0
 
     def __post_init__(self):
         for name in ("steps", "batch_size", "learning_starts", "buffer_size", "eval_every", "eval_episodes",
@@ -110,6 +115,12 @@ class TeacherConfig:
         if not (np.isfinite(self.success_reward) and self.success_reward >= 0):
             raise ValueError(f"success_reward: expected a finite reward >= 0 (0: 2 / (1 - gamma)), got "
                              f"{self.success_reward!r}")
+        if isinstance(self.bc_steps, bool) or not isinstance(self.bc_steps, int) or self.bc_steps < 0 or (
+                self.bc_steps and not self.demonstrations):
+            raise ValueError(f"bc_steps: expected an integer >= 0, and 0 without demonstrations; got "
+                             f"{self.bc_steps!r} with {self.demonstrations} demonstrations")
+        if not (np.isfinite(self.initial_entropy) and self.initial_entropy > 0):
+            raise ValueError(f"initial_entropy: expected a coefficient > 0, got {self.initial_entropy!r}")
         if not self.hidden or any(int(h) != h or h < 1 for h in self.hidden):
             raise ValueError(f"hidden: expected positive layer widths, got {self.hidden!r}")
 
@@ -205,8 +216,33 @@ def build_model(task: str, config: TeacherConfig, env, demonstrations: dict | No
     policy_class = LayerNormSACPolicy if config.layer_norm else "MlpPolicy"
     return SAC(policy_class, env, learning_rate=config.learning_rate, buffer_size=config.buffer_size,
                learning_starts=config.learning_starts, batch_size=config.batch_size, tau=config.tau,
-               gamma=config.gamma, train_freq=1, gradient_steps=1, ent_coef="auto", seed=config.seed,
+               gamma=config.gamma, train_freq=1, gradient_steps=1, ent_coef=f"auto_{config.initial_entropy}",
+               seed=config.seed,
                device="cpu", policy_kwargs={"net_arch": list(config.hidden), "activation_fn": nn.ReLU}, **buffer)
+
+
+def pretrain_actor(model, demonstrations: dict | None, steps: int, batch_size: int, seed: int) -> None:
+    """Behaviour cloning before online training: ``steps`` steps of the actor's own optimiser on
+    the squashed Gaussian's negative log-likelihood of the demonstrated actions (clipped inside
+    (-1, 1), where the tanh inverts), so the first online episodes already look like the
+    scripted controller's. The critics start untrained either way."""
+    import torch
+
+    if not steps:
+        return
+    observations = torch.as_tensor(demonstrations["observations"], dtype=torch.float32)
+    actions = torch.as_tensor(np.clip(demonstrations["actions"], -0.999, 0.999), dtype=torch.float32)
+    rng = np.random.default_rng(seed)
+    actor = model.actor
+    actor.set_training_mode(True)
+    for _ in range(steps):
+        rows = torch.as_tensor(rng.integers(0, len(observations), size=batch_size))
+        mean, log_std, _ = actor.get_action_dist_params(observations[rows])
+        loss = -actor.action_dist.proba_distribution(mean, log_std).log_prob(actions[rows]).mean()
+        actor.optimizer.zero_grad()
+        loss.backward()
+        actor.optimizer.step()
+    actor.set_training_mode(False)
 
 
 def _save_model(model, path: Path) -> None:
@@ -254,10 +290,13 @@ def train_teacher(task: str, config: TeacherConfig, out, resume: bool = False, c
             demonstrations = _demonstrations(task, config, progress)
         env = learner_env(task, config)
         model = build_model(task, config, env, demonstrations)
+        bc_start = time.perf_counter()
+        pretrain_actor(model, demonstrations, config.bc_steps, config.batch_size, config.seed)
         state = {"task": task, "config": asdict(config), "steps": 0, "episodes": 0, "wall_s": 0.0, "log": [],
                  "best": None, "command": command,
                  "demonstrations_success": None if demonstrations is None
                  else float(np.mean(demonstrations["successes"]))}
+        state["wall_s"] = time.perf_counter() - bc_start
     bar = progress_bar(total=config.steps, initial=state["steps"], desc=f"{task} teacher", unit="step",
                        disable=not progress)
     while state["steps"] < config.steps:

@@ -14,7 +14,8 @@ import torch  # noqa: E402
 
 from policy import seeds  # noqa: E402
 from policy.learn.buffers import DemoMixReplayBuffer  # noqa: E402
-from policy.learn.teacher import SeededResets, TeacherConfig, train_teacher  # noqa: E402
+from policy.learn.teacher import (SeededResets, TeacherConfig, build_model, learner_env, pretrain_actor,  # noqa: E402
+                                  train_teacher)
 
 
 def demonstrations(n=40, dim=3):
@@ -111,8 +112,26 @@ def test_a_run_checkpoints_resumes_and_refuses_to_overwrite(tmp_path):
     assert stored["task"] == "Lift" and stored["config"]["hidden"] == [16, 16]
 
 
+def test_behaviour_cloning_brings_the_actor_to_the_demonstrated_actions():
+    from policy.learn.demonstrations import scripted_transitions
+
+    config = tiny(bc_steps=1000, batch_size=64, hidden=(64, 64))
+    demos = scripted_transitions("Lift", 3, 0.0, progress=False)
+    model = build_model("Lift", config, learner_env("Lift", config), demos)
+    observations = demos["observations"].astype(np.float32)
+
+    def error():
+        actions = model.predict(observations, deterministic=True)[0]
+        return float(np.mean(np.abs(actions - demos["actions"])))
+
+    before = error()
+    pretrain_actor(model, demos, config.bc_steps, config.batch_size, seed=0)
+    assert error() < 0.5 * before  # the actor moved halfway or more towards the scripted controller
+
+
 def test_teacher_config_is_validated():
-    for field, value in (("steps", 0), ("gamma", 1.0), ("demo_fraction", 1.0), ("hidden", ()), ("seed", 100)):
+    for field, value in (("steps", 0), ("gamma", 1.0), ("demo_fraction", 1.0), ("hidden", ()), ("seed", 100),
+                         ("bc_steps", -1), ("initial_entropy", 0.0)):
         with pytest.raises(ValueError, match=field):
             TeacherConfig(**{field: value})
     with pytest.raises(ValueError, match="demo_fraction"):
