@@ -60,7 +60,8 @@ class Estimate:
 
     @property
     def iterations(self) -> int:
-        """ADMM sweeps the sparse solve took (0 for the direct estimate)."""
+        """Iterations the sparse solve took (0 for the direct estimate): ADMM sweeps, Newton steps
+        or small-sparsity-limit steps, as ``solve.method`` says."""
         return 0 if self.solve is None else int(self.solve.iterations)
 
     @cached_property

@@ -9,7 +9,7 @@ import scipy.sparse as sp
 
 from fem import assembly, geometry, validation
 from fem.estimate import Estimate, direct_forces, pressure_load
-from fem.sparse_solver import DEFAULT_TOLERANCE, MAX_SWEEPS, GroupSparseSolver, spd_factor
+from fem.sparse_solver import DEFAULT_TOLERANCE, MAX_SWEEPS, SOLVE_METHODS, GroupSparseSolver, spd_factor
 
 DEFAULT_CONTACT_THRESHOLD = 2000.0  # Pa, normal pressure above which a vertex is in contact
 
@@ -116,7 +116,7 @@ class BubbleModel:
 
     def estimate(self, displacements, delta_p: float, sparsity: float = 0.0,
                  initial: Estimate | None = None, tolerance: float = DEFAULT_TOLERANCE,
-                 max_iterations: int = MAX_SWEEPS) -> Estimate:
+                 max_iterations: int = MAX_SWEEPS, method: str = "admm") -> Estimate:
         """Forces on the membrane from observed displacements and the pressure change.
 
         Args:
@@ -128,6 +128,11 @@ class BubbleModel:
             tolerance: relative duality gap at which the sparse solver stops.
             max_iterations: the most ADMM sweeps one sparse solve may take (the bound on its work);
                 a solve that stops there is returned with ``converged`` False.
+            method: how the sparse estimate is solved, one of ``fem.sparse_solver.SOLVE_METHODS``:
+                "admm" (default), "auto" (the small-sparsity limit first, certified in a few
+                products with K where lambda is small against the forces, else ADMM) or
+                "active-set" (also active-set Newton for small contacts); every method stops at
+                the same certified duality gap. ``estimate.solve.method`` says which one did.
 
         Raises:
             ValueError: naming the argument; ``delta_p`` beyond +-20 kPa (an absolute pressure
@@ -144,11 +149,13 @@ class BubbleModel:
         tolerance = validation.finite_scalar("tolerance", tolerance, "(relative)", 0.0, strict_minimum=True)
         if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) or max_iterations < 1:
             raise ValueError(f"max_iterations: expected a positive integer, got {max_iterations!r}")
+        if method not in SOLVE_METHODS:
+            raise ValueError(f"method: expected one of {SOLVE_METHODS}, got {method!r}")
         solver = self._sparse_solver
         free = self.free_dofs
         state = initial.solve.state if initial is not None and initial.solve is not None else None
         result = solver.solve(displacements.ravel()[free], load.ravel()[free], sparsity, state, tolerance,
-                              int(max_iterations))
+                              int(max_iterations), method)
         solved = np.zeros(3 * self.n_vertices)
         solved[free] = result.u
         solved = solved.reshape(-1, 3)

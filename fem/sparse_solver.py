@@ -43,12 +43,14 @@ point (which is nearly free, and taken at every check).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.linalg import lapack
+
+from fem.active_set import MAX_SUPPORT, ActiveSetSolver
 
 DEFAULT_TOLERANCE = 1e-4  # relative duality gap at which the solver stops
 # Sweeps one solve may take. Every frame of the shipped presses, real and simulated, and every
@@ -140,7 +142,8 @@ class SolverState:
 @dataclass(frozen=True)
 class SolveResult:
     """Outcome of one solve: free-dof displacements ``u`` (m), the warm-start state for the next
-    frame (None: start the next frame cold), and diagnostics."""
+    frame (None: start the next frame cold), and diagnostics: the objective and its certified
+    duality gap (m^2), the iterations of the method that solved it and which one (`METHODS`)."""
 
     u: np.ndarray
     state: SolverState | None
@@ -148,6 +151,15 @@ class SolveResult:
     gap: float
     iterations: int
     converged: bool
+    method: str = "admm"
+
+
+# How a solve was done: no force in the data (u = U at once); the small-sparsity limit (a few
+# fixed-point steps from the direct estimate, `GroupSparseSolver._direct_limit`); active-set
+# Newton (`fem.active_set`, contacts on a small share of the membrane); ADMM (the rest).
+METHODS = ("none", "direct-limit", "active-set", "admm")
+SOLVE_METHODS = ("admm", "auto", "active-set")  # what a caller may ask for (`GroupSparseSolver.solve`)
+DIRECT_LIMIT_STEPS = 30  # fixed-point steps the small-sparsity limit may take (each ~3 products with K)
 
 
 class GroupSparseSolver:
@@ -170,6 +182,7 @@ class GroupSparseSolver:
         # and ADMM only slows down; the cold-start rule and the warm-start search keep to it.
         self.level_range = int(np.floor(-2.0 * np.log2(s_max))), int(np.ceil(-2.0 * np.log2(s_min)))
         self.cold_level = self._clamp(int(np.round(np.log2(COLD_PENALTY / s_min**2))))
+        self._active = ActiveSetSolver(self.K, self._forward)
 
     def _clamp(self, level: int) -> int:
         low, high = self.level_range
@@ -190,14 +203,74 @@ class GroupSparseSolver:
 
     def solve(self, observed: np.ndarray, load: np.ndarray, sparsity: float,
               state: SolverState | None = None, tolerance: float = DEFAULT_TOLERANCE,
-              max_iterations: int = MAX_SWEEPS) -> SolveResult:
-        """Minimise the objective for observed free displacements ``U`` (n,) m and load ``b`` (n,) N."""
-        K = self.K
-        data_force = K @ observed - load  # K U - b, N
+              max_iterations: int = MAX_SWEEPS, method: str = "admm") -> SolveResult:
+        """Minimise the objective for observed free displacements ``U`` (n,) m and load ``b`` (n,) N.
+
+        ``method`` (`SOLVE_METHODS`): "admm" runs ADMM alone (the default: the fastest measured
+        on contacts, bench/bench_solver_robustness.py); "auto" first tries the small-sparsity
+        limit, then ADMM; "active-set" tries the small-sparsity limit, then active-set Newton
+        (when the warm start's support is small enough), then ADMM; each stops at its
+        certificate. ``max_iterations`` bounds the ADMM sweeps.
+        """
+        if method not in SOLVE_METHODS:
+            raise ValueError(f"method: expected one of {SOLVE_METHODS}, got {method!r}")
+        data_force = self.K @ observed - load  # K U - b, N
         if not np.any(data_force):
             # The observation carries no force at all (a reference frame: U = 0, dp = 0): u = U
             # is the optimum, objective 0, and no dual bound would ever be positive.
-            return SolveResult(observed.copy(), state, 0.0, 0.0, 0, True)
+            return SolveResult(observed.copy(), state, 0.0, 0.0, 0, True, "none")
+        dual = DualBound(self.K, data_force)
+        if method != "admm":
+            limit = self._direct_limit(observed, load, sparsity, data_force, tolerance, dual)
+            if limit is not None:
+                u, objective, gap, steps = limit
+                return SolveResult(u, state, objective, gap, steps, True, "direct-limit")
+        if method == "active-set":
+            initial = None if state is None else state.z
+            small = initial is None or np.count_nonzero(np.any(initial.reshape(-1, 3) != 0.0, axis=1)) <= MAX_SUPPORT
+            if small:
+                result = self._active.solve(observed, load, sparsity, initial, tolerance, dual)
+                if result is not None:
+                    objective = self.objective(result.u, observed, load, sparsity)
+                    gap = max(objective - dual.value, 0.0)
+                    if gap <= tolerance * objective:
+                        return SolveResult(result.u, self._carried(state, result.forces, result.y), objective,
+                                           gap, result.iterations, True, "active-set")
+        return self._admm(observed, load, sparsity, data_force, dual, state, tolerance, max_iterations)
+
+    def _carried(self, state: SolverState | None, forces: np.ndarray, y: np.ndarray) -> SolverState:
+        """The warm-start state after a solve by another method than ADMM: its forces as the split
+        variable and its dual point as the scaled multiplier ``w = y / rho`` (the ADMM fixed
+        point's), the penalty search's record kept."""
+        if state is None:
+            return SolverState(forces, y / 2.0**self.cold_level, self.cold_level, {}, 0)
+        return replace(state, z=forces, w=y / 2.0**state.level)
+
+    def _direct_limit(self, observed, load, sparsity, data_force, tolerance, dual):
+        """The small-sparsity limit: where ``lam`` is small against the forces, every vertex carries
+        force and the optimality conditions ``y_i = lam f_i / |f_i|``, ``f = K U - b - K^2 y`` are
+        a contraction; iterated from the direct estimate (``y = lam (K U - b)_i / |.|``) they reach
+        the certificate in a few steps. Returns ``(u, objective, gap, steps)``, or None as soon as
+        a step fails to halve the gap (``lam`` too large for this: another method solves it)."""
+        forces, last = data_force, np.inf
+        for step in range(1, DIRECT_LIMIT_STEPS + 1):
+            groups = forces.reshape(-1, 3)
+            norms = np.maximum(np.linalg.norm(groups, axis=1), 1e-300)
+            y = (groups * (sparsity / norms)[:, None]).ravel()
+            u = observed - self.K @ y
+            objective = self.objective(u, observed, load, sparsity)
+            gap = objective - dual.offer(y)
+            if gap <= tolerance * objective:
+                return u, objective, max(gap, 0.0), step
+            if gap > 0.5 * last:
+                return None
+            last = gap
+            forces = self.K @ u - load
+        return None
+
+    def _admm(self, observed, load, sparsity, data_force, dual, state, tolerance, max_iterations) -> SolveResult:
+        """ADMM (module doc) from ``state`` (None: cold), with the frame's `DualBound` ``dual``."""
+        K = self.K
         if state is None:
             # A cold start begins from no force anywhere (the sparse prior), at a penalty fixed
             # on K's softest mode: rho s_min^2 = COLD_PENALTY, the best level measured on dome
@@ -218,7 +291,6 @@ class GroupSparseSolver:
         root_rho = np.sqrt(rho)
         threshold = sparsity / rho
         best_u, best_objective, gap = observed, np.inf, np.inf
-        dual = DualBound(K, data_force)
         size = len(z)
         state_now = np.concatenate([z, w])  # the fixed-point variable (z, w) of the sweeps
         z, w = state_now[:size], state_now[size:]

@@ -107,15 +107,18 @@ def run_table(table: int, root, results, seeds: int = 1, tasks=None, ray_address
     log(f"table {table}: {len(cells)} cells, {len(cells) - len(todo)} finished, {len(todo)} to run; estimated "
         f"{estimate / 3600:.1f} h on this machine's measured rates (one cell at a time)")
     write = lambda: write_table(table, entries, root, results, seeds, command)  # noqa: E731
+    # A student run keeps a snapshot for every cell of any table that shares it (Table III's
+    # points of training), whichever table trains it first.
+    sharing = [cell for number in TABLES for cell in all_cells(layout(number, seeds, **cell_settings))]
     if ray_address is None:
         for group in groups(todo):
             for cell in group:
                 if progress:
                     log(f"cell: {cell.describe()}")
-                run_cell(cell, root, cells, progress=progress)
+                run_cell(cell, root, sharing, progress=progress)
             write()
     else:
-        _run_on_ray(todo, cells, root, ray_address, write)
+        _run_on_ray(todo, sharing, root, ray_address, write)
     return write()
 
 
