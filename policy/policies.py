@@ -12,6 +12,7 @@ folder (``student.pt`` inside, `policy.student.student`).
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Protocol
 
@@ -57,11 +58,23 @@ class TeacherPolicy:
             raise ValueError(f"policy: {str(file)!r} is not a readable SAC teacher ({error})") from error
         self.name = str(path)
         self.deterministic = deterministic
+        self.features = _teacher_features_name(file.parent / "config.json")
 
     def __call__(self, observation: dict) -> np.ndarray:
-        action, _ = self.model.predict(np.asarray(observation["state"], dtype=np.float32),
+        from policy.learn.features import teacher_features
+
+        action, _ = self.model.predict(teacher_features(observation["state"], self.features),
                                        deterministic=self.deterministic)
         return action.astype(np.float64)
+
+
+def _teacher_features_name(config_file: Path) -> str:
+    """The features a teacher reads, from the ``config.json`` beside its weights (``state`` for
+    teachers saved before there was a choice, or without a config)."""
+    try:
+        return json.loads(config_file.read_text())["config"].get("features", "state")
+    except (OSError, ValueError, KeyError, TypeError):
+        return "state"
 
 
 def load_policy(name: str, env, deterministic: bool = True):

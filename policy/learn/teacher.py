@@ -32,13 +32,14 @@ from __future__ import annotations
 import io
 import json
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
 from policy import seeds as seed_ranges
+from policy.learn.features import FEATURES, feature_dim, teacher_features
 from policy.learn.resume import check_only_steps_changed
 from tactile.files import atomic_path, save_figure_atomic, write_bytes_atomic, write_csv_atomic, write_json_atomic
 
@@ -73,6 +74,8 @@ class TeacherConfig:
         bc_steps: behaviour-cloning steps of the actor on the demonstrations before online
             training (0: none; `pretrain_actor`).
         initial_entropy: the entropy coefficient's starting value (SB3 tunes it from there).
+        features: what the networks read (`policy.learn.features`): ``state`` or ``relative``
+            (the state with goal - object and object - TCP written out).
     """
 
     steps: int = 150_000
@@ -95,6 +98,7 @@ class TeacherConfig:
     threads: int = 1
     bc_steps: int = 0
     initial_entropy: float = 1.0
+    features: str = field(default="state", metadata={"choices": FEATURES})
 
     def __post_init__(self):
         for name in ("steps", "batch_size", "learning_starts", "buffer_size", "eval_every", "eval_episodes",
@@ -119,6 +123,7 @@ class TeacherConfig:
                 self.bc_steps and not self.demonstrations):
             raise ValueError(f"bc_steps: expected an integer >= 0, and 0 without demonstrations; got "
                              f"{self.bc_steps!r} with {self.demonstrations} demonstrations")
+        feature_dim(self.features)
         if not (np.isfinite(self.initial_entropy) and self.initial_entropy > 0):
             raise ValueError(f"initial_entropy: expected a coefficient > 0, got {self.initial_entropy!r}")
         if not self.hidden or any(int(h) != h or h < 1 for h in self.hidden):
@@ -135,15 +140,16 @@ class TeacherConfig:
 
 
 class StateObservation(gym.ObservationWrapper):
-    """The privileged ``state`` alone, as a float32 Box (what the teacher's networks read)."""
+    """The privileged ``state`` as the teacher's networks read it (`policy.learn.features`), a
+    float32 Box."""
 
-    def __init__(self, env):
+    def __init__(self, env, features: str = "state"):
         super().__init__(env)
-        size = env.observation_space["state"].shape
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, size, dtype=np.float32)
+        self.features = features
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (feature_dim(features),), dtype=np.float32)
 
     def observation(self, observation):
-        return np.asarray(observation["state"], dtype=np.float32)
+        return teacher_features(observation["state"], self.features)
 
 
 class SeededResets(gym.Wrapper):
@@ -181,16 +187,17 @@ def learner_env(task: str, config: TeacherConfig, episodes_started: int = 0):
     from policy.rollout.episodes import make_env
 
     env = SeededResets(make_env(task, "state"), config.seed, episodes_started)
-    return Monitor(StateObservation(SuccessReward(env, config.learner_success_reward)))
+    return Monitor(StateObservation(SuccessReward(env, config.learner_success_reward), config.features))
 
 
-def evaluate_model(model, task: str, episodes: int) -> dict:
-    """Deterministic episodes of ``model`` on the teacher-evaluation seeds: success rate, mean
-    return and mean length (`policy.rollout.run_episode`, the environment's own reward)."""
+def evaluate_model(model, task: str, episodes: int, features: str = "state") -> dict:
+    """Deterministic episodes of ``model`` (reading ``features``) on the teacher-evaluation
+    seeds: success rate, mean return and mean length (`policy.rollout.run_episode`, the
+    environment's own reward)."""
     from policy.rollout.episodes import make_env, run_episode
 
     def act(observation):
-        return model.predict(observation["state"].astype(np.float32), deterministic=True)[0]
+        return model.predict(teacher_features(observation["state"], features), deterministic=True)[0]
 
     env = make_env(task, "state")
     runs = [run_episode(env, act, seed_ranges.TEACHER_EVALUATION + k, task, "training") for k in range(episodes)]
@@ -304,7 +311,7 @@ def train_teacher(task: str, config: TeacherConfig, out, resume: bool = False, c
         start, updates_before = time.perf_counter(), model._n_updates
         model.learn(total_timesteps=chunk, reset_num_timesteps=False, progress_bar=False)
         seconds = time.perf_counter() - start
-        evaluation = evaluate_model(model, task, config.eval_episodes)
+        evaluation = evaluate_model(model, task, config.eval_episodes, config.features)
         state["wall_s"] += time.perf_counter() - start
         state["steps"] = int(model.num_timesteps)
         state["episodes"] = _episodes(env)
@@ -321,7 +328,7 @@ def train_teacher(task: str, config: TeacherConfig, out, resume: bool = False, c
             state["best"] = row
             _save_model(model, out / "teacher.zip")
             _write_config(out, task, config, state)
-            _write_reference(out, task, model)
+            _write_reference(out, task, model, config.features)
         _save_checkpoint(model, checkpoint, state)
         _write_log(out, state["log"], task)
         bar.update(chunk)
@@ -346,6 +353,8 @@ def _demonstrations(task: str, config: TeacherConfig, progress: bool) -> dict:
     from policy.learn.demonstrations import scripted_transitions
 
     demonstrations = scripted_transitions(task, config.demonstrations, config.demo_noise, progress)
+    for key in ("observations", "next_observations"):
+        demonstrations[key] = teacher_features(demonstrations[key], config.features)
     succeeded = demonstrations["dones"] > 0  # episodes end early only on success
     demonstrations["rewards"][succeeded] = config.learner_success_reward
     if not demonstrations["successes"].any():
@@ -370,17 +379,18 @@ def _write_config(out: Path, task: str, config: TeacherConfig, state: dict) -> N
     write_json_atomic(out / "config.json", {
         "format_version": 1, "kind": "sac_teacher", "task": task, "config": asdict(config),
         "command": state["command"], "resumed_with": state.get("resumed_with", []),
-        "observation": "privileged state (policy.envs.base.STATE_LAYOUT), float32",
+        "observation": f"privileged state (policy.envs.base.STATE_LAYOUT) as policy.learn.features "
+                       f"{config.features!r}, float32",
         "best": state["best"], "demonstrations_success": state["demonstrations_success"]})
 
 
-def _write_reference(out: Path, task: str, model) -> None:
+def _write_reference(out: Path, task: str, model, features: str) -> None:
     """The first state of evaluation episode 0 and the policy's deterministic action on it."""
     from policy.rollout.episodes import make_env
 
     observation, _ = make_env(task, "state").reset(seed=0)
     state = observation["state"].astype(np.float32)
-    action, _ = model.predict(state, deterministic=True)
+    action, _ = model.predict(teacher_features(state, features), deterministic=True)
     write_json_atomic(out / "reference.json", {"task": task, "seed": 0, "state": state.tolist(),
                                                "action": np.asarray(action, dtype=float).tolist()})
 

@@ -112,6 +112,25 @@ def test_a_run_checkpoints_resumes_and_refuses_to_overwrite(tmp_path):
     assert stored["task"] == "Lift" and stored["config"]["hidden"] == [16, 16]
 
 
+def test_relative_features_write_out_the_goal_and_grasp_offsets(tmp_path):
+    from policy.envs.base import STATE, STATE_DIM
+    from policy.learn.features import teacher_features
+    from policy.policies import TeacherPolicy
+
+    state = np.arange(STATE_DIM, dtype=np.float64)
+    features = teacher_features(state, "relative")
+    np.testing.assert_array_equal(features[:STATE_DIM], state)
+    np.testing.assert_allclose(features[STATE_DIM:STATE_DIM + 3], state[STATE["goal"]] - state[STATE["object_pos"]])
+    np.testing.assert_allclose(features[STATE_DIM + 3:], state[STATE["object_pos"]] - state[STATE["tcp_pos"]])
+    with pytest.raises(ValueError, match="features"):
+        teacher_features(state, "polar")
+    out = tmp_path / "relative"
+    train_teacher("Lift", tiny(steps=200, features="relative"), out, progress=False)
+    teacher = TeacherPolicy(out)  # reads its features from config.json
+    reference = json.loads((out / "reference.json").read_text())
+    np.testing.assert_allclose(teacher({"state": np.array(reference["state"])}), reference["action"], atol=1e-5)
+
+
 def test_behaviour_cloning_brings_the_actor_to_the_demonstrated_actions():
     from policy.learn.demonstrations import scripted_transitions
 
