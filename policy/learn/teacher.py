@@ -253,8 +253,11 @@ def pretrain_actor(model, demonstrations: dict | None, steps: int, batch_size: i
 
 
 def _save_model(model, path: Path) -> None:
+    """The model without its replay buffer or the buffer's settings (which hold the
+    demonstrations: 9 MB for 100 PickPlace episodes); a resume reloads the buffer, demonstrations
+    included, from ``replay.pkl``, and a loaded teacher gets a plain SB3 buffer it never fills."""
     buffer = io.BytesIO()
-    model.save(buffer, exclude=["replay_buffer"])
+    model.save(buffer, exclude=["replay_buffer", "replay_buffer_class", "replay_buffer_kwargs"])
     write_bytes_atomic(path, buffer.getvalue())
 
 
