@@ -228,7 +228,7 @@ def run_cell(cell: Cell, root, all_cells=(), ray_address: str | None = None, pro
     if result_path.is_file():
         return json.loads(result_path.read_text())
     started = time.perf_counter()
-    vta_folder, vta_seconds = _vta(cell, root, progress)
+    vta_folder, vta_seconds = cell_vta(cell, root, progress)
     student, student_info = _student(cell, root, vta_folder, snapshot_steps(cell, all_cells), progress)
     result = _evaluate(cell, student, ray_address, progress)
     result.update(key=cell.key(), definition=cell.definition(), cell=_cell_fields(cell),
@@ -244,7 +244,7 @@ def _cell_fields(cell: Cell) -> dict:
     return fields
 
 
-def _vta(cell: Cell, root: Path, progress: bool) -> tuple[Path | None, float]:
+def cell_vta(cell: Cell, root: Path, progress: bool) -> tuple[Path | None, float]:
     """The cell's VTA folder, trained (or resumed) when missing, and its training's wall time."""
     from policy.learn.vta import train_vta
 

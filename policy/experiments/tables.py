@@ -127,7 +127,7 @@ def _run_on_ray(todo: list[Cell], cells: list[Cell], root, address: str, write) 
     must be a folder every worker sees (a shared file system)."""
     import ray
 
-    from policy.experiments.cells import _vta
+    from policy.experiments.cells import cell_vta
 
     if not ray.is_initialized():
         ray.init(address=None if address == "local" else address, include_dashboard=False, log_to_driver=False,
@@ -137,7 +137,7 @@ def _run_on_ray(todo: list[Cell], cells: list[Cell], root, address: str, write) 
         definition = cell.vta_definition()
         if definition is not None and definition_hash(definition) not in seen:
             seen.add(definition_hash(definition))
-            vta_jobs.append(ray.remote(num_cpus=1)(_vta).remote(cell, Path(root), False))
+            vta_jobs.append(ray.remote(num_cpus=1)(cell_vta).remote(cell, Path(root), False))
     ray.get(vta_jobs)
 
     def finish(group):

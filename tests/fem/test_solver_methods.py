@@ -9,6 +9,7 @@ cp = pytest.importorskip("cvxpy")
 from fem import BubbleModel, elliptic_dome  # noqa: E402
 from fem.active_set import SquareColumns  # noqa: E402
 from fem.synthetic import gaussian_press_forces, moving_press  # noqa: E402
+from sparse_reference import clarabel_solution, estimate_objective  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -19,33 +20,15 @@ def problem():
     return model, frames
 
 
-def clarabel_objective(model, observed, delta_p, sparsity):
-    """The optimum by an independent interior-point solve (rim terms included), m^2."""
-    free = model.free_dofs
-    K = model.K[free][:, free]
-    load = model.pressure_load(delta_p).ravel()[free]
-    u = cp.Variable(len(free))
-    forces = cp.reshape(K @ u - load, (len(free) // 3, 3), order="C")
-    objective = 0.5 * cp.sum_squares(u - observed.ravel()[free]) + sparsity * cp.sum(cp.norm(forces, 2, axis=1))
-    problem = cp.Problem(cp.Minimize(objective))
-    problem.solve(solver=cp.CLARABEL, tol_gap_abs=1e-14, tol_gap_rel=1e-11, tol_feas=1e-11)
-    return problem.value + 0.5 * np.sum(observed[model.rim] ** 2)
-
-
-def objective(model, estimate, observed):
-    forces = np.linalg.norm(estimate.forces[model.interior], axis=1).sum()
-    return 0.5 * np.sum((estimate.displacements - observed) ** 2) + estimate.sparsity * forces
-
-
 @pytest.mark.parametrize("sparsity", [3e-6, 3e-5, 1e-4])
 def test_active_set_reaches_the_interior_point_optimum(problem, sparsity):
     model, frames = problem
     frame = frames[3]
-    best = clarabel_objective(model, frame.observed, frame.delta_p, sparsity)
+    best = clarabel_solution(model, frame.observed, frame.delta_p, sparsity)[0]
     estimate = model.estimate(frame.observed, frame.delta_p, sparsity=sparsity, method="active-set")
     assert estimate.solve.method == "active-set" and estimate.converged
     assert estimate.solve.gap <= 1e-4 * estimate.solve.objective
-    value = objective(model, estimate, frame.observed)
+    value = estimate_objective(model, estimate, frame.observed)
     # Within the certified gap of the optimum, never below it (beyond Clarabel's own accuracy).
     assert best * (1 - 1e-8) <= value <= best * (1 + 1e-4)
     # Its forces are exactly zero off the support it found.
@@ -79,8 +62,8 @@ def test_small_sparsity_limit_is_certified_in_a_few_steps(problem):
     estimate = model.estimate(frame.observed, frame.delta_p, sparsity=1e-12, method="auto")
     assert estimate.solve.method == "direct-limit" and estimate.converged and estimate.iterations <= 5
     assert estimate.solve.gap <= 1e-4 * estimate.solve.objective
-    best = clarabel_objective(model, frame.observed, frame.delta_p, 1e-12)
-    assert objective(model, estimate, frame.observed) <= best * (1 + 1e-4)
+    best = clarabel_solution(model, frame.observed, frame.delta_p, 1e-12)[0]
+    assert estimate_objective(model, estimate, frame.observed) <= best * (1 + 1e-4)
     direct = model.estimate(frame.observed, frame.delta_p)
     assert np.allclose(estimate.forces, direct.forces, rtol=0.0, atol=1e-3 * np.abs(direct.forces).max())
 
@@ -124,8 +107,8 @@ def test_a_frame_with_two_contacts_needs_both_supports(problem):
     observed = model.displacements_under(forces, 50.0)
     estimate = model.estimate(observed, 50.0, sparsity=3e-5, method="active-set")
     assert estimate.solve.method == "active-set" and estimate.converged
-    best = clarabel_objective(model, observed, 50.0, 3e-5)
-    assert objective(model, estimate, observed) <= best * (1 + 1e-4)
+    best = clarabel_solution(model, observed, 50.0, 3e-5)[0]
+    assert estimate_objective(model, estimate, observed) <= best * (1 + 1e-4)
     left = model.vertices[:, 0] < top[0]
     carried = np.linalg.norm(estimate.forces, axis=1) > 1e-3 * np.linalg.norm(estimate.forces, axis=1).max()
     assert np.any(carried & left & model.interior) and np.any(carried & ~left & model.interior)

@@ -9,6 +9,7 @@ cp = pytest.importorskip("cvxpy")
 from fem import BubbleModel, elliptic_dome  # noqa: E402
 from fem.sparse_solver import REPROBE_FRAMES, DualBound, SolverState, feasible_multiplier  # noqa: E402
 from fem.synthetic import moving_press  # noqa: E402
+from sparse_reference import clarabel_solution, estimate_objective  # noqa: E402
 
 # Documented accuracy of the ADMM solve: at the default tolerance the objective is within
 # 1e-4 (relative) of the optimum, certified by the duality gap. At a tight tolerance the
@@ -24,39 +25,18 @@ def problem():
     return model, frames
 
 
-def reference_solution(model, observed, delta_p, sparsity):
-    """Solve the same problem with cvxpy/Clarabel; returns (objective, forces (M,3))."""
-    free = model.free_dofs
-    K = model.K[free][:, free]
-    load = (delta_p * model.vertex_areas[:, None] * model.vertex_normals).ravel()[free]
-    u = cp.Variable(len(free))
-    forces = cp.reshape(K @ u - load, (len(free) // 3, 3), order="C")
-    objective = 0.5 * cp.sum_squares(u - observed.ravel()[free]) + sparsity * cp.sum(cp.norm(forces, 2, axis=1))
-    problem = cp.Problem(cp.Minimize(objective))
-    problem.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-10, tol_feas=1e-10)
-    constant = 0.5 * np.sum(observed[model.rim] ** 2)
-    full = np.zeros(3 * model.n_vertices)
-    full[free] = u.value
-    return problem.value + constant, model.estimate(full.reshape(-1, 3), delta_p).forces
-
-
-def full_objective(model, estimate, observed):
-    forces = np.linalg.norm(estimate.forces[model.interior], axis=1).sum()
-    return 0.5 * np.sum((estimate.displacements - observed) ** 2) + estimate.sparsity * forces
-
-
 @pytest.mark.parametrize("sparsity", [1e-6, 1e-5, 1e-4])
 def test_admm_matches_clarabel(problem, sparsity):
     model, frames = problem
     frame = frames[2]
-    best, reference_forces = reference_solution(model, frame.observed, frame.delta_p, sparsity)
+    best, reference_forces = clarabel_solution(model, frame.observed, frame.delta_p, sparsity)
     tight = model.estimate(frame.observed, frame.delta_p, sparsity=sparsity, tolerance=1e-9)
     assert tight.solve.converged
-    assert abs(full_objective(model, tight, frame.observed) - best) <= 1e-6 * best
+    assert abs(estimate_objective(model, tight, frame.observed) - best) <= 1e-6 * best
     scale = np.abs(reference_forces).max()
     assert np.abs(tight.forces - reference_forces).max() <= FORCE_TOLERANCE * scale
     default = model.estimate(frame.observed, frame.delta_p, sparsity=sparsity)
-    assert full_objective(model, default, frame.observed) <= best * (1 + 1e-4)
+    assert estimate_objective(model, default, frame.observed) <= best * (1 + 1e-4)
     assert np.all(tight.displacements[model.rim] == 0.0)
 
 
