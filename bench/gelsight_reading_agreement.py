@@ -1,0 +1,81 @@
+"""Where the GelSight path's touch differs from the geometric (oracle) touch the students learnt on.
+
+Runs a shipped student (``data/policies/TASK/student``) with ``tactile_source="gelsight"`` and, at
+every step where a pad touches something, also reads that pad the geometric way (the ray-cast
+height map above the contact threshold, MuJoCo's wrench). Per task it prints:
+
+- the normal force each source gives (the student reads both pads' normal forces in its
+  proprioception): medians and the mean absolute error of the GelSight (CNN) value;
+- how steep the pad's force is in its indentation, MuJoCo's newtons per millimetre of the
+  deepest indentation: a gel whose force follows what the camera sees would give one law on
+  every task; the environments' box gel (``GelSightPadConfig.gel_model="box"``, force from
+  MuJoCo's contact points, not from the indented area) gives one per object;
+- the contact points: how many each source gives and how far their centroids lie apart.
+
+Run: ``python bench/gelsight_reading_agreement.py [--tasks Lift PullDrawer ...] [--episodes 3]``
+(seeds from 0; each touching step renders and reads an image, about 80 ms).
+"""
+
+import argparse
+
+import common  # noqa: F401  (first: single-threaded BLAS before numpy loads)
+import numpy as np
+import torch
+
+from policy.envs import TASKS
+from policy.rollout.episodes import make_env, run_episode
+from policy.student.student import StudentPolicy, student_environment
+
+
+def record(task: str, episodes: int) -> np.ndarray:
+    """(K, 6) rows per touching pad reading over ``episodes`` student episodes (seeds from 0):
+    oracle and GelSight normal force (N), oracle and GelSight point count, centroid distance
+    (m, NaN when either has no points), deepest indentation (m)."""
+    path = f"data/policies/{task}/student"
+    obs_mode, kwargs = student_environment(path, 1, "gelsight")
+    env = make_env(task, obs_mode, **kwargs)
+    world, rows = env.unwrapped, []
+    sensed_reading = type(world)._read_pad
+
+    def read_both(self, index, rng):
+        sensed = sensed_reading(self, index, rng)
+        pad = self.pads[index]
+        if np.any(self._contact_bodies() == self._pad_bodies[index]):
+            oracle = pad.read(self.data, np.random.default_rng(index))
+            both = len(oracle.points) and len(sensed.points)
+            offset = np.linalg.norm(oracle.points[:, :2].mean(0) - sensed.points[:, :2].mean(0)) if both else np.nan
+            rows.append((-oracle.wrench[2], -sensed.wrench[2], len(oracle.points), len(sensed.points), offset,
+                         pad.height_map(self.data).max()))
+        return sensed
+
+    world._read_pad = read_both.__get__(world)
+    policy = StudentPolicy(path)
+    for seed in range(episodes):
+        run_episode(env, policy, seed, task, "student")
+    return np.asarray(rows, dtype=float).reshape(-1, 6)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--tasks", nargs="+", default=list(TASKS), choices=TASKS)
+    parser.add_argument("--episodes", type=int, default=3)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    print("| task | touching readings | normal force, oracle / GelSight median (N) | GelSight error, mean abs (N) "
+          "| oracle N per mm of depth, median | points, oracle / GelSight median | centroid offset median (mm) |")
+    print("|---|---|---|---|---|---|---|")
+    for task in args.tasks:
+        rows = record(task, args.episodes)
+        rows = rows[rows[:, 2] > 0]  # the oracle sees contact
+        if not len(rows):
+            print(f"| {task} | 0 | | | | | |")
+            continue
+        oracle, sensed, depth = rows[:, 0], rows[:, 1], rows[:, 5]
+        steep = np.median(oracle[depth > 1e-4] / (1e3 * depth[depth > 1e-4]))
+        print(f"| {task} | {len(rows)} | {np.median(oracle):.1f} / {np.median(sensed):.1f} "
+              f"| {np.mean(np.abs(sensed - oracle)):.1f} | {steep:.1f} "
+              f"| {np.median(rows[:, 2]):.0f} / {np.median(rows[:, 3]):.0f} | {1e3 * np.nanmedian(rows[:, 4]):.2f} |")
+
+
+if __name__ == "__main__":
+    main()
