@@ -10,10 +10,12 @@ height map above the contact threshold, MuJoCo's wrench). Per task it prints:
   deepest indentation: a gel whose force follows what the camera sees would give one law on
   every task; the environments' box gel (``GelSightPadConfig.gel_model="box"``, force from
   MuJoCo's contact points, not from the indented area) gives one per object;
-- the contact points: how many each source gives and how far their centroids lie apart.
+- the contact points: how many each source gives and how far their centroids lie apart;
+- the student's successes over the episodes, and with ``--oracle-wrench`` also its successes
+  when it reads the GelSight contact points but MuJoCo's wrench (which half of the path costs).
 
-Run: ``python bench/gelsight_reading_agreement.py [--tasks Lift PullDrawer ...] [--episodes 3]``
-(seeds from 0; each touching step renders and reads an image, about 80 ms).
+Run: ``python bench/gelsight_reading_agreement.py [--tasks Lift PullDrawer ...] [--episodes 3]
+[--oracle-wrench]`` (seeds from 0; each touching step renders and reads an image, about 80 ms).
 """
 
 import argparse
@@ -25,12 +27,14 @@ import torch
 from policy.envs import TASKS
 from policy.rollout.episodes import make_env, run_episode
 from policy.student.student import StudentPolicy, student_environment
+from tactile.reading import TactileReading
 
 
-def record(task: str, episodes: int) -> np.ndarray:
+def record(task: str, episodes: int, oracle_wrench: bool = False) -> tuple[np.ndarray, int]:
     """(K, 6) rows per touching pad reading over ``episodes`` student episodes (seeds from 0):
     oracle and GelSight normal force (N), oracle and GelSight point count, centroid distance
-    (m, NaN when either has no points), deepest indentation (m)."""
+    (m, NaN when either has no points), deepest indentation (m); and the successes. With
+    ``oracle_wrench`` the student is given the GelSight points with MuJoCo's wrench."""
     path = f"data/policies/{task}/student"
     obs_mode, kwargs = student_environment(path, 1, "gelsight")
     env = make_env(task, obs_mode, **kwargs)
@@ -46,35 +50,40 @@ def record(task: str, episodes: int) -> np.ndarray:
             offset = np.linalg.norm(oracle.points[:, :2].mean(0) - sensed.points[:, :2].mean(0)) if both else np.nan
             rows.append((-oracle.wrench[2], -sensed.wrench[2], len(oracle.points), len(sensed.points), offset,
                          pad.height_map(self.data).max()))
+            if oracle_wrench:
+                return TactileReading(sensed.sensor, sensed.points, oracle.wrench, None, sensed.pose, sensed.timestamp)
         return sensed
 
     world._read_pad = read_both.__get__(world)
     policy = StudentPolicy(path)
-    for seed in range(episodes):
-        run_episode(env, policy, seed, task, "student")
-    return np.asarray(rows, dtype=float).reshape(-1, 6)
+    successes = sum(run_episode(env, policy, seed, task, "student").success for seed in range(episodes))
+    return np.asarray(rows, dtype=float).reshape(-1, 6), successes
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", nargs="+", default=list(TASKS), choices=TASKS)
     parser.add_argument("--episodes", type=int, default=3)
+    parser.add_argument("--oracle-wrench", action="store_true",
+                        help="also run the episodes with GelSight points and MuJoCo's wrench")
     args = parser.parse_args()
     torch.set_num_threads(1)
     print("| task | touching readings | normal force, oracle / GelSight median (N) | GelSight error, mean abs (N) "
-          "| oracle N per mm of depth, median | points, oracle / GelSight median | centroid offset median (mm) |")
-    print("|---|---|---|---|---|---|---|")
+          "| oracle N per mm of depth, median | points, oracle / GelSight median | centroid offset median (mm) | successes, GelSight | successes, GelSight points and MuJoCo's wrench |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for task in args.tasks:
-        rows = record(task, args.episodes)
+        rows, successes = record(task, args.episodes)
+        mixed = f"{record(task, args.episodes, oracle_wrench=True)[1]}/{args.episodes}" if args.oracle_wrench else ""
         rows = rows[rows[:, 2] > 0]  # the oracle sees contact
         if not len(rows):
-            print(f"| {task} | 0 | | | | | |")
+            print(f"| {task} | 0 | | | | | | {successes}/{args.episodes} | {mixed} |")
             continue
         oracle, sensed, depth = rows[:, 0], rows[:, 1], rows[:, 5]
         steep = np.median(oracle[depth > 1e-4] / (1e3 * depth[depth > 1e-4]))
         print(f"| {task} | {len(rows)} | {np.median(oracle):.1f} / {np.median(sensed):.1f} "
               f"| {np.mean(np.abs(sensed - oracle)):.1f} | {steep:.1f} "
-              f"| {np.median(rows[:, 2]):.0f} / {np.median(rows[:, 3]):.0f} | {1e3 * np.nanmedian(rows[:, 4]):.2f} |")
+              f"| {np.median(rows[:, 2]):.0f} / {np.median(rows[:, 3]):.0f} | {1e3 * np.nanmedian(rows[:, 4]):.2f} "
+              f"| {successes}/{args.episodes} | {mixed} |")
 
 
 if __name__ == "__main__":
