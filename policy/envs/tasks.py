@@ -127,7 +127,12 @@ class LiftEnv(ObjectTask):
 
 class PickPlaceEnv(ObjectTask):
     """``tars/PickPlace-v0``: carry the object onto the raised table and let go of it there,
-    within ``PLACE_TOLERANCE`` of the goal (where its origin would be if it rested there)."""
+    within ``PLACE_TOLERANCE`` of the goal (where its origin would be if it rested there).
+
+    The goal is the centre of the goal table's top, and the table moves with it (``goal_placement``,
+    drawn at every reset): a policy that sees only the camera's cloud finds the goal where it
+    sees the table. (The goal itself is a site, which neither the depth camera nor the renderer
+    sees.)"""
 
     default_horizon = TASKS["PickPlace"][1]
     placement = Placement((0.5, -0.13))
@@ -136,6 +141,7 @@ class PickPlaceEnv(ObjectTask):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._goal_table = self.model.geom(GOAL_TABLE).id
+        self._goal_table_body = self.model.body(GOAL_TABLE).id
 
     def _build_task(self, spec):
         super()._build_task(spec)
@@ -144,10 +150,11 @@ class PickPlaceEnv(ObjectTask):
     def _reset_task(self, rng):
         super()._reset_task(rng)
         self._goal_xy, _ = self.goal_placement.sample(rng)
+        self.model.body_pos[self._goal_table_body, :2] = self._goal_xy
 
     def _after_settle(self):
         super()._after_settle()
-        height = self.model.body(GOAL_TABLE).pos[2]
+        height = self.model.body_pos[self._goal_table_body, 2]
         self.goal = np.array([self._goal_xy[0], self._goal_xy[1], self.rest_pos[2] + height])
         self._start_distance = float(np.linalg.norm(self.goal - self.rest_pos))
 

@@ -236,6 +236,25 @@ def test_downsampled_cloud_configuration():
     assert env.observation_space.contains(obs)
 
 
+def test_the_pick_and_place_goal_is_where_the_camera_sees_the_goal_table():
+    # The goal is a site, invisible to the camera's rays; the goal table moves with it, so the
+    # student finds the goal where the cloud shows the table's top. Its top points' extent is
+    # centred on the goal to within 5 mm (measured 0-3 mm at 512 camera points), and the goals
+    # of different seeds lie centimetres apart, so a table left in place would fail this.
+    # The students' cloud: 512 camera points above the table plane and 128 tactile slots.
+    env = gym.make(env_id("PickPlace"), cloud=CloudConfig(num_points=640, crop_low=(0.15, -0.5, 0.005)))
+    goals = []
+    for seed in range(4):
+        obs, _ = env.reset(seed=seed)
+        goal = obs["state"][STATE["goal"]]
+        visual = obs["cloud"][obs["cloud_features"][:, 0] == 1]
+        top = visual[np.abs(visual[:, 2] - GOAL_TABLE_HEIGHT) < 0.003, :2]
+        assert len(top) >= 30
+        np.testing.assert_allclose((top.min(0) + top.max(0)) / 2, goal[:2], atol=5e-3)
+        goals.append(goal[:2])
+    assert np.ptp(np.array(goals), axis=0).min() > 0.02
+
+
 def test_vector_environment_steps_in_lockstep():
     envs = gym.vector.SyncVectorEnv([lambda: gym.make(env_id("Lift"), obs_mode="state")] * 2)
     obs, _ = envs.reset(seed=[5, 5])
