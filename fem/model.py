@@ -7,11 +7,12 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from fem import assembly, geometry, validation
+from fem import assembly, geometry, nonlinear, validation
 from fem.estimate import Estimate, direct_forces, pressure_load
 from fem.sparse_solver import DEFAULT_TOLERANCE, MAX_SWEEPS, SOLVE_METHODS, GroupSparseSolver, spd_factor
 
 DEFAULT_CONTACT_THRESHOLD = 2000.0  # Pa, normal pressure above which a vertex is in contact
+MEMBRANES = ("linear", "nonlinear")  # the membrane models `BubbleModel` can estimate with
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:
@@ -20,7 +21,8 @@ def _read_only(array: np.ndarray) -> np.ndarray:
 
 
 class BubbleModel:
-    """Linear membrane model of a soft bubble about its reference (inflated, no contact) shape.
+    """Membrane model of a soft bubble about its reference (inflated, no contact) shape: linear
+    (the default) or geometrically nonlinear (``membrane="nonlinear"``, `fem.nonlinear`).
 
     Args:
         vertices: (M, 3) float64, m, reference shape.
@@ -30,14 +32,41 @@ class BubbleModel:
         stiffness: E * t, N/m, > 0.
         poisson: Poisson ratio nu in [0, 0.5].
         contact_threshold: Pa, normal pressure above which a vertex counts as in contact.
+        membrane: "linear" (``F = K U - dp a n``, the default) or "nonlinear" (the
+            total-Lagrangian membrane of `fem.nonlinear`: internal forces from the deformed
+            shape, the pressure on the deformed areas and normals; direct estimate only).
+        rest_vertices: (M, 3) m, nonlinear only: the stress-free shape the reference was
+            inflated from (the reference is then pre-stressed by that inflation); None takes
+            the reference itself as the material state.
+        reference_gauge: Pa, nonlinear only: the gauge pressure p0 of the reference state,
+            whose follower load stiffens with the deformed shape.
+        pretension: N/m, nonlinear only and without ``rest_vertices``: an isotropic membrane
+            tension of the reference.
 
     Raises:
         ValueError: naming the argument, on any malformed input (see `fem.validation`).
     """
 
     def __init__(self, vertices, triangles, boundary=None, stiffness: float = 800.0,
-                 poisson: float = 0.5, contact_threshold: float = DEFAULT_CONTACT_THRESHOLD):
+                 poisson: float = 0.5, contact_threshold: float = DEFAULT_CONTACT_THRESHOLD, *,
+                 membrane: str = "linear", rest_vertices=None, reference_gauge: float = 0.0,
+                 pretension: float = 0.0):
         vertices, triangles, rim = validation.membrane_mesh(vertices, triangles, boundary)
+        if membrane not in MEMBRANES:
+            raise ValueError(f"membrane: expected one of {MEMBRANES}, got {membrane!r}")
+        self.membrane = membrane
+        self.reference_gauge = validation.finite_scalar("reference_gauge", reference_gauge, "Pa (gauge)")
+        self.pretension = validation.finite_scalar("pretension", pretension, "N/m")
+        if rest_vertices is not None:
+            rest_vertices = validation.finite_array("rest_vertices", rest_vertices, vertices.shape, "m")
+            rest_vertices.flags.writeable = False
+        self.rest_vertices = rest_vertices
+        if membrane == "linear" and (rest_vertices is not None or self.reference_gauge or self.pretension):
+            raise ValueError("membrane: rest_vertices, reference_gauge and pretension belong to the "
+                             "nonlinear membrane; pass membrane='nonlinear'")
+        if rest_vertices is not None and self.pretension:
+            raise ValueError("pretension: expected 0 with rest_vertices (the inflation from the rest "
+                             f"shape is the pre-stress), got {self.pretension}")
         self.stiffness = validation.finite_scalar("stiffness", stiffness, "N/m (E * thickness)",
                                                   minimum=0.0, strict_minimum=True)
         self.poisson = validation.finite_scalar("poisson", poisson, "(dimensionless)", 0.0, 0.5)
@@ -67,7 +96,19 @@ class BubbleModel:
         return BubbleModel(self.vertices, self.triangles, self.rim,
                            stiffness=self.stiffness if stiffness is None else stiffness,
                            poisson=self.poisson if poisson is None else poisson,
-                           contact_threshold=self.contact_threshold)
+                           contact_threshold=self.contact_threshold, **self._membrane_options)
+
+    @property
+    def _membrane_options(self) -> dict:
+        return {"membrane": self.membrane, "rest_vertices": self.rest_vertices,
+                "reference_gauge": self.reference_gauge, "pretension": self.pretension}
+
+    @cached_property
+    def nonlinear(self) -> nonlinear.NonlinearMembrane:
+        """The total-Lagrangian membrane of this mesh and these parameters (`fem.nonlinear`)."""
+        return nonlinear.NonlinearMembrane.build(self.vertices, self.triangles, self.rim, self.stiffness,
+                                                 self.poisson, rest=self.rest_vertices,
+                                                 gauge=self.reference_gauge, tension=self.pretension)
 
     @property
     def n_vertices(self) -> int:
@@ -101,7 +142,8 @@ class BubbleModel:
     def displacements_under(self, forces, delta_p: float = 0.0) -> np.ndarray:
         """(M, 3) m: the forward problem, displacements under given forces with the rim fixed.
 
-        Solves ``K_ff U_f = F_f + dp a_f n_f`` (the inverse of the direct estimate).
+        Solves ``K_ff U_f = F_f + dp a_f n_f`` (the inverse of the direct estimate); for the
+        nonlinear membrane ``F(U, dp) = forces`` on the free dofs by Newton's method.
 
         Args:
             forces: (M, 3) N, external forces on the membrane (rim entries are ignored).
@@ -109,6 +151,13 @@ class BubbleModel:
         """
         forces = validation.finite_array("forces", forces, (self.n_vertices, 3), "N")
         delta_p = validation.pressure_change("delta_p", delta_p)
+        if self.membrane == "nonlinear":
+            self._stiffness_free  # noqa: B018  (raises the same error without a rim)
+            solve = nonlinear.solve_equilibrium(self.nonlinear, forces, delta_p, self.free_dofs)
+            if not solve.converged:
+                raise RuntimeError(f"displacements_under: Newton stopped after {solve.iterations} steps "
+                                   f"at an out-of-balance force of {solve.residual:.3g} N")
+            return solve.displacements
         rhs = (forces + self.pressure_load(delta_p)).ravel()
         displacements = np.zeros(3 * self.n_vertices)
         displacements[self.free_dofs] = self._forward_lu.solve(rhs[self.free_dofs])
@@ -122,8 +171,10 @@ class BubbleModel:
         Args:
             displacements: (M, 3) m, from the reference shape.
             delta_p: Pa, current minus reference air pressure.
-            sparsity: lambda >= 0, m^2/N. 0 gives the direct estimate ``F = K U - dp a n``;
-                > 0 the group-sparse estimate (see `fem.sparse_solver`), rim held fixed.
+            sparsity: lambda >= 0, m^2/N. 0 gives the direct estimate ``F = K U - dp a n``
+                (nonlinear membrane: ``F = f_int(X + U) - dp (a n)(X + U)``, see `fem.nonlinear`);
+                > 0 the group-sparse estimate (see `fem.sparse_solver`), rim held fixed
+                (linear membrane only, for now).
             initial: a previous estimate of this model to warm-start the sparse solver from.
             tolerance: relative duality gap at which the sparse solver stops.
             max_iterations: the most ADMM sweeps one sparse solve may take (the bound on its work);
@@ -145,7 +196,12 @@ class BubbleModel:
             raise ValueError("initial: expected an Estimate produced by this same model")
         load = self.pressure_load(delta_p)
         if sparsity == 0.0:
+            if self.membrane == "nonlinear":
+                return Estimate(self, self.nonlinear.residual(displacements, delta_p), displacements, delta_p)
             return Estimate(self, direct_forces(self.K, displacements, load), displacements, delta_p)
+        if self.membrane == "nonlinear":
+            raise ValueError("sparsity: the nonlinear membrane has only the direct estimate so far "
+                             f"(sparsity=0), got {sparsity}")
         tolerance = validation.finite_scalar("tolerance", tolerance, "(relative)", 0.0, strict_minimum=True)
         if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) or max_iterations < 1:
             raise ValueError(f"max_iterations: expected a positive integer, got {max_iterations!r}")

@@ -1,0 +1,108 @@
+"""Does the geometrically nonlinear membrane lower the linear model's error floor on the simulator?
+
+Run: ``.venv/bin/python bench/bubble_nonlinear_error.py`` (about half a minute; the shipped
+``data/recordings/sim-*``).
+
+As ``bench/bubble_model_error.py``: the simulator's own vertex displacements and air
+pressure go into the direct estimate (no camera, no sparsity), whose net force over the
+non-rim vertices is compared with the simulator's net contact force, split along the true
+contact normal; RMSE in % of the peak normal or shear force, per press phase. Models:
+
+- linear: ``F = K U - dp a n`` (`fem.model`, the floor quoted in the README);
+- nonlinear: the total-Lagrangian membrane of `fem.nonlinear` about the reference (inflated)
+  shape taken as stress-free, pressure change on the deformed areas and normals;
+- nonlinear + inflation: the same membrane measured from the simulator's stress-free rest
+  shape, so the reference carries the inflation's pre-stress, with the reference gauge
+  pressure acting on the deformed shape (the simulator's own physics, up to the lumping of
+  the pressure load and MuJoCo's flex discretisation).
+
+Each model is shown with the simulator's E*t and Poisson ratio and with both fitted to every
+frame of every press (grid search, least squared net-force error over the frames in contact:
+the best each model can do). The net force is linear in E*t for every model (the gauge
+terms do not scale with it), so the search over E*t is done in closed form per grid point.
+"""
+
+import sys
+from pathlib import Path
+
+import common  # noqa: F401  (sets single-threaded BLAS before numpy loads)
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from bubble_model_error import POISSON_GRID, STIFFNESS_GRID, press_data, split  # noqa: E402
+
+from fem.nonlinear import NonlinearMembrane, area_normals  # noqa: E402
+
+MODELS = ("linear", "nonlinear", "nonlinear + inflation")
+
+
+def net_parts(press, model_name: str, poisson: float):
+    """(elastic per unit E*t (F, 3) N/(N/m), load (F, 3) N): net force = E*t * elastic - load."""
+    model, truth = press["model"], press["truth"]
+    interior = model.interior
+    U, dp = truth.displacements, press["delta_p"]
+    if model_name == "linear":
+        K = model.with_parameters(1.0, poisson).K
+        elastic = np.array([(K @ u.ravel()).reshape(-1, 3)[interior].sum(axis=0) for u in U])
+        load = dp[:, None] * model.pressure_load(1.0)[interior].sum(axis=0)
+        return elastic, load
+    rest = truth.rest_vertices if model_name == "nonlinear + inflation" else None
+    gauge = press["gauge"] if rest is not None else 0.0
+    unit = NonlinearMembrane.build(model.vertices, model.triangles, model.rim, 1.0, poisson, rest=rest)
+    reference_load = gauge * area_normals(model.vertices, model.triangles, unit.sign)[interior].sum(axis=0)
+    elastic, load = [], []
+    for u, p in zip(U, dp):
+        elastic.append(unit.residual(u, 0.0)[interior].sum(axis=0))  # f_int(X + U) - f_int(X), E*t = 1
+        load.append((gauge + p) * area_normals(model.vertices + u, model.triangles, unit.sign)[interior].sum(axis=0)
+                    - reference_load)
+    return np.array(elastic), np.array(load)
+
+
+def main() -> int:
+    directories = sorted(p for p in (ROOT / "data" / "recordings").glob("sim-*") if p.is_dir())
+    presses = [press_data(d) for d in directories]
+    contact = [p["in_contact"] for p in presses]
+    truth = np.concatenate([p["force"][c] for p, c in zip(presses, contact)])
+    normal = np.concatenate([p["normal"][c] for p, c in zip(presses, contact)])
+    phase = np.concatenate([p["truth"].phase[c] for p, c in zip(presses, contact)])
+    _, _, t_normal, t_shear = split(truth, truth, normal)
+    peak_normal, peak_shear = np.abs(t_normal).max(), np.linalg.norm(t_shear, axis=1).max()
+    own_stiffness, own_poisson = presses[0]["stiffness"], presses[0]["poisson"]
+    poissons = sorted(set(POISSON_GRID) | {own_poisson})
+    columns, fits = {}, {}
+    for name in MODELS:
+        best = None
+        for poisson in poissons:
+            parts = [net_parts(p, name, poisson) for p in presses]
+            elastic = np.concatenate([e[c] for (e, _), c in zip(parts, contact)])
+            load = np.concatenate([l_[c] for (_, l_), c in zip(parts, contact)])
+            if poisson == own_poisson:
+                columns[f"{name}, simulator's"] = own_stiffness * elastic - load
+            if poisson in POISSON_GRID:
+                losses = [np.sum((s * elastic - load - truth) ** 2) for s in STIFFNESS_GRID]
+                k = int(np.argmin(losses))
+                if best is None or losses[k] < best[0]:
+                    best = (losses[k], STIFFNESS_GRID[k], poisson, STIFFNESS_GRID[k] * elastic - load)
+        columns[f"{name}, fitted"] = best[3]
+        fits[name] = best[1:3]
+    print(f"{len(presses)} simulated presses, {len(truth)} frames in contact; peak normal {peak_normal:.2f} N, "
+          f"peak shear {peak_shear:.2f} N; simulator's E*t {own_stiffness:.0f} N/m, nu {own_poisson:.2f}")
+    print("fitted: " + "; ".join(f"{name} E*t {s:.0f} N/m, nu {nu:.2f}" for name, (s, nu) in fits.items()))
+    print("normal % / shear % of peak")
+    print(f"{'phase':>9s} {'frames':>6s}" + "".join(f" | {name:>32s}" for name in columns))
+    names = presses[0]["truth"].phase_names
+    rows = [(name, phase == k) for k, name in enumerate(names) if np.any(phase == k)] + [("all", phase >= 0)]
+    for name, rows_of in rows:
+        cells = []
+        for estimates in columns.values():
+            normal_error, shear_error, _, _ = split(estimates[rows_of], truth[rows_of], normal[rows_of])
+            cells.append(f"{100 * np.sqrt(np.mean(normal_error**2)) / peak_normal:5.1f} / "
+                         f"{100 * np.sqrt(np.mean(np.sum(shear_error**2, axis=1))) / peak_shear:5.1f}")
+        print(f"{name:>9s} {int(rows_of.sum()):6d}" + "".join(f" | {cell:>32s}" for cell in cells))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
