@@ -296,34 +296,23 @@ class EquilibriumResult:
     converged: bool
 
 
-def solve_equilibrium(membrane: NonlinearMembrane, forces: np.ndarray, delta_p: float, free_dofs: np.ndarray,
-                      initial: np.ndarray | None = None, tolerance: float = 1e-10,
-                      max_iterations: int = 50) -> EquilibriumResult:
-    """Displacements under external ``forces`` (M, 3) N and a pressure change ``delta_p`` Pa.
-
-    Solves ``F(U, dp) = forces`` on ``free_dofs`` (the others held at their ``initial`` value,
-    zero by default) by Newton's method on the consistent tangent with a backtracking line
-    search on the residual norm. ``tolerance`` is relative to the largest of the load's
-    norm and the pressure times the reference area (N). A flat or slack start has no
-    out-of-plane stiffness: give ``initial`` a shape that already bulges then.
-    """
+def _newton(membrane: NonlinearMembrane, target: np.ndarray, delta_p: float, free_dofs: np.ndarray,
+            U: np.ndarray, threshold: float, max_iterations: int) -> tuple[np.ndarray, int, float]:
+    """Newton on ``F(U, dp)[free] = target`` from ``U``; returns (U, steps, residual norm N)."""
     import scipy.sparse.linalg as spla
-
-    U = np.zeros_like(membrane.reference) if initial is None else np.array(initial, dtype=np.float64)
-    target = np.asarray(forces, dtype=np.float64).ravel()[free_dofs]
-    scale = max(np.linalg.norm(target),
-                abs(membrane.gauge + delta_p) * float(membrane.material.areas.sum()), 1e-300)
 
     def out_of_balance(displacements):
         return membrane.residual(displacements, delta_p).ravel()[free_dofs] - target
 
     remainder = out_of_balance(U)
     norm = float(np.linalg.norm(remainder))
-    for iteration in range(max_iterations + 1):
-        if norm <= tolerance * scale or iteration == max_iterations:
-            break
+    iteration = 0
+    while norm > threshold and iteration < max_iterations:
+        iteration += 1
         tangent = membrane.tangent(U, delta_p)[free_dofs][:, free_dofs].tocsc()
         step = spla.spsolve(tangent, -remainder)
+        if not np.all(np.isfinite(step)):
+            break
         alpha = 1.0
         while True:
             trial = U.copy()
@@ -333,5 +322,43 @@ def solve_equilibrium(membrane: NonlinearMembrane, forces: np.ndarray, delta_p: 
             if trial_norm < norm or alpha < 1e-4:
                 break
             alpha *= 0.5
+        if not trial_norm < norm:
+            break
         U, remainder, norm = trial, trial_remainder, trial_norm
-    return EquilibriumResult(U, iteration, norm, norm <= tolerance * scale)
+    return U, iteration, norm
+
+
+def solve_equilibrium(membrane: NonlinearMembrane, forces: np.ndarray, delta_p: float, free_dofs: np.ndarray,
+                      initial: np.ndarray | None = None, tolerance: float = 1e-10,
+                      max_iterations: int = 30, max_halvings: int = 8) -> EquilibriumResult:
+    """Displacements under external ``forces`` (M, 3) N and a pressure change ``delta_p`` Pa.
+
+    Solves ``F(U, dp) = forces`` on ``free_dofs`` (the others held at their ``initial`` value,
+    zero by default) by Newton's method on the consistent tangent with a backtracking line
+    search on the residual norm. Where Newton fails from the start, the load (forces and
+    ``delta_p`` together) is applied in increments, halved up to ``max_halvings`` times
+    (a load-controlled continuation; it cannot pass a limit point). ``tolerance`` is relative
+    to the largest of the load's norm and the pressure times the reference area (N). A flat
+    or slack start has no out-of-plane stiffness: give ``initial`` a shape that bulges then.
+    """
+    U = np.zeros_like(membrane.reference) if initial is None else np.array(initial, dtype=np.float64)
+    target = np.asarray(forces, dtype=np.float64).ravel()[free_dofs]
+    scale = max(np.linalg.norm(target),
+                abs(membrane.gauge + delta_p) * float(membrane.material.areas.sum()), 1e-300)
+    threshold = tolerance * scale
+    done, increment, steps, halvings = 0.0, 1.0, 0, 0
+    while True:
+        level = min(1.0, done + increment)
+        trial, taken, norm = _newton(membrane, level * target, level * delta_p, free_dofs, U,
+                                     threshold, max_iterations)
+        steps += taken
+        if norm <= threshold:
+            U, done = trial, level
+            if done >= 1.0:
+                return EquilibriumResult(U, steps, norm, True)
+            increment *= 2.0
+        elif halvings < max_halvings:
+            halvings += 1
+            increment *= 0.5
+        else:
+            return EquilibriumResult(trial, steps, norm, False)
