@@ -11,6 +11,10 @@ contact normal; RMSE in % of the peak normal or shear force, per press phase. Mo
 - linear: ``F = K U - dp a n`` (`fem.model`, the floor quoted in the README);
 - nonlinear: the total-Lagrangian membrane of `fem.nonlinear` about the reference (inflated)
   shape taken as stress-free, pressure change on the deformed areas and normals;
+- nonlinear + pretension: the same membrane with an isotropic pre-tension N0 of the reference
+  and the reference gauge pressure on the deformed shape (what a real sensor, whose
+  stress-free shape is unknown, can use); N0 is fitted from ``PRETENSION_GRID`` in both
+  columns (the simulator has no such parameter);
 - nonlinear + inflation: the same membrane measured from the simulator's stress-free rest
   shape, so the reference carries the inflation's pre-stress, with the reference gauge
   pressure acting on the deformed shape (the simulator's own physics, up to the lumping of
@@ -35,11 +39,13 @@ from bubble_model_error import POISSON_GRID, STIFFNESS_GRID, press_data, split  
 
 from fem.nonlinear import NonlinearMembrane, area_normals  # noqa: E402
 
-MODELS = ("linear", "nonlinear", "nonlinear + inflation")
+MODELS = ("linear", "nonlinear", "nonlinear + pretension", "nonlinear + inflation")
+PRETENSION_GRID = (0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0)  # N/m, isotropic reference tension
 
 
 def net_parts(press, model_name: str, poisson: float):
-    """(elastic per unit E*t (F, 3) N/(N/m), load (F, 3) N): net force = E*t * elastic - load."""
+    """(elastic per unit E*t (F, 3) N/(N/m), load (F, 3) N, pre-tension part per unit N0 (F, 3) m):
+    net force = E*t * elastic + N0 * tension - load."""
     model, truth = press["model"], press["truth"]
     interior = model.interior
     U, dp = truth.displacements, press["delta_p"]
@@ -47,17 +53,19 @@ def net_parts(press, model_name: str, poisson: float):
         K = model.with_parameters(1.0, poisson).K
         elastic = np.array([(K @ u.ravel()).reshape(-1, 3)[interior].sum(axis=0) for u in U])
         load = dp[:, None] * model.pressure_load(1.0)[interior].sum(axis=0)
-        return elastic, load
+        return elastic, load, np.zeros_like(load)
     rest = truth.rest_vertices if model_name == "nonlinear + inflation" else None
-    gauge = press["gauge"] if rest is not None else 0.0
+    gauge = press["gauge"] if model_name != "nonlinear" else 0.0
     unit = NonlinearMembrane.build(model.vertices, model.triangles, model.rim, 1.0, poisson, rest=rest)
+    tension = NonlinearMembrane.build(model.vertices, model.triangles, model.rim, 0.0, poisson, tension=1.0)
     reference_load = gauge * area_normals(model.vertices, model.triangles, unit.sign)[interior].sum(axis=0)
-    elastic, load = [], []
+    elastic, load, pretension = [], [], []
     for u, p in zip(U, dp):
         elastic.append(unit.residual(u, 0.0)[interior].sum(axis=0))  # f_int(X + U) - f_int(X), E*t = 1
+        pretension.append(tension.residual(u, 0.0)[interior].sum(axis=0))  # the same of N0 = 1 N/m alone
         load.append((gauge + p) * area_normals(model.vertices + u, model.triangles, unit.sign)[interior].sum(axis=0)
                     - reference_load)
-    return np.array(elastic), np.array(load)
+    return np.array(elastic), np.array(load), np.array(pretension)
 
 
 def main() -> int:
@@ -76,22 +84,28 @@ def main() -> int:
         best = None
         for poisson in poissons:
             parts = [net_parts(p, name, poisson) for p in presses]
-            elastic = np.concatenate([e[c] for (e, _), c in zip(parts, contact)])
-            load = np.concatenate([l_[c] for (_, l_), c in zip(parts, contact)])
-            if poisson == own_poisson:
-                columns[f"{name}, simulator's"] = own_stiffness * elastic - load
+            elastic, load, pretension = (np.concatenate([part[j][c] for part, c in zip(parts, contact)])
+                                         for j in range(3))
+            tensions = PRETENSION_GRID if name == "nonlinear + pretension" else (0.0,)
+            if poisson == own_poisson:  # the simulator's E*t and nu; N0 (if any) fitted
+                losses = [np.sum((own_stiffness * elastic + t * pretension - load - truth) ** 2) for t in tensions]
+                t = tensions[int(np.argmin(losses))]
+                columns[f"{name}, simulator's"] = own_stiffness * elastic + t * pretension - load
             if poisson in POISSON_GRID:
-                losses = [np.sum((s * elastic - load - truth) ** 2) for s in STIFFNESS_GRID]
-                k = int(np.argmin(losses))
-                if best is None or losses[k] < best[0]:
-                    best = (losses[k], STIFFNESS_GRID[k], poisson, STIFFNESS_GRID[k] * elastic - load)
-        columns[f"{name}, fitted"] = best[3]
-        fits[name] = best[1:3]
+                for t in tensions:
+                    losses = [np.sum((s * elastic + t * pretension - load - truth) ** 2) for s in STIFFNESS_GRID]
+                    k = int(np.argmin(losses))
+                    if best is None or losses[k] < best[0]:
+                        best = (losses[k], STIFFNESS_GRID[k], poisson, t,
+                                STIFFNESS_GRID[k] * elastic + t * pretension - load)
+        columns[f"{name}, fitted"] = best[4]
+        fits[name] = best[1:4]
     print(f"{len(presses)} simulated presses, {len(truth)} frames in contact; peak normal {peak_normal:.2f} N, "
           f"peak shear {peak_shear:.2f} N; simulator's E*t {own_stiffness:.0f} N/m, nu {own_poisson:.2f}")
-    print("fitted: " + "; ".join(f"{name} E*t {s:.0f} N/m, nu {nu:.2f}" for name, (s, nu) in fits.items()))
+    print("fitted: " + "; ".join(f"{name} E*t {s:.0f} N/m, nu {nu:.2f}" + (f", N0 {t:.0f} N/m" if t else "")
+                                 for name, (s, nu, t) in fits.items()))
     print("normal % / shear % of peak")
-    print(f"{'phase':>9s} {'frames':>6s}" + "".join(f" | {name:>32s}" for name in columns))
+    print(f"{'phase':>9s} {'frames':>6s}" + "".join(f" | {name:>34s}" for name in columns))
     names = presses[0]["truth"].phase_names
     rows = [(name, phase == k) for k, name in enumerate(names) if np.any(phase == k)] + [("all", phase >= 0)]
     for name, rows_of in rows:
@@ -100,7 +114,7 @@ def main() -> int:
             normal_error, shear_error, _, _ = split(estimates[rows_of], truth[rows_of], normal[rows_of])
             cells.append(f"{100 * np.sqrt(np.mean(normal_error**2)) / peak_normal:5.1f} / "
                          f"{100 * np.sqrt(np.mean(np.sum(shear_error**2, axis=1))) / peak_shear:5.1f}")
-        print(f"{name:>9s} {int(rows_of.sum()):6d}" + "".join(f" | {cell:>32s}" for cell in cells))
+        print(f"{name:>9s} {int(rows_of.sum()):6d}" + "".join(f" | {cell:>34s}" for cell in cells))
     return 0
 
 
