@@ -7,7 +7,7 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from fem import assembly, geometry, nonlinear, validation
+from fem import assembly, debias as debiasing, geometry, nonlinear, validation
 from fem.estimate import Estimate, direct_forces, pressure_load
 from fem.sparse_solver import DEFAULT_TOLERANCE, MAX_SWEEPS, SOLVE_METHODS, GroupSparseSolver, spd_factor
 
@@ -132,6 +132,14 @@ class BubbleModel:
         return self.K[free][:, free].tocsc()
 
     @cached_property
+    def _free_adjacency(self) -> sp.csr_matrix:
+        """(free, free) CSR of ones: which non-rim vertices share an edge."""
+        edges = self.triangles[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+        n = self.n_vertices
+        graph = sp.csr_matrix((np.ones(2 * len(edges)), (edges.ravel(), edges[:, ::-1].ravel())), shape=(n, n))
+        return graph[self.interior][:, self.interior].tocsr()
+
+    @cached_property
     def _forward_lu(self):
         return spd_factor(self._stiffness_free)
 
@@ -165,7 +173,7 @@ class BubbleModel:
 
     def estimate(self, displacements, delta_p: float, sparsity: float = 0.0,
                  initial: Estimate | None = None, tolerance: float = DEFAULT_TOLERANCE,
-                 max_iterations: int = MAX_SWEEPS, method: str = "admm") -> Estimate:
+                 max_iterations: int = MAX_SWEEPS, method: str = "admm", debias: bool = False) -> Estimate:
         """Forces on the membrane from observed displacements and the pressure change.
 
         Args:
@@ -184,6 +192,10 @@ class BubbleModel:
                 products with K where lambda is small against the forces, else ADMM) or
                 "active-set" (also active-set Newton for small contacts); every method stops at
                 the same certified duality gap. ``estimate.solve.method`` says which one did.
+            debias: with sparsity > 0, remove the sparse estimate's shrinkage by the low-rank refit
+                of `fem.debias` (its size and uniform tractions over its support and the ring
+                around it refitted to the displacements); ``displacements`` and ``forces`` are
+                then the refit's, the warm-start state stays the sparse solve's.
 
         Raises:
             ValueError: naming the argument; ``delta_p`` beyond +-20 kPa (an absolute pressure
@@ -214,6 +226,12 @@ class BubbleModel:
                               int(max_iterations), method)
         solved = np.zeros(3 * self.n_vertices)
         solved[free] = result.u
+        if debias:
+            load_free = load.ravel()[free]
+            forces_free = self._stiffness_free @ result.u - load_free
+            solved[free], _ = debiasing.debiased_forces(self._forward_lu, displacements.ravel()[free], result.u,
+                                                        load_free, forces_free, self.vertex_areas[self.interior],
+                                                        self._free_adjacency)
         solved = solved.reshape(-1, 3)
         return Estimate(self, direct_forces(self.K, solved, load), solved, delta_p, sparsity, result)
 
