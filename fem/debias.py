@@ -36,13 +36,13 @@ import scipy.sparse.linalg as spla
 REFIT_FIELDS = 7  # the sparse forces' size; uniform tractions along x, y, z over the support and its ring
 
 
-def support_of(forces: np.ndarray, relative: float = 1e-9) -> np.ndarray:
-    """(k,) int: vertices whose (k, 3)-grouped force exceeds ``relative`` times the largest.
+def support_of(forces: np.ndarray, floor: float, relative: float = 1e-9) -> np.ndarray:
+    """(k,) int: vertices whose 3-vector force exceeds ``floor`` N and ``relative`` times the largest.
 
-    ``forces`` (n,) N over free dofs, vertex-major."""
+    ``forces`` (n,) N over free dofs, vertex-major (``K u - b`` of the sparse solve: exactly
+    zero off the support up to round-off, which ``floor`` keeps out)."""
     sizes = np.linalg.norm(forces.reshape(-1, 3), axis=1)
-    peak = sizes.max(initial=0.0)
-    return np.flatnonzero(sizes > relative * peak) if peak > 0 else np.zeros(0, dtype=np.int64)
+    return np.flatnonzero((sizes > floor) & (sizes > relative * sizes.max(initial=0.0)))
 
 
 def ring_of(support: np.ndarray, adjacency: sp.spmatrix) -> np.ndarray:
@@ -73,7 +73,8 @@ def refit_fields(forces: np.ndarray, areas: np.ndarray, support: np.ndarray, rin
 
 
 def debiased_forces(forward: spla.SuperLU, observed: np.ndarray, solved: np.ndarray, load: np.ndarray,
-                    forces: np.ndarray, areas: np.ndarray, adjacency: sp.spmatrix) -> tuple[np.ndarray, np.ndarray]:
+                    forces: np.ndarray, areas: np.ndarray, adjacency: sp.spmatrix,
+                    floor: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """The refit over the free dofs: ``(displacements (n,) m, forces (n,) N)``.
 
     Args:
@@ -84,9 +85,10 @@ def debiased_forces(forward: spla.SuperLU, observed: np.ndarray, solved: np.ndar
         forces: (n,) N, the group-sparse estimate's forces ``K u - b`` (zero off the support).
         areas: (n / 3,) m^2, lumped areas of the free vertices.
         adjacency: (n / 3, n / 3) sparse, the free vertices' edge graph.
+        floor: N, forces at most this are round-off, not support (`support_of`).
     Returns the sparse estimate unchanged when it has no support.
     """
-    support = support_of(forces)
+    support = support_of(forces, floor)
     if len(support) == 0:
         return solved, forces
     fields = refit_fields(forces, areas, support, ring_of(support, adjacency))

@@ -34,7 +34,8 @@ class BubbleModel:
         contact_threshold: Pa, normal pressure above which a vertex counts as in contact.
         membrane: "linear" (``F = K U - dp a n``, the default) or "nonlinear" (the
             total-Lagrangian membrane of `fem.nonlinear`: internal forces from the deformed
-            shape, the pressure on the deformed areas and normals; direct estimate only).
+            shape, the pressure on the deformed areas and normals; the group-sparse estimate
+            on those forces linearised at the observed shape).
         rest_vertices: (M, 3) m, nonlinear only: the stress-free shape the reference was
             inflated from (the reference is then pre-stressed by that inflation); None takes
             the reference itself as the material state.
@@ -124,12 +125,23 @@ class BubbleModel:
         return _read_only((3 * np.flatnonzero(self.interior)[:, None] + np.arange(3)).ravel())
 
     @cached_property
+    def _slope(self) -> sp.csr_matrix:
+        """(3M, 3M) CSR N/m: the stiffness the group-sparse estimate works with: K for the linear
+        membrane; for the nonlinear one its tangent at the reference (the pre-stress's geometric
+        stiffness and the gauge's load stiffness included), symmetrised (the follower load's
+        asymmetry is ~1e-4 of it), so one factorisation serves every frame."""
+        if self.membrane == "linear":
+            return self.K
+        tangent = self.nonlinear.tangent(np.zeros_like(self.vertices), 0.0)
+        return (0.5 * (tangent + tangent.T)).tocsr()
+
+    @cached_property
     def _stiffness_free(self) -> sp.csr_matrix:
         if len(self.rim) == 0:
             raise ValueError("boundary: the mesh has no fixed (rim) vertex, so the membrane is free "
                              "to move rigidly; give boundary indices or use sparsity=0")
         free = self.free_dofs
-        return self.K[free][:, free].tocsc()
+        return self._slope[free][:, free].tocsc()
 
     @cached_property
     def _free_adjacency(self) -> sp.csr_matrix:
@@ -181,8 +193,10 @@ class BubbleModel:
             delta_p: Pa, current minus reference air pressure.
             sparsity: lambda >= 0, m^2/N. 0 gives the direct estimate ``F = K U - dp a n``
                 (nonlinear membrane: ``F = f_int(X + U) - dp (a n)(X + U)``, see `fem.nonlinear`);
-                > 0 the group-sparse estimate (see `fem.sparse_solver`), rim held fixed
-                (linear membrane only, for now).
+                > 0 the group-sparse estimate (see `fem.sparse_solver`), rim held fixed; for the
+                nonlinear membrane on ``f(u) = F(U) + K0 (u - U)``, its forces linearised at the
+                observed shape with its reference tangent K0 as the slope (same solver, same cost
+                plus one nonlinear residual).
             initial: a previous estimate of this model to warm-start the sparse solver from.
             tolerance: relative duality gap at which the sparse solver stops.
             max_iterations: the most ADMM sweeps one sparse solve may take (the bound on its work);
@@ -212,8 +226,11 @@ class BubbleModel:
                 return Estimate(self, self.nonlinear.residual(displacements, delta_p), displacements, delta_p)
             return Estimate(self, direct_forces(self.K, displacements, load), displacements, delta_p)
         if self.membrane == "nonlinear":
-            raise ValueError("sparsity: the nonlinear membrane has only the direct estimate so far "
-                             f"(sparsity=0), got {sparsity}")
+            # Linearised at the observed shape with the reference tangent K0 as the slope (`_slope`):
+            # f(u) = F(U) + K0 (u - U) = K0 u - b' with b' = K0 U - F(U), exact at u = U; the
+            # solver's correction u - U is of the noise's size, so the slope's error is of second order.
+            observed_forces = self.nonlinear.residual(displacements, delta_p)
+            load = (self._slope @ displacements.ravel()).reshape(-1, 3) - observed_forces
         tolerance = validation.finite_scalar("tolerance", tolerance, "(relative)", 0.0, strict_minimum=True)
         if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) or max_iterations < 1:
             raise ValueError(f"max_iterations: expected a positive integer, got {max_iterations!r}")
@@ -228,12 +245,14 @@ class BubbleModel:
         solved[free] = result.u
         if debias:
             load_free = load.ravel()[free]
+            observed_free = displacements.ravel()[free]
             forces_free = self._stiffness_free @ result.u - load_free
-            solved[free], _ = debiasing.debiased_forces(self._forward_lu, displacements.ravel()[free], result.u,
-                                                        load_free, forces_free, self.vertex_areas[self.interior],
-                                                        self._free_adjacency)
+            data_force = np.abs(self._stiffness_free @ observed_free - load_free).max(initial=0.0)
+            solved[free], _ = debiasing.debiased_forces(self._forward_lu, observed_free, result.u, load_free,
+                                                        forces_free, self.vertex_areas[self.interior],
+                                                        self._free_adjacency, floor=1e-9 * data_force)
         solved = solved.reshape(-1, 3)
-        return Estimate(self, direct_forces(self.K, solved, load), solved, delta_p, sparsity, result)
+        return Estimate(self, direct_forces(self._slope, solved, load), solved, delta_p, sparsity, result)
 
     def pressure_at(self, triangle_ids, barycentric, pressure) -> np.ndarray:
         """Continuous field by barycentric interpolation of a per-vertex field.

@@ -203,6 +203,45 @@ def test_membrane_options_are_validated(dome):
         BubbleModel(dome.vertices, dome.triangles, dome.rim, membrane="nonlinear", rest_vertices=dome.vertices,
                     pretension=10.0)
     model = BubbleModel(dome.vertices, dome.triangles, dome.rim, membrane="nonlinear")
-    with pytest.raises(ValueError, match="sparsity"):
-        model.estimate(np.zeros_like(dome.vertices), 0.0, sparsity=1e-4)
     assert model.with_parameters(stiffness=1000.0).membrane == "nonlinear"
+
+
+@pytest.fixture(scope="module")
+def inflated():
+    """A 390-vertex dome pre-tensioned like an inflated bubble, and the linear model of its mesh."""
+    vertices, triangles, rim = elliptic_dome(390)
+    return (BubbleModel(vertices, triangles, rim, STIFFNESS, 0.5, membrane="nonlinear", reference_gauge=1500.0,
+                        pretension=40.0),
+            BubbleModel(vertices, triangles, rim, STIFFNESS, 0.5))
+
+
+def test_group_sparse_estimate_tends_to_the_direct_one_as_sparsity_vanishes(inflated):
+    model, _ = inflated
+    rng = np.random.default_rng(7)
+    displacements = rng.normal(0.0, 1e-3, model.vertices.shape)
+    displacements[model.rim] = 0.0
+    direct = model.estimate(displacements, 80.0)
+    sparse = model.estimate(displacements, 80.0, sparsity=1e-9, method="auto")  # the small-sparsity limit
+    assert sparse.converged
+    np.testing.assert_allclose(sparse.net_force, direct.net_force, atol=1e-3 * np.abs(direct.forces).sum())
+
+
+@pytest.mark.parametrize("peak_pressure", [3000.0, 6000.0])
+def test_group_sparse_estimate_of_a_large_press_reads_its_true_size(inflated, peak_pressure):
+    # Ground truth from the nonlinear forward problem (a press of several mm, beyond the linear
+    # range), observed with 0.1 mm noise; the group-sparse estimate with the refit.
+    from fem.synthetic import gaussian_press_forces
+
+    model, linear = inflated
+    top = model.vertices[np.argmax(model.vertices[:, 2])]
+    forces = gaussian_press_forces(model, top, peak_pressure, 0.008, shear=(0.1, 0.0, 0.0))
+    displacements = model.displacements_under(forces, 50.0)
+    observed = displacements + np.random.default_rng(8).normal(0.0, 1e-4, displacements.shape)
+    observed[model.rim] = 0.0
+    truth = forces[model.interior].sum(axis=0)
+    estimate = model.estimate(observed, 50.0, sparsity=3e-5, debias=True)
+    assert estimate.converged
+    assert abs(estimate.net_force[2] / truth[2] - 1.0) < 0.05, (estimate.net_force, truth)
+    if peak_pressure == 6000.0:  # 6.5 mm: the linear model, same estimate, reads 20% off
+        linear_force = linear.estimate(observed, 50.0, sparsity=3e-5, debias=True).net_force
+        assert abs(linear_force[2] / truth[2] - 1.0) > 0.15
