@@ -1,7 +1,7 @@
 """Does the geometrically nonlinear membrane lower the linear model's error floor on the simulator?
 
-Run: ``.venv/bin/python bench/bubble_nonlinear_error.py`` (about half a minute; the shipped
-``data/recordings/sim-*``).
+Run: ``.venv/bin/python bench/bubble_nonlinear_error.py`` (about ten seconds; the shipped
+``data/recordings/sim-*``); ``--sparse`` adds the group-sparse estimate (about 3 minutes).
 
 As ``bench/bubble_model_error.py``: the simulator's own vertex displacements and air
 pressure go into the direct estimate (no camera, no sparsity), whose net force over the
@@ -24,8 +24,15 @@ Each model is shown with the simulator's E*t and Poisson ratio and with both fit
 frame of every press (grid search, least squared net-force error over the frames in contact:
 the best each model can do). The net force is linear in E*t for every model (the gauge
 terms do not scale with it), so the search over E*t is done in closed form per grid point.
+
+``--sparse``: the group-sparse estimate (warm-started frame to frame) from the same exact
+displacements, with and without the refit of `fem.debias`, for the fitted linear model and the
+fitted pre-tensioned nonlinear one, at sparsity scales ``lambda * E*t`` of ``SPARSE_SCALES``.
+Both models' parameters were fitted on these same presses (direct estimate), so the figures
+are the best these models allow, not what a calibration on other presses gets.
 """
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -37,10 +44,12 @@ sys.path.insert(0, str(ROOT))
 
 from bubble_model_error import POISSON_GRID, STIFFNESS_GRID, press_data, split  # noqa: E402
 
+from fem import BubbleModel  # noqa: E402
 from fem.nonlinear import NonlinearMembrane, area_normals  # noqa: E402
 
 MODELS = ("linear", "nonlinear", "nonlinear + pretension", "nonlinear + inflation")
 PRETENSION_GRID = (0.0, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0)  # N/m, isotropic reference tension
+SPARSE_SCALES = (0.003, 0.01, 0.03)  # m, lambda * E*t of the group-sparse rows
 
 
 def net_parts(press, model_name: str, poisson: float):
@@ -68,7 +77,24 @@ def net_parts(press, model_name: str, poisson: float):
     return np.array(elastic), np.array(load), np.array(pretension)
 
 
+def sparse_net_forces(press, stiffness: float, poisson: float, scale: float, debias: bool,
+                      **membrane) -> np.ndarray:
+    """(F, 3) N: group-sparse net forces of a press's frames, warm-started, the refit when ``debias``."""
+    truth = press["truth"]
+    model = BubbleModel(truth.reference_vertices, truth.triangles, truth.rim, stiffness, poisson, **membrane)
+    previous, forces = None, []
+    for U, dp in zip(truth.displacements, press["delta_p"]):
+        previous = model.estimate(U, float(dp), sparsity=scale / stiffness, initial=previous)
+        estimate = model.estimate(U, float(dp), sparsity=scale / stiffness, initial=previous, debias=True) \
+            if debias else previous
+        forces.append(estimate.net_force)
+    return np.array(forces)
+
+
 def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--sparse", action="store_true", help="also the group-sparse estimate (minutes)")
+    args = parser.parse_args()
     directories = sorted(p for p in (ROOT / "data" / "recordings").glob("sim-*") if p.is_dir())
     presses = [press_data(d) for d in directories]
     contact = [p["in_contact"] for p in presses]
@@ -115,6 +141,26 @@ def main() -> int:
             cells.append(f"{100 * np.sqrt(np.mean(normal_error**2)) / peak_normal:5.1f} / "
                          f"{100 * np.sqrt(np.mean(np.sum(shear_error**2, axis=1))) / peak_shear:5.1f}")
         print(f"{name:>9s} {int(rows_of.sum()):6d}" + "".join(f" | {cell:>34s}" for cell in cells))
+    if not args.sparse:
+        return 0
+    print("group-sparse estimate, all frames in contact, normal % / shear % of peak (sparse | with the refit):")
+    stiffness, poisson, _ = fits["linear"]
+    tensioned = fits["nonlinear + pretension"]
+    for scale in SPARSE_SCALES:
+        cells = []
+        for label, parameters, membrane in (
+                (f"linear E*t {stiffness:.0f}", (stiffness, poisson), lambda p: {}),
+                (f"nonlinear E*t {tensioned[0]:.0f} N0 {tensioned[2]:.0f}", tensioned[:2],
+                 lambda p: {"membrane": "nonlinear", "pretension": tensioned[2], "reference_gauge": p["gauge"]})):
+            parts = []
+            for debias in (False, True):
+                estimates = np.concatenate([sparse_net_forces(p, *parameters, scale, debias, **membrane(p))[c]
+                                            for p, c in zip(presses, contact)])
+                normal_error, shear_error, _, _ = split(estimates, truth, normal)
+                parts.append(f"{100 * np.sqrt(np.mean(normal_error**2)) / peak_normal:.1f} / "
+                             f"{100 * np.sqrt(np.mean(np.sum(shear_error**2, axis=1))) / peak_shear:.1f}")
+            cells.append(f"{label}: {parts[0]} | {parts[1]}")
+        print(f"  scale {1000 * scale:4.0f} mm: " + "   ".join(cells), flush=True)
     return 0
 
 

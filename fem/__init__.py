@@ -1,4 +1,5 @@
-"""Linear membrane finite-element model of an air-filled soft bubble.
+"""Membrane finite-element model of an air-filled soft bubble: linear, or geometrically
+nonlinear (`fem.nonlinear`, ``BubbleModel(..., membrane="nonlinear")``).
 
 ``from fem import BubbleModel`` is the entry point. Only numpy, scipy and trimesh are needed.
 """

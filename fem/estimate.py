@@ -81,13 +81,17 @@ class Estimate:
 
     @cached_property
     def net_torque(self) -> np.ndarray:
-        """(3,) float64, N*m: sum of ``p x f`` over non-rim vertices, p the reference positions.
+        """(3,) float64, N*m: sum of ``p x f`` over non-rim vertices, p the reference positions
+        (linear membrane) or the deformed ones, reference plus displacements (nonlinear).
 
-        Reference positions keep the torque consistent with the linear model, whose
-        stiffness is exactly torque-free for any displacement about the reference shape.
+        Each keeps the torque consistent with its model: the linear stiffness is exactly
+        torque-free about the reference shape, the nonlinear internal forces about the deformed one.
         """
-        interior = self.model.interior
-        return np.cross(self.model.vertices[interior], self.forces[interior]).sum(axis=0)
+        model = self.model
+        interior = model.interior
+        positions = model.vertices + self.displacements if getattr(model, "membrane", "linear") == "nonlinear" \
+            else model.vertices
+        return np.cross(positions[interior], self.forces[interior]).sum(axis=0)
 
     @cached_property
     def contact_mask(self) -> np.ndarray:

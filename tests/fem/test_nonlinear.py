@@ -245,3 +245,17 @@ def test_group_sparse_estimate_of_a_large_press_reads_its_true_size(inflated, pe
     if peak_pressure == 6000.0:  # 6.5 mm: the linear model, same estimate, reads 20% off
         linear_force = linear.estimate(observed, 50.0, sparsity=3e-5, debias=True).net_force
         assert abs(linear_force[2] / truth[2] - 1.0) > 0.15
+
+
+def test_forces_of_a_large_deformation_balance_in_force_and_torque(dome):
+    # No pressure: the internal forces of any deformed shape are in equilibrium, their torque
+    # taken about the deformed positions (the nonlinear estimate's net_torque convention).
+    model = BubbleModel(dome.vertices, dome.triangles, dome.rim, STIFFNESS, POISSON, membrane="nonlinear")
+    displacements = np.random.default_rng(9).normal(0.0, 5e-3, dome.vertices.shape)
+    estimate = model.estimate(displacements, 0.0)
+    scale = np.abs(estimate.forces).sum()
+    assert np.linalg.norm(estimate.forces.sum(axis=0)) < 1e-12 * scale
+    torque = np.cross(dome.vertices + displacements, estimate.forces).sum(axis=0)
+    assert np.linalg.norm(torque) < 1e-12 * scale * np.abs(dome.vertices).max()
+    rim = np.cross((dome.vertices + displacements)[dome.rim], estimate.forces[dome.rim]).sum(axis=0)
+    np.testing.assert_allclose(estimate.net_torque, -rim, atol=1e-12 * scale)
