@@ -13,6 +13,7 @@ from fem.sparse_solver import DEFAULT_TOLERANCE, MAX_SWEEPS, SOLVE_METHODS, Grou
 
 DEFAULT_CONTACT_THRESHOLD = 2000.0  # Pa, normal pressure above which a vertex is in contact
 MEMBRANES = ("linear", "nonlinear")  # the membrane models `BubbleModel` can estimate with
+EXPANSION_POINTS = ("estimate", "observation")  # where the nonlinear sparse estimate takes its forces' rest
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:
@@ -35,7 +36,8 @@ class BubbleModel:
         membrane: "linear" (``F = K U - dp a n``, the default) or "nonlinear" (the
             total-Lagrangian membrane of `fem.nonlinear`: internal forces from the deformed
             shape, the pressure on the deformed areas and normals; the group-sparse estimate
-            on those forces linearised at the observed shape).
+            on those forces' expansion about the reference, its higher-order part taken at a
+            first, linearised estimate).
         rest_vertices: (M, 3) m, nonlinear only: the stress-free shape the reference was
             inflated from (the reference is then pre-stressed by that inflation); None takes
             the reference itself as the material state.
@@ -185,7 +187,8 @@ class BubbleModel:
 
     def estimate(self, displacements, delta_p: float, sparsity: float = 0.0,
                  initial: Estimate | None = None, tolerance: float = DEFAULT_TOLERANCE,
-                 max_iterations: int = MAX_SWEEPS, method: str = "admm", debias: bool = False) -> Estimate:
+                 max_iterations: int = MAX_SWEEPS, method: str = "admm", debias: bool = False,
+                 expand_at: str = "estimate") -> Estimate:
         """Forces on the membrane from observed displacements and the pressure change.
 
         Args:
@@ -194,9 +197,10 @@ class BubbleModel:
             sparsity: lambda >= 0, m^2/N. 0 gives the direct estimate ``F = K U - dp a n``
                 (nonlinear membrane: ``F = f_int(X + U) - dp (a n)(X + U)``, see `fem.nonlinear`);
                 > 0 the group-sparse estimate (see `fem.sparse_solver`), rim held fixed; for the
-                nonlinear membrane on ``f(u) = F(U) + K0 (u - U)``, its forces linearised at the
-                observed shape with its reference tangent K0 as the slope (same solver, same cost
-                plus one nonlinear residual).
+                nonlinear membrane two solves: the model linearised about the reference (its
+                tangent K0), then ``f(u) = K0 u - dp a n + c(u1)`` with the forces' higher-order
+                part c taken at the first solve's displacements u1 (same solver and
+                factorisation, warm-started; twice the sweeps of the linear estimate at most).
             initial: a previous estimate of this model to warm-start the sparse solver from.
             tolerance: relative duality gap at which the sparse solver stops.
             max_iterations: the most ADMM sweeps one sparse solve may take (the bound on its work);
@@ -210,6 +214,10 @@ class BubbleModel:
                 of `fem.debias` (its size and uniform tractions over its support and the ring
                 around it refitted to the displacements); ``displacements`` and ``forces`` are
                 then the refit's, the warm-start state stays the sparse solve's.
+            expand_at: nonlinear membrane, sparsity > 0: where the forces' higher-order part is
+                taken: "estimate" (default; at a first, linearised group-sparse estimate, two
+                solves) or "observation" (``f(u) = F(U) + K0 (u - U)``, one solve: best on
+                exact displacements, but it turns measurement noise into forces).
 
         Raises:
             ValueError: naming the argument; ``delta_p`` beyond +-20 kPa (an absolute pressure
@@ -225,30 +233,44 @@ class BubbleModel:
             if self.membrane == "nonlinear":
                 return Estimate(self, self.nonlinear.residual(displacements, delta_p), displacements, delta_p)
             return Estimate(self, direct_forces(self.K, displacements, load), displacements, delta_p)
-        if self.membrane == "nonlinear":
-            # Linearised at the observed shape with the reference tangent K0 as the slope (`_slope`):
-            # f(u) = F(U) + K0 (u - U) = K0 u - b' with b' = K0 U - F(U), exact at u = U; the
-            # solver's correction u - U is of the noise's size, so the slope's error is of second order.
-            observed_forces = self.nonlinear.residual(displacements, delta_p)
-            load = (self._slope @ displacements.ravel()).reshape(-1, 3) - observed_forces
         tolerance = validation.finite_scalar("tolerance", tolerance, "(relative)", 0.0, strict_minimum=True)
         if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) or max_iterations < 1:
             raise ValueError(f"max_iterations: expected a positive integer, got {max_iterations!r}")
         if method not in SOLVE_METHODS:
             raise ValueError(f"method: expected one of {SOLVE_METHODS}, got {method!r}")
+        if expand_at not in EXPANSION_POINTS:
+            raise ValueError(f"expand_at: expected one of {EXPANSION_POINTS}, got {expand_at!r}")
         solver = self._sparse_solver
         free = self.free_dofs
         state = initial.solve.state if initial is not None and initial.solve is not None else None
-        result = solver.solve(displacements.ravel()[free], load.ravel()[free], sparsity, state, tolerance,
-                              int(max_iterations), method)
+        observed = displacements.ravel()[free]
+        if self.membrane == "nonlinear" and expand_at == "observation":
+            # f(u) = F(U) + K0 (u - U): exact at u = U, one solve.
+            load = (self._slope @ displacements.ravel()).reshape(-1, 3) - self.nonlinear.residual(displacements,
+                                                                                                  delta_p)
+        result = solver.solve(observed, load.ravel()[free], sparsity, state, tolerance, int(max_iterations), method)
         solved = np.zeros(3 * self.n_vertices)
         solved[free] = result.u
+        if self.membrane == "nonlinear" and expand_at == "estimate":
+            # The forces split as f(u) = K0 u - dp a n + c(u), K0 the reference tangent (`_slope`)
+            # and c the higher-order rest. c is taken at the first solve's displacements u1 (the
+            # group-sparse estimate of the model linearised about the reference) and the problem
+            # solved again with f(u) = K0 u - (dp a n - c(u1)). c at the observation itself
+            # would be exact for exact data but turns the noise's squared gradients into
+            # unpenalised spurious forces (the camera's 0.2 mm error: 16-40% of the held-out
+            # simulated presses' peak normal force instead of 4-6%, bench/ in the issue notes).
+            smooth = solved.reshape(-1, 3)
+            rest = self.nonlinear.residual(smooth, delta_p) - (self._slope @ solved).reshape(-1, 3) + load
+            load = load - rest
+            result = solver.solve(observed, load.ravel()[free], sparsity, result.state, tolerance,
+                                  int(max_iterations), method)
+            solved = np.zeros(3 * self.n_vertices)
+            solved[free] = result.u
         if debias:
             load_free = load.ravel()[free]
-            observed_free = displacements.ravel()[free]
             forces_free = self._stiffness_free @ result.u - load_free
-            data_force = np.abs(self._stiffness_free @ observed_free - load_free).max(initial=0.0)
-            solved[free], _ = debiasing.debiased_forces(self._forward_lu, observed_free, result.u, load_free,
+            data_force = np.abs(self._stiffness_free @ observed - load_free).max(initial=0.0)
+            solved[free], _ = debiasing.debiased_forces(self._forward_lu, observed, result.u, load_free,
                                                         forces_free, self.vertex_areas[self.interior],
                                                         self._free_adjacency, floor=1e-9 * data_force)
         solved = solved.reshape(-1, 3)

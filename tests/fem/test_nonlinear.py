@@ -229,7 +229,9 @@ def test_group_sparse_estimate_tends_to_the_direct_one_as_sparsity_vanishes(infl
 @pytest.mark.parametrize("peak_pressure", [3000.0, 6000.0])
 def test_group_sparse_estimate_of_a_large_press_reads_its_true_size(inflated, peak_pressure):
     # Ground truth from the nonlinear forward problem (a press of several mm, beyond the linear
-    # range), observed with 0.1 mm noise; the group-sparse estimate with the refit.
+    # range), observed with 0.1 mm white noise; the group-sparse estimate with the refit, its
+    # forces expanded about the observation (with the expansion about a first linearised
+    # estimate, the 6 mm press reads 19% high: that estimate is pulled off the large shape).
     from fem.synthetic import gaussian_press_forces
 
     model, linear = inflated
@@ -239,7 +241,7 @@ def test_group_sparse_estimate_of_a_large_press_reads_its_true_size(inflated, pe
     observed = displacements + np.random.default_rng(8).normal(0.0, 1e-4, displacements.shape)
     observed[model.rim] = 0.0
     truth = forces[model.interior].sum(axis=0)
-    estimate = model.estimate(observed, 50.0, sparsity=3e-5, debias=True)
+    estimate = model.estimate(observed, 50.0, sparsity=3e-5, debias=True, expand_at="observation")
     assert estimate.converged
     assert abs(estimate.net_force[2] / truth[2] - 1.0) < 0.05, (estimate.net_force, truth)
     if peak_pressure == 6000.0:  # 6.5 mm: the linear model, same estimate, reads 20% off
