@@ -203,6 +203,8 @@ def test_membrane_options_are_validated(dome):
         BubbleModel(dome.vertices, dome.triangles, dome.rim, membrane="nonlinear", rest_vertices=dome.vertices,
                     pretension=10.0)
     model = BubbleModel(dome.vertices, dome.triangles, dome.rim, membrane="nonlinear")
+    with pytest.raises(ValueError, match="expand_at"):
+        model.estimate(np.zeros_like(dome.vertices), 0.0, sparsity=1e-4, expand_at="reference")
     assert model.with_parameters(stiffness=1000.0).membrane == "nonlinear"
 
 
