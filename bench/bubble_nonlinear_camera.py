@@ -1,6 +1,6 @@
 """The nonlinear membrane and the refit through the RGB-D front end, on the simulated presses.
 
-Run: ``.venv/bin/python bench/bubble_nonlinear_camera.py`` (about 3 minutes on one core; the
+Run: ``.venv/bin/python bench/bubble_nonlinear_camera.py`` (about 5 minutes on one core; the
 shipped ``data/recordings/sim-*`` and ``data/calibrations/sim-bubble.json``).
 
 The front end (flow, depth lifting, zero-force fill) runs once per frame with the shipped
@@ -35,7 +35,7 @@ from tactile.bubble import load_sensor, open_recording  # noqa: E402
 from tactile.bubble.sensor import BubbleSensor  # noqa: E402
 
 DATA = ROOT / "data"
-STIFFNESS_GRID = tuple(np.geomspace(500.0, 1600.0, 7))  # N/m
+STIFFNESS_GRID = tuple(np.geomspace(500.0, 1600.0, 11))  # N/m
 SCALE_GRID = (0.003, 0.01, 0.03)  # m, lambda * E*t
 POISSON = 0.5
 ESTIMATORS = (("linear", False), ("linear", True), ("nonlinear", False), ("nonlinear", True))

@@ -257,8 +257,9 @@ class BubbleModel:
             # group-sparse estimate of the model linearised about the reference) and the problem
             # solved again with f(u) = K0 u - (dp a n - c(u1)). c at the observation itself
             # would be exact for exact data but turns the noise's squared gradients into
-            # unpenalised spurious forces (the camera's 0.2 mm error: 16-40% of the held-out
-            # simulated presses' peak normal force instead of 4-6%, bench/ in the issue notes).
+            # unpenalised spurious forces: through the RGB-D front end on the simulated held-out
+            # presses (0.2 mm RMS displacement error) that read 16-44% of the peak normal force
+            # in scratch runs, against 6% here (bench/bubble_nonlinear_camera.py).
             smooth = solved.reshape(-1, 3)
             rest = self.nonlinear.residual(smooth, delta_p) - (self._slope @ solved).reshape(-1, 3) + load
             load = load - rest
