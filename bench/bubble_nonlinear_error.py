@@ -1,7 +1,7 @@
 """Does the geometrically nonlinear membrane lower the linear model's error floor on the simulator?
 
 Run: ``.venv/bin/python bench/bubble_nonlinear_error.py`` (about ten seconds; the shipped
-``data/recordings/sim-*``); ``--sparse`` adds the group-sparse estimate (about 3 minutes).
+``data/recordings/sim-*``); ``--sparse`` adds the group-sparse estimate (about 4 minutes).
 
 As ``bench/bubble_model_error.py``: the simulator's own vertex displacements and air
 pressure go into the direct estimate (no camera, no sparsity), whose net force over the
@@ -26,8 +26,10 @@ the best each model can do). The net force is linear in E*t for every model (the
 terms do not scale with it), so the search over E*t is done in closed form per grid point.
 
 ``--sparse``: the group-sparse estimate (warm-started frame to frame) from the same exact
-displacements, with and without the refit of `fem.debias`, for the fitted linear model and the
-fitted pre-tensioned nonlinear one, at sparsity scales ``lambda * E*t`` of ``SPARSE_SCALES``.
+displacements, with and without the refit of `fem.debias`, for the fitted linear model, the
+fitted unstressed nonlinear one and the fitted pre-tensioned one (its forces' higher-order part
+expanded at a first linearised estimate, the default, and at the observation), at sparsity
+scales ``lambda * E*t`` of ``SPARSE_SCALES``.
 Both models' parameters were fitted on these same presses (direct estimate), so the figures
 are the best these models allow, not what a calibration on other presses gets.
 """
@@ -78,15 +80,15 @@ def net_parts(press, model_name: str, poisson: float):
 
 
 def sparse_net_forces(press, stiffness: float, poisson: float, scale: float, debias: bool,
-                      **membrane) -> np.ndarray:
+                      expand_at: str = "estimate", **membrane) -> np.ndarray:
     """(F, 3) N: group-sparse net forces of a press's frames, warm-started, the refit when ``debias``."""
     truth = press["truth"]
     model = BubbleModel(truth.reference_vertices, truth.triangles, truth.rim, stiffness, poisson, **membrane)
     previous, forces = None, []
+    options = {"sparsity": scale / stiffness, "expand_at": expand_at}
     for U, dp in zip(truth.displacements, press["delta_p"]):
-        previous = model.estimate(U, float(dp), sparsity=scale / stiffness, initial=previous)
-        estimate = model.estimate(U, float(dp), sparsity=scale / stiffness, initial=previous, debias=True) \
-            if debias else previous
+        previous = model.estimate(U, float(dp), initial=previous, **options)
+        estimate = model.estimate(U, float(dp), initial=previous, debias=True, **options) if debias else previous
         forces.append(estimate.net_force)
     return np.array(forces)
 
@@ -145,13 +147,18 @@ def main() -> int:
         return 0
     print("group-sparse estimate, all frames in contact, normal % / shear % of peak (sparse | with the refit):")
     stiffness, poisson, _ = fits["linear"]
+    unstressed = fits["nonlinear"]
     tensioned = fits["nonlinear + pretension"]
     for scale in SPARSE_SCALES:
         cells = []
         for label, parameters, membrane in (
                 (f"linear E*t {stiffness:.0f}", (stiffness, poisson), lambda p: {}),
+                (f"nonlinear E*t {unstressed[0]:.0f}", unstressed[:2], lambda p: {"membrane": "nonlinear"}),
                 (f"nonlinear E*t {tensioned[0]:.0f} N0 {tensioned[2]:.0f}", tensioned[:2],
-                 lambda p: {"membrane": "nonlinear", "pretension": tensioned[2], "reference_gauge": p["gauge"]})):
+                 lambda p: {"membrane": "nonlinear", "pretension": tensioned[2], "reference_gauge": p["gauge"]}),
+                ("the same, expand_at='observation'", tensioned[:2],
+                 lambda p: {"membrane": "nonlinear", "pretension": tensioned[2], "reference_gauge": p["gauge"],
+                            "expand_at": "observation"})):
             parts = []
             for debias in (False, True):
                 estimates = np.concatenate([sparse_net_forces(p, *parameters, scale, debias, **membrane(p))[c]
@@ -160,7 +167,7 @@ def main() -> int:
                 parts.append(f"{100 * np.sqrt(np.mean(normal_error**2)) / peak_normal:.1f} / "
                              f"{100 * np.sqrt(np.mean(np.sum(shear_error**2, axis=1))) / peak_shear:.1f}")
             cells.append(f"{label}: {parts[0]} | {parts[1]}")
-        print(f"  scale {1000 * scale:4.0f} mm: " + "   ".join(cells), flush=True)
+        print(f"  scale {1000 * scale:4.0f} mm:\n    " + "\n    ".join(cells), flush=True)
     return 0
 
 
