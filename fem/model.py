@@ -7,11 +7,13 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from fem import assembly, geometry, validation
+from fem import assembly, debias as debiasing, geometry, nonlinear, validation
 from fem.estimate import Estimate, direct_forces, pressure_load
 from fem.sparse_solver import DEFAULT_TOLERANCE, MAX_SWEEPS, SOLVE_METHODS, GroupSparseSolver, spd_factor
 
 DEFAULT_CONTACT_THRESHOLD = 2000.0  # Pa, normal pressure above which a vertex is in contact
+MEMBRANES = ("linear", "nonlinear")  # the membrane models `BubbleModel` can estimate with
+EXPANSION_POINTS = ("estimate", "observation")  # where the nonlinear sparse estimate takes its forces' rest
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:
@@ -20,7 +22,8 @@ def _read_only(array: np.ndarray) -> np.ndarray:
 
 
 class BubbleModel:
-    """Linear membrane model of a soft bubble about its reference (inflated, no contact) shape.
+    """Membrane model of a soft bubble about its reference (inflated, no contact) shape: linear
+    (the default) or geometrically nonlinear (``membrane="nonlinear"``, `fem.nonlinear`).
 
     Args:
         vertices: (M, 3) float64, m, reference shape.
@@ -30,14 +33,43 @@ class BubbleModel:
         stiffness: E * t, N/m, > 0.
         poisson: Poisson ratio nu in [0, 0.5].
         contact_threshold: Pa, normal pressure above which a vertex counts as in contact.
+        membrane: "linear" (``F = K U - dp a n``, the default) or "nonlinear" (the
+            total-Lagrangian membrane of `fem.nonlinear`: internal forces from the deformed
+            shape, the pressure on the deformed areas and normals; the group-sparse estimate
+            on those forces' expansion about the reference, its higher-order part taken at a
+            first, linearised estimate).
+        rest_vertices: (M, 3) m, nonlinear only: the stress-free shape the reference was
+            inflated from (the reference is then pre-stressed by that inflation); None takes
+            the reference itself as the material state.
+        reference_gauge: Pa, nonlinear only: the gauge pressure p0 of the reference state,
+            whose follower load stiffens with the deformed shape.
+        pretension: N/m, nonlinear only and without ``rest_vertices``: an isotropic membrane
+            tension of the reference.
 
     Raises:
         ValueError: naming the argument, on any malformed input (see `fem.validation`).
     """
 
     def __init__(self, vertices, triangles, boundary=None, stiffness: float = 800.0,
-                 poisson: float = 0.5, contact_threshold: float = DEFAULT_CONTACT_THRESHOLD):
+                 poisson: float = 0.5, contact_threshold: float = DEFAULT_CONTACT_THRESHOLD, *,
+                 membrane: str = "linear", rest_vertices=None, reference_gauge: float = 0.0,
+                 pretension: float = 0.0):
         vertices, triangles, rim = validation.membrane_mesh(vertices, triangles, boundary)
+        if membrane not in MEMBRANES:
+            raise ValueError(f"membrane: expected one of {MEMBRANES}, got {membrane!r}")
+        self.membrane = membrane
+        self.reference_gauge = validation.finite_scalar("reference_gauge", reference_gauge, "Pa (gauge)")
+        self.pretension = validation.finite_scalar("pretension", pretension, "N/m")
+        if rest_vertices is not None:
+            rest_vertices = validation.finite_array("rest_vertices", rest_vertices, vertices.shape, "m")
+            rest_vertices.flags.writeable = False
+        self.rest_vertices = rest_vertices
+        if membrane == "linear" and (rest_vertices is not None or self.reference_gauge or self.pretension):
+            raise ValueError("membrane: rest_vertices, reference_gauge and pretension belong to the "
+                             "nonlinear membrane; pass membrane='nonlinear'")
+        if rest_vertices is not None and self.pretension:
+            raise ValueError("pretension: expected 0 with rest_vertices (the inflation from the rest "
+                             f"shape is the pre-stress), got {self.pretension}")
         self.stiffness = validation.finite_scalar("stiffness", stiffness, "N/m (E * thickness)",
                                                   minimum=0.0, strict_minimum=True)
         self.poisson = validation.finite_scalar("poisson", poisson, "(dimensionless)", 0.0, 0.5)
@@ -67,7 +99,19 @@ class BubbleModel:
         return BubbleModel(self.vertices, self.triangles, self.rim,
                            stiffness=self.stiffness if stiffness is None else stiffness,
                            poisson=self.poisson if poisson is None else poisson,
-                           contact_threshold=self.contact_threshold)
+                           contact_threshold=self.contact_threshold, **self._membrane_options)
+
+    @property
+    def _membrane_options(self) -> dict:
+        return {"membrane": self.membrane, "rest_vertices": self.rest_vertices,
+                "reference_gauge": self.reference_gauge, "pretension": self.pretension}
+
+    @cached_property
+    def nonlinear(self) -> nonlinear.NonlinearMembrane:
+        """The total-Lagrangian membrane of this mesh and these parameters (`fem.nonlinear`)."""
+        return nonlinear.NonlinearMembrane.build(self.vertices, self.triangles, self.rim, self.stiffness,
+                                                 self.poisson, rest=self.rest_vertices,
+                                                 gauge=self.reference_gauge, tension=self.pretension)
 
     @property
     def n_vertices(self) -> int:
@@ -83,12 +127,31 @@ class BubbleModel:
         return _read_only((3 * np.flatnonzero(self.interior)[:, None] + np.arange(3)).ravel())
 
     @cached_property
+    def _slope(self) -> sp.csr_matrix:
+        """(3M, 3M) CSR N/m: the stiffness the group-sparse estimate works with: K for the linear
+        membrane; for the nonlinear one its tangent at the reference (the pre-stress's geometric
+        stiffness and the gauge's load stiffness included), symmetrised (the follower load's
+        asymmetry is ~1e-4 of it), so one factorisation serves every frame."""
+        if self.membrane == "linear":
+            return self.K
+        tangent = self.nonlinear.tangent(np.zeros_like(self.vertices), 0.0)
+        return (0.5 * (tangent + tangent.T)).tocsr()
+
+    @cached_property
     def _stiffness_free(self) -> sp.csr_matrix:
         if len(self.rim) == 0:
             raise ValueError("boundary: the mesh has no fixed (rim) vertex, so the membrane is free "
                              "to move rigidly; give boundary indices or use sparsity=0")
         free = self.free_dofs
-        return self.K[free][:, free].tocsc()
+        return self._slope[free][:, free].tocsc()
+
+    @cached_property
+    def _free_adjacency(self) -> sp.csr_matrix:
+        """(free, free) CSR of ones: which non-rim vertices share an edge."""
+        edges = self.triangles[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+        n = self.n_vertices
+        graph = sp.csr_matrix((np.ones(2 * len(edges)), (edges.ravel(), edges[:, ::-1].ravel())), shape=(n, n))
+        return graph[self.interior][:, self.interior].tocsr()
 
     @cached_property
     def _forward_lu(self):
@@ -101,7 +164,8 @@ class BubbleModel:
     def displacements_under(self, forces, delta_p: float = 0.0) -> np.ndarray:
         """(M, 3) m: the forward problem, displacements under given forces with the rim fixed.
 
-        Solves ``K_ff U_f = F_f + dp a_f n_f`` (the inverse of the direct estimate).
+        Solves ``K_ff U_f = F_f + dp a_f n_f`` (the inverse of the direct estimate); for the
+        nonlinear membrane ``F(U, dp) = forces`` on the free dofs by Newton's method.
 
         Args:
             forces: (M, 3) N, external forces on the membrane (rim entries are ignored).
@@ -109,6 +173,13 @@ class BubbleModel:
         """
         forces = validation.finite_array("forces", forces, (self.n_vertices, 3), "N")
         delta_p = validation.pressure_change("delta_p", delta_p)
+        if self.membrane == "nonlinear":
+            self._stiffness_free  # noqa: B018  (raises the same error without a rim)
+            solve = nonlinear.solve_equilibrium(self.nonlinear, forces, delta_p, self.free_dofs)
+            if not solve.converged:
+                raise RuntimeError(f"displacements_under: Newton stopped after {solve.iterations} steps "
+                                   f"at an out-of-balance force of {solve.residual:.3g} N")
+            return solve.displacements
         rhs = (forces + self.pressure_load(delta_p)).ravel()
         displacements = np.zeros(3 * self.n_vertices)
         displacements[self.free_dofs] = self._forward_lu.solve(rhs[self.free_dofs])
@@ -116,14 +187,20 @@ class BubbleModel:
 
     def estimate(self, displacements, delta_p: float, sparsity: float = 0.0,
                  initial: Estimate | None = None, tolerance: float = DEFAULT_TOLERANCE,
-                 max_iterations: int = MAX_SWEEPS, method: str = "admm") -> Estimate:
+                 max_iterations: int = MAX_SWEEPS, method: str = "admm", debias: bool = False,
+                 expand_at: str = "estimate") -> Estimate:
         """Forces on the membrane from observed displacements and the pressure change.
 
         Args:
             displacements: (M, 3) m, from the reference shape.
             delta_p: Pa, current minus reference air pressure.
-            sparsity: lambda >= 0, m^2/N. 0 gives the direct estimate ``F = K U - dp a n``;
-                > 0 the group-sparse estimate (see `fem.sparse_solver`), rim held fixed.
+            sparsity: lambda >= 0, m^2/N. 0 gives the direct estimate ``F = K U - dp a n``
+                (nonlinear membrane: ``F = f_int(X + U) - dp (a n)(X + U)``, see `fem.nonlinear`);
+                > 0 the group-sparse estimate (see `fem.sparse_solver`), rim held fixed; for the
+                nonlinear membrane two solves: the model linearised about the reference (its
+                tangent K0), then ``f(u) = K0 u - dp a n + c(u1)`` with the forces' higher-order
+                part c taken at the first solve's displacements u1 (same solver and
+                factorisation, warm-started; twice the sweeps of the linear estimate at most).
             initial: a previous estimate of this model to warm-start the sparse solver from.
             tolerance: relative duality gap at which the sparse solver stops.
             max_iterations: the most ADMM sweeps one sparse solve may take (the bound on its work);
@@ -133,6 +210,14 @@ class BubbleModel:
                 products with K where lambda is small against the forces, else ADMM) or
                 "active-set" (also active-set Newton for small contacts); every method stops at
                 the same certified duality gap. ``estimate.solve.method`` says which one did.
+            debias: with sparsity > 0, remove the sparse estimate's shrinkage by the low-rank refit
+                of `fem.debias` (its size and uniform tractions over its support and the ring
+                around it refitted to the displacements); ``displacements`` and ``forces`` are
+                then the refit's, the warm-start state stays the sparse solve's.
+            expand_at: nonlinear membrane, sparsity > 0: where the forces' higher-order part is
+                taken: "estimate" (default; at a first, linearised group-sparse estimate, two
+                solves) or "observation" (``f(u) = F(U) + K0 (u - U)``, one solve: best on
+                exact displacements, but it turns measurement noise into forces).
 
         Raises:
             ValueError: naming the argument; ``delta_p`` beyond +-20 kPa (an absolute pressure
@@ -145,21 +230,52 @@ class BubbleModel:
             raise ValueError("initial: expected an Estimate produced by this same model")
         load = self.pressure_load(delta_p)
         if sparsity == 0.0:
+            if self.membrane == "nonlinear":
+                return Estimate(self, self.nonlinear.residual(displacements, delta_p), displacements, delta_p)
             return Estimate(self, direct_forces(self.K, displacements, load), displacements, delta_p)
         tolerance = validation.finite_scalar("tolerance", tolerance, "(relative)", 0.0, strict_minimum=True)
         if isinstance(max_iterations, bool) or not isinstance(max_iterations, (int, np.integer)) or max_iterations < 1:
             raise ValueError(f"max_iterations: expected a positive integer, got {max_iterations!r}")
         if method not in SOLVE_METHODS:
             raise ValueError(f"method: expected one of {SOLVE_METHODS}, got {method!r}")
+        if expand_at not in EXPANSION_POINTS:
+            raise ValueError(f"expand_at: expected one of {EXPANSION_POINTS}, got {expand_at!r}")
         solver = self._sparse_solver
         free = self.free_dofs
         state = initial.solve.state if initial is not None and initial.solve is not None else None
-        result = solver.solve(displacements.ravel()[free], load.ravel()[free], sparsity, state, tolerance,
-                              int(max_iterations), method)
+        observed = displacements.ravel()[free]
+        if self.membrane == "nonlinear" and expand_at == "observation":
+            # f(u) = F(U) + K0 (u - U): exact at u = U, one solve.
+            load = (self._slope @ displacements.ravel()).reshape(-1, 3) - self.nonlinear.residual(displacements,
+                                                                                                  delta_p)
+        result = solver.solve(observed, load.ravel()[free], sparsity, state, tolerance, int(max_iterations), method)
         solved = np.zeros(3 * self.n_vertices)
         solved[free] = result.u
+        if self.membrane == "nonlinear" and expand_at == "estimate":
+            # The forces split as f(u) = K0 u - dp a n + c(u), K0 the reference tangent (`_slope`)
+            # and c the higher-order rest. c is taken at the first solve's displacements u1 (the
+            # group-sparse estimate of the model linearised about the reference) and the problem
+            # solved again with f(u) = K0 u - (dp a n - c(u1)). c at the observation itself
+            # would be exact for exact data but turns the noise's squared gradients into
+            # unpenalised spurious forces: through the RGB-D front end on the simulated held-out
+            # presses (0.2 mm RMS displacement error) that read 16-44% of the peak normal force
+            # in scratch runs, against 6% here (bench/bubble_nonlinear_camera.py).
+            smooth = solved.reshape(-1, 3)
+            rest = self.nonlinear.residual(smooth, delta_p) - (self._slope @ solved).reshape(-1, 3) + load
+            load = load - rest
+            result = solver.solve(observed, load.ravel()[free], sparsity, result.state, tolerance,
+                                  int(max_iterations), method)
+            solved = np.zeros(3 * self.n_vertices)
+            solved[free] = result.u
+        if debias:
+            load_free = load.ravel()[free]
+            forces_free = self._stiffness_free @ result.u - load_free
+            data_force = np.abs(self._stiffness_free @ observed - load_free).max(initial=0.0)
+            solved[free], _ = debiasing.debiased_forces(self._forward_lu, observed, result.u, load_free,
+                                                        forces_free, self.vertex_areas[self.interior],
+                                                        self._free_adjacency, floor=1e-9 * data_force)
         solved = solved.reshape(-1, 3)
-        return Estimate(self, direct_forces(self.K, solved, load), solved, delta_p, sparsity, result)
+        return Estimate(self, direct_forces(self._slope, solved, load), solved, delta_p, sparsity, result)
 
     def pressure_at(self, triangle_ids, barycentric, pressure) -> np.ndarray:
         """Continuous field by barycentric interpolation of a per-vertex field.
