@@ -2,7 +2,10 @@
 
 Run: ``TARS_PUNYO_PRESS=../shared/datasets/punyo-press .venv/bin/python bench/bench_bubble_frontend.py``
 (add ``--frames 20`` for a quicker run; ``--accuracy`` also prints the shipped calibration's errors
-against the wrist F/T on the frames it was not fitted on). One core: BLAS and OpenCV limited to one thread. The
+against the wrist F/T on the frames it was not fitted on; ``--calibration FILE`` uses another
+calibration, e.g. one written by ``tars calibrate ... --membrane nonlinear``, whose membrane model
+the sensor then has; ``--membrane nonlinear`` swaps the model under the calibration's parameters).
+One core: BLAS and OpenCV limited to one thread. The
 frames are decoded beforehand (PNG decoding is the recording's cost, not the sensor's), then
 streamed in order with the shipped calibration (data/calibrations/punyo-press.json) twice, each
 time through a freshly built sensor:
@@ -81,6 +84,10 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=60, help="frames streamed (from row 40 on; default 60)")
     parser.add_argument("--accuracy", action="store_true", help="also print the held-out force errors")
+    parser.add_argument("--calibration", type=Path, default=ROOT / "data" / "calibrations" / "punyo-press.json",
+                        help="calibration JSON (default: the shipped one)")
+    parser.add_argument("--membrane", choices=("linear", "nonlinear"), default=None,
+                        help="membrane model, replacing the calibration's (default: the calibration's own)")
     args = parser.parse_args()
     dataset = os.environ.get("TARS_PUNYO_PRESS")
     if not dataset or not Path(dataset, "frames.csv").is_file():
@@ -89,17 +96,20 @@ def main() -> int:
     import cv2
 
     cv2.setNumThreads(1)
+    from dataclasses import replace
+
     from calibration.bubble import Calibration
     from tactile.bubble import BubbleSensor, load_sensor, open_recording
 
-    calibration = Calibration.load(ROOT / "data" / "calibrations" / "punyo-press.json")
+    calibration = Calibration.load(args.calibration)
+    if args.membrane is not None:
+        calibration = replace(calibration, membrane=args.membrane)
     description = calibration.sensor_description(load_sensor(ROOT / "data" / "sensors" / "punyo-press.json"))
     recording = open_recording(dataset)
 
     def new_sensor():
         return BubbleSensor.from_recording(recording, description, calibration.reference_rows(recording),
-                                           stiffness=calibration.stiffness, poisson=calibration.poisson,
-                                           sparsity=calibration.sparsity, config=calibration.front_end_config())
+                                           **calibration.sensor_parameters())
 
     rows = list(range(40, min(40 + args.frames, recording.n_frames)))
     start = time.perf_counter()
@@ -133,7 +143,8 @@ def main() -> int:
     print(common.machine_line() + ", OpenCV threads=1")
     print(f"{len(rows)} frames of {description.width}x{description.height} px (rows {rows[0]}-{rows[-1]}), "
           f"flow scale {sensor.config.flow.scale}, DIS preset {sensor.config.flow.preset}, "
-          f"{sensor.model.n_vertices} vertices, sparsity {sensor.sparsity:.3g} m^2/N, "
+          f"{sensor.model.n_vertices} vertices, {sensor.model.membrane} membrane, E*t {sensor.model.stiffness:.0f} N/m, "
+          f"sparsity {sensor.sparsity:.3g} m^2/N, "
           f"{sum(r.valid for r in readings)} valid")
     print(f"  (PNG decoding, not counted: {decode * 1e3:.1f} ms/frame)")
     total = np.sum([stages[name] for name in stages], axis=0)

@@ -12,6 +12,11 @@ grid the direct estimate (lambda = 0) is scanned over a log grid of stiffness; t
 non-zero sparsity of a grid the stiffness grid is scanned at the best Poisson ratio; the best
 point is refined by golden-section search on log stiffness and re-checked over the Poisson
 grid. Displacements are measured once per frame; only the FEM estimate is repeated.
+
+Membrane model (``CalibrationConfig.membrane``): the search runs on the linear membrane
+(the default), on the geometrically nonlinear one (`fem.nonlinear`, the reference taken as
+unstressed), or on both over the same frames ("auto"), keeping the model with the lower
+loss; the calibration records which (``parameters.membrane``; files without it are linear).
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ import numpy as np
 
 from calibration.errors import error_table
 from calibration.io import read_json
+from fem.model import MEMBRANES
 from tactile import fields
 from tactile.files import portable_path, write_json_atomic
 from tactile.progress import progress_bar
@@ -35,6 +41,8 @@ KIND = "bubble_calibration"
 GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 STIFFNESS_RANGE = (10.0, 1.0e5)  # N/m, E*t of any membrane a soft bubble is made of (latex: ~800)
 MAX_SPARSITY_SCALE_M = 0.1  # m: lambda * E*t beyond the bubble's own size thresholds every force away
+MEMBRANE_CHOICES = MEMBRANES + ("auto",)  # CalibrationConfig.membrane: a model, or "auto" (the better fit)
+PARAMETER_KEYS = ("stiffness_n_per_m", "poisson", "sparsity_m2_per_n", "membrane")  # a file's "parameters"
 
 
 @dataclass(frozen=True)
@@ -54,6 +62,9 @@ class CalibrationConfig:
         contact_displacement_m: a frame is in contact when at least ``contact_vertices``
             vertices move more than this (a single outlier does not make a contact).
         contact_vertices: see ``contact_displacement_m``.
+        membrane: the membrane model fitted: "linear" (default), "nonlinear" (`fem.nonlinear`,
+            the reference taken as unstressed) or "auto" (both, on the same frames; the one
+            with the lower Huber loss is kept, linear on a tie).
     """
 
     reference_frames: tuple[int, ...] = (0,)
@@ -68,8 +79,11 @@ class CalibrationConfig:
     min_contact_frames: int = 3
     contact_displacement_m: float = 1.0e-3
     contact_vertices: int = 3
+    membrane: str = field(default="linear", metadata={"choices": MEMBRANE_CHOICES})
 
     def __post_init__(self):
+        if self.membrane not in MEMBRANE_CHOICES:
+            raise ValueError(f"membrane: expected one of {MEMBRANE_CHOICES}, got {self.membrane!r}")
         if not self.reference_frames or not all(
                 isinstance(r, (int, np.integer)) and not isinstance(r, bool) and r >= 0 for r in self.reference_frames):
             raise ValueError(f"reference_frames: expected one or more rows >= 0, got {self.reference_frames!r}")
@@ -105,6 +119,8 @@ class Calibration:
     Attributes:
         sensor: name of the sensor description it belongs to.
         stiffness: E * t, N/m. poisson: dimensionless. sparsity: lambda, m^2/N.
+        membrane: the membrane model the parameters belong to, one of `fem.model.MEMBRANES`
+            ("linear" for files that do not say).
         mount: the F/T mount used for ground truth (fitted when ``mount_fitted``), or None.
         mount_fitted: whether rotation and bias were calibrated here.
         config: the `CalibrationConfig`. front_end: the front end's settings (dict).
@@ -126,7 +142,28 @@ class Calibration:
     data: list
     report: dict = field(default_factory=dict)
     command: str = ""
+    membrane: str = "linear"
     source: str = field(default="<calibration>", compare=False)
+
+    def __post_init__(self):
+        if self.membrane not in MEMBRANES:
+            raise ValueError(f"membrane: expected one of {MEMBRANES}, got {self.membrane!r}")
+
+    def sensor_parameters(self) -> dict:
+        """The keyword parameters of `tactile.bubble.BubbleSensor.from_reference` (and
+        ``from_recording``) that this calibration fixes: stiffness, poisson, sparsity, membrane
+        and the front end's config."""
+        return {"stiffness": self.stiffness, "poisson": self.poisson, "sparsity": self.sparsity,
+                "membrane": self.membrane, "config": self.front_end_config()}
+
+    def membrane_model(self, vertices, triangles, boundary=None):
+        """The calibrated `fem.BubbleModel` on a given reference mesh (vertices (M, 3) m,
+        triangles (T, 3) int, rim indices ``boundary``): its membrane model, E*t and Poisson
+        ratio (the sparsity is the estimate's, ``self.sparsity``)."""
+        from fem import BubbleModel
+
+        return BubbleModel(vertices, triangles, boundary, stiffness=self.stiffness, poisson=self.poisson,
+                           membrane=self.membrane)
 
     def reference_frame_numbers(self) -> list[int] | None:
         """The frame numbers of the reference frames, which a recording estimated with this
@@ -168,7 +205,7 @@ class Calibration:
     def to_dict(self) -> dict:
         return {"format_version": FORMAT_VERSION, "kind": KIND, "sensor": self.sensor,
                 "parameters": {"stiffness_n_per_m": self.stiffness, "poisson": self.poisson,
-                               "sparsity_m2_per_n": self.sparsity},
+                               "sparsity_m2_per_n": self.sparsity, "membrane": self.membrane},
                 "force_torque_mount": None if self.mount is None else {**self.mount.to_dict(),
                                                                        "fitted": self.mount_fitted},
                 "config": asdict(self.config), "front_end": self.front_end, "data": self.data,
@@ -195,6 +232,7 @@ class Calibration:
         fields.known_keys(source, "", data, ("format_version", "kind", "sensor", "parameters", "force_torque_mount",
                                              "config", "front_end", "data", "report", "command"))
         parameters = fields.mapping(source, "parameters", fields.required(source, "", data, "parameters"))
+        fields.known_keys(source, "parameters", parameters, PARAMETER_KEYS)
         stiffness = fields.number(source, "parameters.stiffness_n_per_m",
                                   fields.required(source, "parameters", parameters, "stiffness_n_per_m"),
                                   *STIFFNESS_RANGE, "N/m")
@@ -212,6 +250,13 @@ class Calibration:
             mount = ForceTorqueMount.from_dict({**mount_data, "calibrate_mount": False}, source, "force_torque_mount",
                                                fields.FieldError)
         config = CalibrationConfig.from_dict(fields.required(source, "", data, "config"), source, "config")
+        membrane = parameters.get("membrane", "linear")  # files before the nonlinear membrane: linear
+        if membrane not in MEMBRANES:
+            raise fields.FieldError(f"{source}: parameters.membrane: expected one of {MEMBRANES}, got "
+                                    f"{membrane!r}"[:200])
+        if config.membrane not in ("auto", membrane):
+            raise fields.FieldError(f"{source}: parameters.membrane: {membrane!r}, but the fit's config.membrane "
+                                    f"asked for {config.membrane!r}")
         front_end = fields.mapping(source, "front_end", fields.required(source, "", data, "front_end"))
         FrontEndConfig.from_dict(front_end, source, "front_end")
         entries = fields.required(source, "", data, "data")
@@ -232,7 +277,7 @@ class Calibration:
         calibration = cls(sensor=fields.string(source, "sensor", fields.required(source, "", data, "sensor")),
                           stiffness=stiffness, poisson=poisson, sparsity=sparsity, mount=mount, mount_fitted=fitted,
                           config=config, front_end=front_end, data=entries, report=report,
-                          command=str(data.get("command", "")), source=source)
+                          command=str(data.get("command", "")), membrane=membrane, source=source)
         return calibration
 
     def sensor_description(self, description):
@@ -399,13 +444,16 @@ def _golden_log(function, low: float, high: float, steps: int) -> float:
     return math.exp(best[1])
 
 
-def fit_parameters(measured: list, mount, config: CalibrationConfig, progress: bool = False):
-    """The search of the module docstring over measured frames.
+def fit_parameters(measured: list, mount, config: CalibrationConfig, progress: bool = False,
+                   membrane: str = "linear"):
+    """The search of the module docstring over measured frames, for one membrane model.
 
     Args:
         measured: `MeasuredFrames` of one or more recordings.
         mount: the nominal `ForceTorqueMount`; fitted too when ``mount.calibrate``.
-        config: the search's settings.
+        config: the search's settings (its ``membrane`` is not read here: see `fit_membrane`).
+        membrane: the membrane model searched, one of `fem.model.MEMBRANES` (the measured
+            frames' models are rebuilt with it).
     Returns:
         ``(stiffness N/m, poisson, sparsity scale lambda*E m, loss N^2, rotation (3, 3), bias (3,) N,
         estimated net forces (n, 3) N, contact frame count, evaluations)``.
@@ -420,6 +468,9 @@ def fit_parameters(measured: list, mount, config: CalibrationConfig, progress: b
         raise ValueError(f"frames: only {n_contact} of {total} calibration frames show contact ({config.contact_vertices} "
                          f"vertices moving more than {config.contact_displacement_m * 1e3:.2g} mm); at least "
                          f"{config.min_contact_frames} are needed")
+    if membrane not in MEMBRANES:
+        raise ValueError(f"membrane: expected one of {MEMBRANES}, got {membrane!r}")
+    measured = [dataclasses.replace(m, model=m.model.with_parameters(membrane=membrane)) for m in measured]
     objective = _Objective(measured, mount, mount.calibrate, config.huber_n)
     low, high = config.stiffness_bounds
     grid = np.exp(np.linspace(math.log(low), math.log(high), config.stiffness_steps))
@@ -440,9 +491,35 @@ def fit_parameters(measured: list, mount, config: CalibrationConfig, progress: b
     return stiffness, poisson, scale, loss, rotation, bias, estimated, n_contact, objective.evaluations
 
 
+def fit_membrane(measured: list, mount, config: CalibrationConfig, progress: bool = False):
+    """`fit_parameters` for the membrane model ``config.membrane`` names, or for each of
+    `fem.model.MEMBRANES` on the same frames when it is "auto", keeping the lowest Huber loss
+    (the first, linear, on a tie).
+
+    Returns:
+        ``(membrane, the chosen model's fit_parameters tuple, candidates)``, ``candidates``
+        ``{membrane: {"huber_loss_n2", "vector_rmse_n" (N, net force against the F/T through
+        that fit's mount), "stiffness_n_per_m", "poisson", "sparsity_scale_m", "evaluations"}}``
+        for every model fitted.
+    """
+    names = MEMBRANES if config.membrane == "auto" else (config.membrane,)
+    raw = np.concatenate([m.raw_forces for m in measured])
+    fits, candidates = {}, {}
+    for name in names:
+        fit = fits[name] = fit_parameters(measured, mount, config, progress, membrane=name)
+        stiffness, poisson, scale, loss, rotation, bias, estimated, _, evaluations = fit
+        residual = np.linalg.norm(estimated - (raw - bias) @ rotation.T, axis=1)
+        candidates[name] = {"huber_loss_n2": float(loss), "vector_rmse_n": float(np.sqrt(np.mean(residual**2))),
+                            "stiffness_n_per_m": float(stiffness), "poisson": float(poisson),
+                            "sparsity_scale_m": float(scale), "evaluations": int(evaluations)}
+    chosen = min(names, key=lambda name: fits[name][3])
+    return chosen, fits[chosen], candidates
+
+
 def calibrate(sources, description, config: CalibrationConfig = CalibrationConfig(), front_end=None,
               progress: bool = False, command: str = "") -> Calibration:
-    """Fit stiffness, Poisson ratio and sparsity (and the F/T mount where nominal).
+    """Fit stiffness, Poisson ratio and sparsity (and the F/T mount where nominal), and the
+    membrane model when ``config.membrane`` is "auto" (`fit_membrane`).
 
     Args:
         sources: list of ``(recording, rows)``: opened `tactile.bubble.Recording` objects and the
@@ -488,8 +565,9 @@ def calibrate(sources, description, config: CalibrationConfig = CalibrationConfi
     if valid_total < config.min_frames:
         raise ValueError(f"frames: only {valid_total} of {total} calibration frames are valid (the front end could not "
                          f"see the others), at least {config.min_frames} are needed")
-    fit = fit_parameters(measured, description.force_torque, config, progress)
-    stiffness, poisson, scale, loss, rotation, bias, estimated, n_contact, evaluations = fit
+    membrane, fit, candidates = fit_membrane(measured, description.force_torque, config, progress)
+    stiffness, poisson, scale, loss, rotation, bias, estimated, n_contact, _ = fit
+    evaluations = sum(c["evaluations"] for c in candidates.values())
     fit_seconds = time.perf_counter() - start
     from tactile.bubble.description import ForceTorqueMount
 
@@ -500,7 +578,7 @@ def calibrate(sources, description, config: CalibrationConfig = CalibrationConfi
     report = {"fit_seconds": fit_seconds, "evaluations": evaluations, "huber_loss_n2": loss,
               "contact_frames": n_contact, "fitting_frames": error_table(estimated, truth),
               "mesh_fit": [m.mesh_fit.to_dict() for m in measured],
-              "sparsity_scale_m": scale, "invalid_frames": invalid}
+              "sparsity_scale_m": scale, "invalid_frames": invalid, "membrane_candidates": candidates}
     if mount.calibrate:
         angle = math.degrees(math.acos(np.clip((np.trace(rotation @ mount.rotation.T) - 1) / 2, -1, 1)))
         report["mount_rotation_from_nominal_deg"] = angle
@@ -511,4 +589,5 @@ def calibrate(sources, description, config: CalibrationConfig = CalibrationConfi
     return Calibration(sensor=description.name, stiffness=float(stiffness), poisson=float(poisson),
                        sparsity=float(scale / stiffness), mount=fitted if mount.calibrate else mount,
                        mount_fitted=mount.calibrate, config=config, front_end=front_end.to_dict(), data=data,
-                       report=report, command=command or "calibration.bubble.calibrate (Python call)")
+                       report=report, command=command or "calibration.bubble.calibrate (Python call)",
+                       membrane=membrane)

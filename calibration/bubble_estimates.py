@@ -93,9 +93,7 @@ def estimate_recording(recording, description, calibration: Calibration, progres
 
     description = calibration.sensor_description(description)
     reference = calibration.reference_rows(recording)
-    sensor = BubbleSensor.from_recording(recording, description, reference,
-                                         stiffness=calibration.stiffness, poisson=calibration.poisson,
-                                         sparsity=calibration.sparsity, config=calibration.front_end_config())
+    sensor = BubbleSensor.from_recording(recording, description, reference, **calibration.sensor_parameters())
     pressures = description.pressure_pa(recording.column(description.pressure_column))
     n = recording.n_frames
     wrench, area = np.zeros((n, 6)), np.zeros(n)
@@ -149,16 +147,14 @@ def pooled_errors(tables) -> dict:
 
 
 def model_only_errors(recording_dirs, calibration: Calibration) -> dict:
-    """Errors of the calibrated FEM fed the simulator's own displacements and pressure (no
-    camera) on the simulator's mesh, over simulated recordings; as `pooled_errors`."""
-    from fem import BubbleModel
+    """Errors of the calibrated FEM (its membrane model) fed the simulator's own displacements
+    and pressure (no camera) on the simulator's mesh, over simulated recordings; as `pooled_errors`."""
     from tactile.sim.bubble_recording import read_ground_truth
 
     estimated, truth, normals = [], [], []
     for directory in recording_dirs:
         ground = read_ground_truth(directory)
-        model = BubbleModel(ground.reference_vertices, ground.triangles, ground.rim,
-                            stiffness=calibration.stiffness, poisson=calibration.poisson)
+        model = calibration.membrane_model(ground.reference_vertices, ground.triangles, ground.rim)
         previous, estimates = None, []
         for k in range(len(ground.t_s)):
             delta_p = float(ground.pressure_pa[k] - ground.reference_pressure_pa)

@@ -120,9 +120,15 @@ def run_calibrate(args: argparse.Namespace) -> int:
 
 def format_calibration(calibration) -> str:
     """A terminal summary of a calibration and its fit report."""
-    lines = [f"sensor {calibration.sensor}: stiffness E*t = {calibration.stiffness:.1f} N/m, "
-             f"poisson = {calibration.poisson:.2f}, sparsity = {calibration.sparsity:.3g} m^2/N",
+    lines = [f"sensor {calibration.sensor}: {calibration.membrane} membrane, stiffness E*t = "
+             f"{calibration.stiffness:.1f} N/m, poisson = {calibration.poisson:.2f}, sparsity = "
+             f"{calibration.sparsity:.3g} m^2/N",
              f"fit: {calibration.report['fit_seconds']:.1f} s, {calibration.report['evaluations']} evaluations"]
+    candidates = calibration.report.get("membrane_candidates", {})
+    if len(candidates) > 1:
+        lines.append("membrane models fitted on the same frames (the lower loss kept): " + "; ".join(
+            f"{name} E*t {c['stiffness_n_per_m']:.0f} N/m, Huber loss {c['huber_loss_n2']:.4f} N^2, "
+            f"|e| RMSE {c['vector_rmse_n']:.3f} N" for name, c in candidates.items()))
     if calibration.mount_fitted:
         lines.append("F/T mount (fitted, apart from the three parameters): rotation "
                      f"{np.round(calibration.mount.rotation, 3).tolist()}, bias "

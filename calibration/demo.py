@@ -32,9 +32,14 @@ GELSIGHT_SEED = 11  # no training or test set uses it
 
 
 def add_demo_arguments(parser: argparse.ArgumentParser) -> None:
+    from calibration.bubble import MEMBRANE_CHOICES
+
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder (default: %(default)s)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the model check's noise")
     parser.add_argument("--data", type=Path, default=DATA, help="shipped data folder (default: the project's)")
+    parser.add_argument("--membrane", choices=MEMBRANE_CHOICES, default="linear",
+                        help="membrane model of the simulated bubble's calibration: linear, nonlinear, or auto "
+                             "(both fitted, the lower loss kept) (default: %(default)s)")
 
 
 def run_model_check(out: Path, rng: np.random.Generator) -> dict:
@@ -89,8 +94,9 @@ def print_error_table(title: str, table: dict) -> None:
               f"{100 * shear_share:.1f}% of peak {table['peak_shear_n']:.2f} N")
 
 
-def run_simulated(out: Path, data: Path) -> dict:
-    """Calibrate on the first press of each indenter, estimate the others, print the tables."""
+def run_simulated(out: Path, data: Path, membrane: str = "linear") -> dict:
+    """Calibrate on the first press of each indenter (``membrane``: the
+    `CalibrationConfig.membrane` choice), estimate the others, print the tables."""
     from calibration.bubble import CalibrationConfig, calibrate
     from calibration.bubble_estimates import (estimate_recording, model_only_errors, pooled_errors,
                                               simulated_split)
@@ -106,10 +112,12 @@ def run_simulated(out: Path, data: Path) -> dict:
     for directory in fitting:
         recording = open_recording(directory)
         sources.append((recording, parse_rows(CALIBRATION_ROWS, recording.n_frames)))
-    calibration = calibrate(sources, description, CalibrationConfig(), front_end=front_end, progress=True,
-                            command="tars demo")
+    calibration = calibrate(sources, description, CalibrationConfig(membrane=membrane), front_end=front_end,
+                            progress=True, command="tars demo" + (f" --membrane {membrane}" if membrane != "linear"
+                                                                 else ""))
     calibration.save(out / "sim-bubble-calibration.json")
-    print(f"   calibrated: E*t {calibration.stiffness:.0f} N/m, Poisson {calibration.poisson:.2f}, "
+    model = "" if calibration.membrane == "linear" else f" ({calibration.membrane} membrane)"
+    print(f"   calibrated{model}: E*t {calibration.stiffness:.0f} N/m, Poisson {calibration.poisson:.2f}, "
           f"sparsity {calibration.sparsity:.2e} m^2/N ({calibration.report['fit_seconds']:.0f} s)")
     tables = [estimate_recording(open_recording(directory), description, calibration, progress=True)
               for directory in held_out]
@@ -176,7 +184,7 @@ def run_sensing(args: argparse.Namespace) -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     run_model_check(out, np.random.default_rng(args.seed))
-    run_simulated(out, Path(args.data))
+    run_simulated(out, Path(args.data), getattr(args, "membrane", "linear"))
     dataset = os.environ.get("TARS_PUNYO_PRESS")
     if dataset and Path(dataset, "frames.csv").exists():
         run_real(out, Path(args.data), Path(dataset))

@@ -94,12 +94,16 @@ class BubbleModel:
         """Build from a ``trimesh.Trimesh`` (vertices in m); keyword parameters as the constructor."""
         return cls(np.asarray(mesh.vertices), np.asarray(mesh.faces), boundary=boundary, **parameters)
 
-    def with_parameters(self, stiffness: float | None = None, poisson: float | None = None) -> "BubbleModel":
-        """A new model on the same mesh with other material parameters."""
+    def with_parameters(self, stiffness: float | None = None, poisson: float | None = None,
+                        membrane: str | None = None) -> "BubbleModel":
+        """A new model on the same mesh with other material parameters, or another membrane
+        model (``membrane``, one of ``MEMBRANES``; a change of model drops the nonlinear
+        model's rest shape, gauge and pre-tension: the new one has an unstressed reference)."""
+        options = self._membrane_options if membrane in (None, self.membrane) else {"membrane": membrane}
         return BubbleModel(self.vertices, self.triangles, self.rim,
                            stiffness=self.stiffness if stiffness is None else stiffness,
                            poisson=self.poisson if poisson is None else poisson,
-                           contact_threshold=self.contact_threshold, **self._membrane_options)
+                           contact_threshold=self.contact_threshold, **options)
 
     @property
     def _membrane_options(self) -> dict:

@@ -186,7 +186,7 @@ class BubbleSensor:
 
     Attributes:
         description: the `SensorDescription`.
-        model: the `fem.BubbleModel` on the fitted reference mesh (stiffness, poisson).
+        model: the `fem.BubbleModel` on the fitted reference mesh (stiffness, poisson, membrane).
         sparsity: m^2/N, lambda of the group-sparse estimate (0 = direct).
         reference_pressure_pa: Pa, absolute air pressure of the reference frames.
         mesh_fit: the `DomeFit` of the reference mesh.
@@ -207,6 +207,8 @@ class BubbleSensor:
         self.mesh_fit = mesh_fit
         self.config = config
         self.flow = DenseFlow(reference_color, config.flow)
+        # K also for the nonlinear membrane: its tangent at the (unstressed) reference, and the
+        # hidden vertices carry only small displacements.
         self.fill = ZeroForceFill(model.K, model.rim)
         self.last_estimate: Estimate | None = None
         # The printed pattern's local contrast at each vertex's reference pixel: a frame shows the
@@ -217,8 +219,8 @@ class BubbleSensor:
     @classmethod
     def from_reference(cls, description: SensorDescription, colors, depths, pressures_pa, ray_x, ray_y,
                        stiffness: float = 800.0, poisson: float = 0.5, sparsity: float = 0.0,
-                       config: FrontEndConfig = FrontEndConfig(), reference: str = "the reference frames"
-                       ) -> "BubbleSensor":
+                       config: FrontEndConfig = FrontEndConfig(), reference: str = "the reference frames",
+                       membrane: str = "linear") -> "BubbleSensor":
         """Fit the reference mesh to contact-free frames and build the sensor.
 
         Args:
@@ -230,6 +232,8 @@ class BubbleSensor:
             stiffness: E * t, N/m. poisson: in [0, 0.5]. sparsity: m^2/N.
             config: the front end's settings.
             reference: what the reference frames are, for messages (e.g. "frames [0] of rec").
+            membrane: the membrane model, "linear" or "nonlinear" (`fem.BubbleModel`; the
+                nonlinear one with the reference taken as unstressed).
 
         Raises:
             SensorDescriptionError: when the reference frames show less than
@@ -248,7 +252,7 @@ class BubbleSensor:
         reference_depth = median_depth(depths)
         vertices, triangles, rim, fit = fit_reference_mesh(description, reference_depth, ray_x, ray_y)
         model = BubbleModel(vertices, triangles, rim, stiffness=stiffness, poisson=poisson,
-                            contact_threshold=config.contact_threshold_pa)
+                            contact_threshold=config.contact_threshold_pa, membrane=membrane)
         tracker = VertexTracker(vertices, triangles, rim, reference_depth, ray_x, ray_y, description.pinhole,
                                 description.mesh_from_camera, config.lift)
         sensor = cls(description, model, tracker, colors[0], float(np.mean(pressures)), sparsity, fit, config)
@@ -320,7 +324,7 @@ class BubbleSensor:
                        **parameters) -> "BubbleSensor":
         """`from_reference` on frames of a recording (rows of frames.csv, e.g. ``(0, 1, 2)``).
 
-        Keyword parameters as `from_reference` (stiffness, poisson, sparsity, config).
+        Keyword parameters as `from_reference` (stiffness, poisson, sparsity, config, membrane).
         """
         recording.check_fits(description)
         rows = [int(k) for k in reference_frames]

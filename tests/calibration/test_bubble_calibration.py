@@ -1,12 +1,15 @@
 """Bubble calibration on frames synthesised with the FEM forward model (known parameters)."""
 
 import json
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from calibration.bubble import Calibration, CalibrationConfig, MeasuredFrames, fit_mount, fit_parameters
+from calibration.bubble import (Calibration, CalibrationConfig, MeasuredFrames, fit_membrane, fit_mount,
+                                fit_parameters)
 from calibration.errors import error_table
 from fem import BubbleModel, elliptic_dome
 from fem.synthetic import gaussian_press_forces
@@ -16,6 +19,7 @@ from tactile.bubble.lifting import Observation
 TRUE_STIFFNESS, TRUE_POISSON = 1500.0, 0.4
 TRUE_ROTATION = Rotation.from_rotvec([0.3, -1.1, 0.5]).as_matrix()
 TRUE_BIAS = np.array([-0.4, 0.6, -0.5])  # N
+DATA = Path(__file__).resolve().parents[2] / "data"
 
 
 def synthetic_frames(n_frames=12, hidden_share=0.3, seed=0):
@@ -123,3 +127,108 @@ def test_calibration_json_round_trip_and_rejects_corrupt(tmp_path):
     (tmp_path / "other.json").write_text(json.dumps({"format_version": 1, "kind": "gelsight_adjustment"}))
     with pytest.raises(ValueError, match="not a bubble calibration"):
         Calibration.load(tmp_path / "other.json")
+
+
+# Which membrane model: frames whose forces come from a known membrane model.
+
+def dented_frames(truth_model, n_frames=10, seed=0):
+    """Wide dents of 4-10 mm with a slide (far past the linear range, and reaching the rim, which
+    the net force depends on), their exact forces from ``truth_model``'s direct estimate."""
+    rng = np.random.default_rng(seed)
+    vertices = truth_model.vertices
+    top = vertices[np.argmax(vertices[:, 2])]
+    observations, delta_p, nets = [], [], []
+    for k in range(n_frames):
+        depth = 0.0 if k < 2 else rng.uniform(0.004, 0.010)  # m; two contact-free frames
+        centre = top + np.array([rng.uniform(-0.02, 0.02), rng.uniform(-0.01, 0.01), 0.0])
+        slide = np.array([rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0), 0.0]) * 0.5 * depth
+        bump = np.exp(-(np.linalg.norm(vertices - centre, axis=1) / 0.025) ** 2)[:, None]
+        displacements = bump * (-depth * truth_model.vertex_normals + slide)
+        displacements[truth_model.rim] = 0.0
+        dp = 3.0e4 * depth  # Pa: the air compressed by the dent
+        observations.append(Observation(displacements, truth_model.interior.copy()))
+        delta_p.append(dp)
+        nets.append(truth_model.estimate(displacements, dp).forces[truth_model.interior].sum(axis=0))
+    start = truth_model.with_parameters(stiffness=800.0, poisson=0.5, membrane="linear")
+    return MeasuredFrames(start, observations, np.array(delta_p), np.array(nets))
+
+
+@pytest.mark.parametrize("truth", ["nonlinear", "linear"])
+@pytest.mark.parametrize("fit_the_mount", [False, True])
+def test_auto_picks_the_membrane_model_that_made_the_frames(truth, fit_the_mount):
+    vertices, triangles, rim = elliptic_dome(n_vertices=200, rim_z=0.054, centre=(0.04025, 0.0), height=0.03)
+    model = BubbleModel(vertices, triangles, rim, stiffness=TRUE_STIFFNESS, poisson=TRUE_POISSON, membrane=truth)
+    measured = dented_frames(model)
+    config = CalibrationConfig(sparsity_scales_m=(0.0,), refine_steps=12, membrane="auto")
+    chosen, fit, candidates = fit_membrane([measured], nominal_mount(fit_the_mount), config)
+    assert chosen == truth and set(candidates) == {"linear", "nonlinear"}
+    other = "linear" if truth == "nonlinear" else "nonlinear"
+    # Measured: the true model's net-force RMSE 0.0005-0.12 N, the other's 0.32-0.53 N (peak 4 N).
+    assert candidates[other]["vector_rmse_n"] > 2.5 * candidates[truth]["vector_rmse_n"], candidates
+    assert fit[3] == candidates[truth]["huber_loss_n2"]
+    single = fit_membrane([measured], nominal_mount(fit_the_mount), replace(config, membrane=other))
+    assert single[0] == other and set(single[2]) == {other}
+
+
+def test_membrane_model_survives_the_file_round_trip(tmp_path):
+    vertices, triangles, rim = elliptic_dome(n_vertices=200, rim_z=0.054, centre=(0.04025, 0.0), height=0.03)
+    calibration = Calibration(sensor="s", stiffness=1200.0, poisson=0.4, sparsity=2e-6, mount=None,
+                              mount_fitted=False, config=CalibrationConfig(membrane="auto"), front_end={}, data=[],
+                              membrane="nonlinear")
+    loaded = Calibration.load(calibration.save(tmp_path / "c.json"))
+    assert loaded == calibration and loaded.membrane == "nonlinear"
+    assert json.loads((tmp_path / "c.json").read_text())["parameters"]["membrane"] == "nonlinear"
+    assert loaded.sensor_parameters()["membrane"] == "nonlinear"
+    rebuilt, original = loaded.membrane_model(vertices, triangles, rim), calibration.membrane_model(vertices, triangles, rim)
+    assert (rebuilt.membrane, rebuilt.stiffness, rebuilt.poisson) == ("nonlinear", 1200.0, 0.4)
+    displacements = dented_frames(original, n_frames=3).observations[-1].displacements
+    np.testing.assert_array_equal(rebuilt.estimate(displacements, 50.0).forces,
+                                  original.estimate(displacements, 50.0).forces)
+    linear = BubbleModel(vertices, triangles, rim, stiffness=1200.0, poisson=0.4).estimate(displacements, 50.0)
+    assert np.abs(linear.forces - rebuilt.estimate(displacements, 50.0).forces).max() > 1e-3  # N: not linear
+
+
+def test_a_file_without_the_membrane_field_loads_as_linear(tmp_path):
+    shipped = Calibration.load(DATA / "calibrations" / "punyo-press.json")  # written before the field
+    assert "membrane" not in json.loads((DATA / "calibrations" / "punyo-press.json").read_text())["parameters"]
+    assert shipped.membrane == "linear" and shipped.config.membrane == "linear"
+    assert shipped.sensor_parameters()["membrane"] == "linear"
+
+
+def test_bad_membrane_values_are_refused_by_name(tmp_path):
+    with pytest.raises(ValueError, match="membrane: expected one of .*'auto'.*got 'quadratic'"):
+        CalibrationConfig(membrane="quadratic")
+    with pytest.raises(ValueError, match="membrane: expected one of"):
+        Calibration(sensor="s", stiffness=1000.0, poisson=0.4, sparsity=0.0, mount=None, mount_fitted=False,
+                    config=CalibrationConfig(), front_end={}, data=[], membrane="auto")  # a choice, not a model
+    measured = dented_frames(BubbleModel(*elliptic_dome(n_vertices=200)[:2]), n_frames=6)
+    with pytest.raises(ValueError, match="membrane: expected one of"):
+        fit_parameters([measured], nominal_mount(False), CalibrationConfig(), membrane="auto")
+    good = Calibration(sensor="s", stiffness=1000.0, poisson=0.4, sparsity=0.0, mount=None, mount_fitted=False,
+                       config=CalibrationConfig(), front_end={}, data=[]).to_dict()
+    for parameters, message in (({"membrane": "quadratic"}, "c.json: parameters.membrane: expected one of"),
+                                ({"membrane": "nonlinear"}, "parameters.membrane: 'nonlinear', but the fit's "
+                                                            "config.membrane asked for 'linear'"),
+                                ({"membrane_model": "linear"}, r"parameters: unknown field\(s\) \['membrane_model'\]")):
+        data = {**good, "parameters": {**good["parameters"], **parameters}}
+        (tmp_path / "c.json").write_text(json.dumps(data))
+        with pytest.raises(ValueError, match=message):
+            Calibration.load(tmp_path / "c.json")
+    data = {**good, "config": {**good["config"], "membrane": "both"}}
+    (tmp_path / "c.json").write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="c.json: config: membrane: expected one of"):
+        Calibration.load(tmp_path / "c.json")
+
+
+def test_calibrate_command_offers_the_membrane_choice():
+    import argparse
+
+    from calibration.commands import add_calibrate_arguments
+
+    parser = argparse.ArgumentParser()
+    add_calibrate_arguments(parser)
+    base = ["rec", "--sensor", "s.json", "--out", "c.json"]
+    assert parser.parse_args(base).membrane == "linear"  # the default: the shipped figures' model
+    assert parser.parse_args(base + ["--membrane", "auto"]).membrane == "auto"
+    with pytest.raises(SystemExit):
+        parser.parse_args(base + ["--membrane", "quadratic"])

@@ -270,3 +270,24 @@ def test_front_end_config_is_validated():
     config = FrontEndConfig(flow=FlowConfig(scale=1.0), contact_threshold_pa=500.0)
     assert FrontEndConfig.from_dict(config.to_dict()) == config
     assert FrontEndConfig.from_dict({}) == FrontEndConfig()
+
+
+def test_a_nonlinear_calibration_builds_a_nonlinear_sensor(tmp_path):
+    """The sensor takes its membrane model from the calibration file, as it takes E*t."""
+    from calibration.bubble import Calibration, CalibrationConfig
+
+    rng = np.random.default_rng(6)
+    description = SensorDescription.from_dict(description_dict(), source="tiny.json")
+    ray_x, ray_y = camera_rays()
+    depth = np.full((H, W), 0.07)
+    calibration = Calibration.load(Calibration(sensor="tiny", stiffness=900.0, poisson=0.45, sparsity=0.0, mount=None,
+                                               mount_fitted=False, config=CalibrationConfig(membrane="nonlinear"),
+                                               front_end={}, data=[], membrane="nonlinear").save(tmp_path / "c.json"))
+    sensor = BubbleSensor.from_reference(description, [texture(rng)], [depth], [101300.0], ray_x, ray_y,
+                                         **calibration.sensor_parameters())
+    assert (sensor.model.membrane, sensor.model.stiffness, sensor.model.poisson) == ("nonlinear", 900.0, 0.45)
+    assert sensor.with_parameters(stiffness=1000.0).model.membrane == "nonlinear"
+    assert sensor.read(texture(rng), depth, 101300.0).wrench.shape == (6,)
+    with pytest.raises(ValueError, match="membrane: expected one of"):
+        BubbleSensor.from_reference(description, [texture(rng)], [depth], [101300.0], ray_x, ray_y,
+                                    membrane="quadratic")
