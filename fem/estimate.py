@@ -43,6 +43,9 @@ class Estimate:
         delta_p: Pa, air pressure change used.
         sparsity: lambda, m^2/N, that produced it (0 for the direct estimate).
         solve: the group-sparse solver's result (iterations, duality gap), None when direct.
+        linearised: nonlinear membrane, group-sparse estimate expanded at a first estimate:
+            that first (linearised) solve's result, whose state warm-starts the next frame's
+            first solve; None otherwise.
     """
 
     model: "BubbleModel"
@@ -51,6 +54,7 @@ class Estimate:
     delta_p: float
     sparsity: float = 0.0
     solve: SolveResult | None = field(default=None, repr=False)
+    linearised: SolveResult | None = field(default=None, repr=False)
 
     @property
     def converged(self) -> bool:

@@ -263,3 +263,26 @@ def test_forces_of_a_large_deformation_balance_in_force_and_torque(dome):
     assert np.linalg.norm(torque) < 1e-12 * scale * np.abs(dome.vertices).max()
     rim = np.cross((dome.vertices + displacements)[dome.rim], estimate.forces[dome.rim]).sum(axis=0)
     np.testing.assert_allclose(estimate.net_torque, -rim, atol=1e-12 * scale)
+
+
+def test_each_of_the_two_sparse_solves_warm_starts_from_its_own_last_state(inflated):
+    # The nonlinear group-sparse estimate solves two problems a frame (linearised, then with the
+    # higher-order forces of the first); each carries its own warm start, so the same frame
+    # estimated again is certified at once by both (its first solve, started from the second
+    # problem's state instead, took 25 sweeps here).
+    from fem.synthetic import gaussian_press_forces
+
+    model, _ = inflated
+    top = model.vertices[np.argmax(model.vertices[:, 2])]
+    forces = gaussian_press_forces(model, top, 3000.0, 0.008, shear=(0.1, 0.0, 0.0))
+    observed = model.displacements_under(forces, 50.0)
+    observed += np.random.default_rng(3).normal(0.0, 1e-4, observed.shape)
+    observed[model.rim] = 0.0
+    first = model.estimate(observed, 50.0, sparsity=3e-5)
+    assert first.linearised is not None and first.linearised.iterations > 5
+    again = model.estimate(observed, 50.0, sparsity=3e-5, initial=first)
+    assert again.linearised.iterations <= 2 and again.solve.iterations <= 2
+    np.testing.assert_allclose(again.net_force, first.net_force, atol=1e-3 * np.abs(forces).sum())
+    linear = BubbleModel(model.vertices, model.triangles, model.rim, STIFFNESS, 0.5).estimate(observed, 50.0,
+                                                                                              sparsity=3e-5)
+    assert linear.linearised is None
