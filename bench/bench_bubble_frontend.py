@@ -180,6 +180,11 @@ def print_accuracy(recording, description, calibration) -> None:
                   + " N, corr " + " / ".join(f"{v:.3f}" for v in errors["corr"])
                   + f"; |e| RMSE {errors['vector_rmse_n']:.3f} N, |F| corr {errors['magnitude_corr']:.3f}"
                   + f", peak |F| {errors['peak_n']:.2f} N")
+        split = error_table(estimated, truth, rows, normals=table.contact_normal)
+        print(f"  {label}: normal RMSE {split['normal_rmse_n']:.3f} N ("
+              f"{100 * split['normal_rmse_n'] / split['peak_normal_n']:.1f}% of peak {split['peak_normal_n']:.2f} N), "
+              f"shear RMSE {split['shear_rmse_n']:.3f} N ({100 * split['shear_rmse_n'] / split['peak_shear_n']:.1f}% "
+              f"of peak {split['peak_shear_n']:.2f} N), along the estimated contact normal")
 
 
 if __name__ == "__main__":
