@@ -232,3 +232,16 @@ def test_calibrate_command_offers_the_membrane_choice():
     assert parser.parse_args(base + ["--membrane", "auto"]).membrane == "auto"
     with pytest.raises(SystemExit):
         parser.parse_args(base + ["--membrane", "quadratic"])
+
+
+def test_demo_offers_the_membrane_choice():
+    import argparse
+
+    from calibration.demo import add_demo_arguments
+
+    parser = argparse.ArgumentParser()
+    add_demo_arguments(parser)
+    assert parser.parse_args([]).membrane == "linear"
+    assert parser.parse_args(["--membrane", "nonlinear"]).membrane == "nonlinear"
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--membrane", "stiff"])
