@@ -77,6 +77,19 @@ def test_quick_calibration_from_eight_frames(recording, description):
     assert errors["vector_rmse_n"] < 0.40, errors  # measured 0.29 N
 
 
+def test_auto_keeps_the_linear_membrane_on_the_real_press(recording, description):
+    # Both membrane models fitted on the same eight frames: the linear one fits the real press
+    # better (measured: Huber loss 0.054 against 0.164 N^2, net-force RMSE 0.38 against 1.05 N;
+    # on the shipped calibration's 20 frames 0.043 against 0.092), so auto keeps it.
+    config = CalibrationConfig(reference_frames=(0, 1, 2, 3, 4), stiffness_bounds=(1000.0, 9000.0),
+                               stiffness_steps=3, poisson_grid=(0.3,), sparsity_scales_m=(3.0e-3,),
+                               refine_steps=2, membrane="auto")
+    calibration = calibrate([(recording, [52, 58, 64, 68, 72, 80, 88, 96])], description, config)
+    candidates = calibration.report["membrane_candidates"]
+    assert calibration.membrane == "linear" and set(candidates) == {"linear", "nonlinear"}
+    assert candidates["nonlinear"]["huber_loss_n2"] > 1.5 * candidates["linear"]["huber_loss_n2"], candidates
+
+
 def test_refuses_contact_free_frames(recording, description):
     with pytest.raises(ValueError, match="show contact"):
         calibrate([(recording, list(range(5, 25)))], description, CalibrationConfig(reference_frames=(0,)))
