@@ -67,6 +67,17 @@ REPROBE_FRAMES = 16  # warm frames between re-probes of the penalty levels next 
 QUICK_SOLVE = 4  # a frame solved within this many sweeps leaves the warm-start penalty alone
 ANDERSON_MEMORY = 5  # past ADMM sweeps combined by Anderson acceleration (0 = plain ADMM)
 COLD_PENALTY = 2.0**-5.5  # cold-start rho = COLD_PENALTY / s_min^2; tuned on dome presses (bench/)
+# Residual balancing within a solve (method "auto"): every ADAPT_EVERY sweeps, up to ADAPT_TIMES
+# times, while the gap is still ADAPT_EXCESS times its target or more, the penalty moves to
+# level + round(balance / BALANCE_SLOPE) (at most ADAPT_STEP levels, and only by 2 or more).
+# The best fixed level of a solve ends it with a balance within about +-1.4 decades of 0 on
+# every class of bench/bench_solver_robustness.py, and the best level itself moves with the
+# sparsity weight (2 levels a decade: -9 at 1e-5 m^2/N, -14 at 1e-7 on the 400-vertex dome),
+# which a level fixed on K alone cannot follow.
+ADAPT_EVERY = 10
+ADAPT_TIMES = 4
+ADAPT_EXCESS = 10.0
+ADAPT_STEP = 8
 
 
 def spd_factor(matrix: sp.spmatrix) -> spla.SuperLU:
@@ -236,7 +247,8 @@ class GroupSparseSolver:
                     if gap <= tolerance * objective:
                         return SolveResult(result.u, self._carried(state, result.forces, result.y), objective,
                                            gap, result.iterations, True, "active-set")
-        return self._admm(observed, load, sparsity, data_force, dual, state, tolerance, max_iterations)
+        return self._admm(observed, load, sparsity, data_force, dual, state, tolerance, max_iterations,
+                          adaptive=method == "auto")
 
     def _carried(self, state: SolverState | None, forces: np.ndarray, y: np.ndarray) -> SolverState:
         """The warm-start state after a solve by another method than ADMM: its forces as the split
@@ -268,8 +280,13 @@ class GroupSparseSolver:
             forces = self.K @ u - load
         return None
 
-    def _admm(self, observed, load, sparsity, data_force, dual, state, tolerance, max_iterations) -> SolveResult:
-        """ADMM (module doc) from ``state`` (None: cold), with the frame's `DualBound` ``dual``."""
+    def _admm(self, observed, load, sparsity, data_force, dual, state, tolerance, max_iterations,
+              adaptive: bool = False) -> SolveResult:
+        """ADMM (module doc) from ``state`` (None: cold), with the frame's `DualBound` ``dual``.
+
+        ``adaptive`` (method "auto"): the penalty is also balanced within the solve (`ADAPT_EVERY`),
+        a cold start from its first ADAPT_EVERY sweeps, a warm start (whose level the search
+        across frames picked) only once it has taken 2 * ADAPT_EVERY sweeps."""
         K = self.K
         if state is None:
             # A cold start begins from no force anywhere (the sparse prior), at a penalty fixed
@@ -302,6 +319,8 @@ class GroupSparseSolver:
         rhs = np.empty(size, dtype=np.complex128)
         rhs.real = observed
         mixed, scratch, norms = np.empty(size), np.empty(size), np.empty(size // 3)
+        adapted, excess = 0, np.inf
+        first_adapt = ADAPT_EVERY if state is None else 2 * ADAPT_EVERY
         for iteration in range(1, max_iterations + 1):
             # Re[(I + i s K)^-1 (U + i s q)] = (I + rho K^2)^-1 (U + rho K q), q = z - w + b,
             # s = sqrt(rho); the imaginary part is -K^-1 (U - u) / s, a dual candidate for free.
@@ -366,6 +385,28 @@ class GroupSparseSolver:
                 # Space the checks by how far the gap still is from the target.
                 excess = gap / (tolerance * best_objective) if 0.0 < best_objective < np.inf else np.inf
                 next_check = iteration + next(step for bound, step in CHECK_SPACING if excess <= bound)
+            if adaptive and iteration >= first_adapt and iteration % ADAPT_EVERY == 0 \
+                    and adapted < ADAPT_TIMES and excess >= ADAPT_EXCESS:
+                # Residual balancing: primal residual K u - b - z_next against the dual residual
+                # rho K (z_next - z) of this sweep; the balance falls BALANCE_SLOPE decades a level.
+                adapted += 1
+                primal_residual = np.linalg.norm(z - w - solved.imag / root_rho - z_next)
+                dual_residual = rho * np.linalg.norm(K @ (z_next - z))
+                if primal_residual > 0.0 and dual_residual > 0.0:
+                    shift = int(np.round(np.log10(primal_residual / dual_residual) / BALANCE_SLOPE))
+                    moved = self._clamp(level + int(np.clip(shift, -ADAPT_STEP, ADAPT_STEP)))
+                    if abs(moved - level) >= 2:
+                        # The multiplier rho * w is kept; the extrapolation's history belongs
+                        # to the old penalty and is dropped.
+                        w_next *= 2.0 ** (level - moved)
+                        level = moved
+                        lu, rho = self._factor(level), 2.0**level
+                        root_rho = np.sqrt(rho)
+                        threshold = sparsity / rho
+                        acceleration = AndersonAcceleration(ANDERSON_MEMORY)
+                        state_now = image
+                        z, w = state_now[:size], state_now[size:]
+                        continue
             state_now = acceleration.extrapolate(state_now, image)
             z, w = state_now[:size], state_now[size:]
         if best_objective < np.inf:
