@@ -69,7 +69,8 @@ ANDERSON_MEMORY = 5  # past ADMM sweeps combined by Anderson acceleration (0 = p
 COLD_PENALTY = 2.0**-5.5  # cold-start rho = COLD_PENALTY / s_min^2; tuned on dome presses (bench/)
 # Residual balancing within a solve (method "auto"): every ADAPT_EVERY sweeps, up to ADAPT_TIMES
 # times, while the gap is still ADAPT_EXCESS times its target or more, the penalty moves to
-# level + round(balance / BALANCE_SLOPE) (at most ADAPT_STEP levels, and only by 2 or more).
+# level + round((balance - BALANCE_TARGET) / BALANCE_SLOPE) (at most ADAPT_STEP levels, only by 2
+# or more; a target of 0.5 against 0 took the small-sparsity classes from 187-307 to 52-187 cold sweeps).
 # The best fixed level of a solve ends it with a balance within about +-1.4 decades of 0 on
 # every class of bench/bench_solver_robustness.py, and the best level itself moves with the
 # sparsity weight (2 levels a decade: -9 at 1e-5 m^2/N, -14 at 1e-7 on the 400-vertex dome),
@@ -78,6 +79,7 @@ ADAPT_EVERY = 10
 ADAPT_TIMES = 4
 ADAPT_EXCESS = 10.0
 ADAPT_STEP = 8
+BALANCE_TARGET = 0.5  # log10(primal / dual residual) the balancing aims at
 
 
 def spd_factor(matrix: sp.spmatrix) -> spla.SuperLU:
@@ -393,7 +395,7 @@ class GroupSparseSolver:
                 primal_residual = np.linalg.norm(z - w - solved.imag / root_rho - z_next)
                 dual_residual = rho * np.linalg.norm(K @ (z_next - z))
                 if primal_residual > 0.0 and dual_residual > 0.0:
-                    shift = int(np.round(np.log10(primal_residual / dual_residual) / BALANCE_SLOPE))
+                    shift = int(np.round((np.log10(primal_residual / dual_residual) - BALANCE_TARGET) / BALANCE_SLOPE))
                     moved = self._clamp(level + int(np.clip(shift, -ADAPT_STEP, ADAPT_STEP)))
                     if abs(moved - level) >= 2:
                         # The multiplier rho * w is kept; the extrapolation's history belongs
