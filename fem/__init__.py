@@ -7,5 +7,6 @@ nonlinear (`fem.nonlinear`, ``BubbleModel(..., membrane="nonlinear")``).
 from fem.estimate import Estimate
 from fem.meshes import elliptic_dome, icosphere
 from fem.model import BubbleModel
+from fem.sparse_solver import UnconvergedSolveWarning
 
-__all__ = ["BubbleModel", "Estimate", "elliptic_dome", "icosphere"]
+__all__ = ["BubbleModel", "Estimate", "UnconvergedSolveWarning", "elliptic_dome", "icosphere"]

@@ -59,8 +59,11 @@ class Estimate:
     @property
     def converged(self) -> bool:
         """False when the sparse solver stopped at its sweep bound before certifying its duality gap
-        (the forces are then its best point, not certified); always True for the direct estimate."""
-        return self.solve is None or bool(self.solve.converged)
+        (the forces are then its best point, not certified; the nonlinear membrane's first,
+        linearised solve counts too); always True for the direct estimate. `BubbleModel.estimate`
+        warns (`fem.UnconvergedSolveWarning`) when it returns one that is False."""
+        return self.solve is None or (bool(self.solve.converged)
+                                      and (self.linearised is None or bool(self.linearised.converged)))
 
     @property
     def iterations(self) -> int:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from functools import cached_property
 
 import numpy as np
@@ -9,7 +10,8 @@ import scipy.sparse as sp
 
 from fem import assembly, debias as debiasing, geometry, nonlinear, validation
 from fem.estimate import Estimate, direct_forces, pressure_load
-from fem.sparse_solver import DEFAULT_TOLERANCE, MAX_SWEEPS, SOLVE_METHODS, GroupSparseSolver, spd_factor
+from fem.sparse_solver import (DEFAULT_TOLERANCE, MAX_SWEEPS, SOLVE_METHODS, GroupSparseSolver,
+                               UnconvergedSolveWarning, spd_factor)
 
 DEFAULT_CONTACT_THRESHOLD = 2000.0  # Pa, normal pressure above which a vertex is in contact
 MEMBRANES = ("linear", "nonlinear")  # the membrane models `BubbleModel` can estimate with
@@ -291,6 +293,12 @@ class BubbleModel:
                                                         forces_free, self.vertex_areas[self.interior],
                                                         self._free_adjacency, floor=1e-9 * data_force)
         solved = solved.reshape(-1, 3)
+        if not result.converged or (linearised is not None and not linearised.converged):
+            # One text for every frame: Python shows it once per process, callers count the frames.
+            warnings.warn("group-sparse solve stopped at its iteration bound (max_iterations) before "
+                          "certifying its duality gap: Estimate.converged is False and the forces are "
+                          "its best point, not the optimum (stiffness or sparsity far from the data's?)",
+                          UnconvergedSolveWarning, stacklevel=2)
         return Estimate(self, direct_forces(self._slope, solved, load), solved, delta_p, sparsity, result, linearised)
 
     def pressure_at(self, triangle_ids, barycentric, pressure) -> np.ndarray:

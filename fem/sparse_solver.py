@@ -82,6 +82,11 @@ ADAPT_STEP = 8
 BALANCE_TARGET = 0.5  # log10(primal / dual residual) the balancing aims at
 
 
+class UnconvergedSolveWarning(RuntimeWarning):
+    """A group-sparse solve stopped at its iteration bound before certifying its duality gap
+    (`SolveResult.converged` False; `fem.BubbleModel.estimate` warns with it)."""
+
+
 def spd_factor(matrix: sp.spmatrix) -> spla.SuperLU:
     """Sparse LU of a symmetric positive definite (or Hermitian-part-definite) matrix, without
     pivoting: a symmetric fill-reducing ordering on both sides."""
