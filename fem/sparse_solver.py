@@ -76,6 +76,7 @@ COLD_PENALTY = 2.0**-5.5  # cold-start rho = COLD_PENALTY / s_min^2; tuned on do
 # sparsity weight (2 levels a decade: -9 at 1e-5 m^2/N, -14 at 1e-7 on the 400-vertex dome),
 # which a level fixed on K alone cannot follow.
 ADAPT_EVERY = 10
+ADAPT_COLD, ADAPT_WARM = 30, 40  # sweeps a cold / warm start takes at its own level before balancing
 ADAPT_TIMES = 4
 ADAPT_EXCESS = 10.0
 ADAPT_STEP = 8
@@ -327,7 +328,7 @@ class GroupSparseSolver:
         rhs.real = observed
         mixed, scratch, norms = np.empty(size), np.empty(size), np.empty(size // 3)
         adapted, excess = 0, np.inf
-        first_adapt = ADAPT_EVERY if state is None else 2 * ADAPT_EVERY
+        first_adapt = ADAPT_COLD if state is None else ADAPT_WARM
         for iteration in range(1, max_iterations + 1):
             # Re[(I + i s K)^-1 (U + i s q)] = (I + rho K^2)^-1 (U + rho K q), q = z - w + b,
             # s = sqrt(rho); the imaginary part is -K^-1 (U - u) / s, a dual candidate for free.
