@@ -82,9 +82,11 @@ ADAPT_EXCESS = 10.0
 ADAPT_STEP = 8
 BALANCE_TARGET = 0.5  # log10(primal / dual residual) the balancing aims at
 # Anderson stagnation guard (method "auto"): where the gap's excess over its target has not halved
-# in STALL_SWEEPS sweeps the extrapolation's history is dropped, the second time it is switched
-# off for the rest of the solve. A calibration's warm start at a neighbouring sparsity weight
-# stalled at a relative gap of 1.02e-4 for 2,000 sweeps with it (plain ADMM: 49 sweeps).
+# in STALL_SWEEPS sweeps the extrapolation's history is dropped. A warm start of the demo's
+# calibration at a neighbouring sparsity weight stalled at a relative gap of 1.02e-4 for 2,000
+# sweeps without it (plain ADMM from there: 49 sweeps); with it, 117. Switching the
+# extrapolation off at the second stall instead made a slow cold start at 5e-8 m^2/N (278
+# sweeps) run to the bound; with the drop alone it takes 373.
 STALL_SWEEPS = 40
 
 
@@ -334,7 +336,7 @@ class GroupSparseSolver:
         mixed, scratch, norms = np.empty(size), np.empty(size), np.empty(size // 3)
         adapted, excess = 0, np.inf
         first_adapt = ADAPT_COLD if state is None else ADAPT_WARM
-        stalls, progress = 0, (0, np.inf)  # stagnation guard: (sweep, excess) of the last halving
+        progress = (0, np.inf)  # stagnation guard: (sweep, excess) of the last halving
         for iteration in range(1, max_iterations + 1):
             # Re[(I + i s K)^-1 (U + i s q)] = (I + rho K^2)^-1 (U + rho K q), q = z - w + b,
             # s = sqrt(rho); the imaginary part is -K^-1 (U - u) / s, a dual candidate for free.
@@ -403,8 +405,7 @@ class GroupSparseSolver:
                     if excess <= 0.5 * progress[1]:
                         progress = (iteration, excess)
                     elif iteration - progress[0] >= STALL_SWEEPS:
-                        stalls += 1
-                        acceleration = AndersonAcceleration(ANDERSON_MEMORY if stalls == 1 else 0)
+                        acceleration = AndersonAcceleration(ANDERSON_MEMORY)
                         progress = (iteration, excess)
             if adaptive and iteration >= first_adapt and iteration % ADAPT_EVERY == 0 \
                     and adapted < ADAPT_TIMES and excess >= ADAPT_EXCESS:
@@ -424,7 +425,7 @@ class GroupSparseSolver:
                         lu, rho = self._factor(level), 2.0**level
                         root_rho = np.sqrt(rho)
                         threshold = sparsity / rho
-                        acceleration = AndersonAcceleration(ANDERSON_MEMORY if stalls < 2 else 0)
+                        acceleration = AndersonAcceleration(ANDERSON_MEMORY)
                         progress = (iteration, excess)
                         state_now = image
                         z, w = state_now[:size], state_now[size:]
