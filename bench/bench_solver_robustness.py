@@ -120,8 +120,9 @@ def main():
     print(common.machine_line())
     print(f"E*t {STIFFNESS:g} N/m, {FRAMES} frames a sequence, tolerance 1e-4; times in ms per frame "
           "(wall and process CPU), ratio = Clarabel median / warm wall median")
-    print("method 'auto' (the default columns): the small-sparsity limit, else ADMM; then warm and cold wall "
-          "medians and methods of 'admm' alone and of 'active-set'")
+    print("method 'auto' (the first columns): the small-sparsity limit, else ADMM with its penalty balanced "
+          "within the solve; then warm and cold wall medians and methods of 'admm' (the default) and of "
+          "'active-set'")
     print("    n class    lambda   um  warm:wall     cpu  cold:wall    cpu    worst      gap unc  clarabel  "
           "ratio  methods           admm:warm  cold            active-set:warm cold")
     rng = np.random.default_rng(0)

@@ -415,7 +415,8 @@ class GroupSparseSolver:
                 primal_residual = np.linalg.norm(z - w - solved.imag / root_rho - z_next)
                 dual_residual = rho * np.linalg.norm(K @ (z_next - z))
                 if primal_residual > 0.0 and dual_residual > 0.0:
-                    shift = int(np.round((np.log10(primal_residual / dual_residual) - BALANCE_TARGET) / BALANCE_SLOPE))
+                    balance_now = np.log10(primal_residual / dual_residual)
+                    shift = int(np.round((balance_now - BALANCE_TARGET) / BALANCE_SLOPE))
                     moved = self._clamp(level + int(np.clip(shift, -ADAPT_STEP, ADAPT_STEP)))
                     if abs(moved - level) >= 2:
                         # The multiplier rho * w is kept; the extrapolation's history belongs

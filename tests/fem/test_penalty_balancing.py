@@ -92,7 +92,8 @@ def test_a_capped_solve_is_flagged_and_warned_about(model):
     for method in ("admm", "auto"):
         with pytest.warns(UnconvergedSolveWarning, match="Estimate.converged is False"):
             capped = model.estimate(observed, delta_p, sparsity=1e-6, max_iterations=3, method=method)
-        assert not capped.converged and capped.iterations == 3 and capped.solve.gap > 1e-4 * capped.solve.objective
+        assert not capped.converged and capped.iterations == 3
+        assert capped.solve.gap > 1e-4 * capped.solve.objective
     with warnings.catch_warnings():
         warnings.simplefilter("error", UnconvergedSolveWarning)
         assert model.estimate(observed, delta_p, sparsity=1e-6, method="auto").converged
