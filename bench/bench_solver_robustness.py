@@ -19,40 +19,11 @@ import common  # noqa: F401  (sets single-threaded BLAS before numpy loads)
 import numpy as np
 
 from fem import BubbleModel, elliptic_dome
-from fem.synthetic import SyntheticFrame, gaussian_press_forces
+from fem.synthetic import press_sequence
 
 FRAMES = 16
 STIFFNESS = 800.0  # N/m, E * t
 CODES = {"none": "0", "direct-limit": "d", "active-set": "n", "admm": "a"}
-
-
-def sequence(model: BubbleModel, kind: str, noise: float, rng: np.random.Generator) -> list[SyntheticFrame]:
-    """16 frames of one class: "growing" (a press whose patch grows from 4 to 12 mm while it
-    slides 20 mm), "jumping" (a 8 mm press at a random place on the upper dome each frame),
-    "two" (two 6 mm presses moving apart); noise m on every displacement component."""
-    top = model.vertices[np.argmax(model.vertices[:, 2])]
-    upper = np.flatnonzero(model.interior & (model.vertices[:, 2] > 0.6 * top[2]))
-    frames = []
-    for k in range(FRAMES):
-        phase = k / (FRAMES - 1)
-        load = np.sin(np.pi * (0.1 + 0.8 * phase))
-        if kind == "growing":
-            centre = top + np.array([0.02 * (phase - 0.5), 0.0, 0.0])
-            forces = gaussian_press_forces(model, centre, 4000.0 * load, 0.004 + 0.008 * phase, shear=(0.1, 0.0, 0.0))
-        elif kind == "jumping":
-            forces = gaussian_press_forces(model, model.vertices[rng.choice(upper)], 4000.0, 0.008)
-        elif kind == "two":
-            offset = np.array([0.005 + 0.015 * phase, 0.0, 0.0])
-            forces = (gaussian_press_forces(model, top + offset, 3000.0 * load, 0.006)
-                      + gaussian_press_forces(model, top - offset, 3000.0 * load, 0.006))
-        else:
-            raise ValueError(f"kind: expected 'growing', 'jumping' or 'two', got {kind!r}")
-        delta_p = 200.0 * load
-        displacements = model.displacements_under(forces, delta_p)
-        observed = displacements + rng.normal(0.0, noise, displacements.shape)
-        observed[model.rim] = 0.0
-        frames.append(SyntheticFrame(forces, displacements, observed, delta_p))
-    return frames
 
 
 def timed_run(model, frames, sparsity, warm, method):
@@ -91,7 +62,7 @@ def clarabel_seconds(model, frames, sparsity):
 
 
 def report(model, kind, noise, sparsity, rng):
-    frames = sequence(model, kind, noise, rng)
+    frames = press_sequence(model, kind, FRAMES, noise, rng)
     for method in ("auto", "active-set"):
         timed_run(model, frames, sparsity, True, method)  # factorisations and cached columns, once
     wall, cpu, results = timed_run(model, frames, sparsity, True, "auto")

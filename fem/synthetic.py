@@ -70,3 +70,45 @@ def moving_press(model: BubbleModel, n_frames: int, noise: float, rng: np.random
         observed[model.rim] = 0.0
         frames.append(SyntheticFrame(forces, displacements, observed, delta_p))
     return frames
+
+
+PRESS_CLASSES = ("growing", "jumping", "two")
+
+
+def press_sequence(model: BubbleModel, kind: str, n_frames: int, noise: float,
+                   rng: np.random.Generator) -> list[SyntheticFrame]:
+    """One of the solver's sequence classes, with noisy observations (``PRESS_CLASSES``).
+
+    Args:
+        kind: "growing" (a press whose patch grows from 4 to 12 mm while it slides 20 mm),
+            "jumping" (an 8 mm press at a random place on the upper dome each frame) or "two"
+            (two 6 mm presses moving apart).
+        n_frames: number of frames (at least 2).
+        noise: m, standard deviation of the Gaussian noise on every displacement component.
+        rng: picks the jumping press's places, then draws the noise.
+    """
+    if kind not in PRESS_CLASSES:
+        raise ValueError(f"kind: expected one of {PRESS_CLASSES}, got {kind!r}")
+    if isinstance(n_frames, bool) or not isinstance(n_frames, (int, np.integer)) or n_frames < 2:
+        raise ValueError(f"n_frames: expected an integer >= 2, got {n_frames!r}")
+    top = model.vertices[np.argmax(model.vertices[:, 2])]
+    upper = np.flatnonzero(model.interior & (model.vertices[:, 2] > 0.6 * top[2]))
+    frames = []
+    for k in range(n_frames):
+        phase = k / (n_frames - 1)
+        load = np.sin(np.pi * (0.1 + 0.8 * phase))
+        if kind == "growing":
+            centre = top + np.array([0.02 * (phase - 0.5), 0.0, 0.0])
+            forces = gaussian_press_forces(model, centre, 4000.0 * load, 0.004 + 0.008 * phase, shear=(0.1, 0.0, 0.0))
+        elif kind == "jumping":
+            forces = gaussian_press_forces(model, model.vertices[rng.choice(upper)], 4000.0, 0.008)
+        else:
+            offset = np.array([0.005 + 0.015 * phase, 0.0, 0.0])
+            forces = (gaussian_press_forces(model, top + offset, 3000.0 * load, 0.006)
+                      + gaussian_press_forces(model, top - offset, 3000.0 * load, 0.006))
+        delta_p = 200.0 * load
+        displacements = model.displacements_under(forces, delta_p)
+        observed = displacements + rng.normal(0.0, noise, displacements.shape)
+        observed[model.rim] = 0.0
+        frames.append(SyntheticFrame(forces, displacements, observed, delta_p))
+    return frames

@@ -11,7 +11,7 @@ import pytest
 cp = pytest.importorskip("cvxpy")
 
 from fem import BubbleModel, UnconvergedSolveWarning, elliptic_dome  # noqa: E402
-from fem.synthetic import gaussian_press_forces  # noqa: E402
+from fem.synthetic import press_sequence  # noqa: E402
 from sparse_reference import clarabel_solution, estimate_objective  # noqa: E402
 
 
@@ -22,29 +22,8 @@ def model():
 
 
 def sequence(model, kind, frames=5, noise=3e-5, seed=0):
-    """(observed (M, 3) m, delta_p Pa) frames of one class: "growing" (a growing, sliding press),
-    "jumping" (a press at a new place each frame), "two" (two presses moving apart)."""
-    rng = np.random.default_rng(seed)
-    top = model.vertices[np.argmax(model.vertices[:, 2])]
-    upper = np.flatnonzero(model.interior & (model.vertices[:, 2] > 0.6 * top[2]))
-    out = []
-    for k in range(frames):
-        phase = k / (frames - 1)
-        load = np.sin(np.pi * (0.1 + 0.8 * phase))
-        if kind == "growing":
-            forces = gaussian_press_forces(model, top + [0.02 * (phase - 0.5), 0.0, 0.0], 4000.0 * load,
-                                           0.004 + 0.008 * phase, shear=(0.1, 0.0, 0.0))
-        elif kind == "jumping":
-            forces = gaussian_press_forces(model, model.vertices[rng.choice(upper)], 4000.0, 0.008)
-        else:
-            offset = np.array([0.005 + 0.015 * phase, 0.0, 0.0])
-            forces = (gaussian_press_forces(model, top + offset, 3000.0 * load, 0.006)
-                      + gaussian_press_forces(model, top - offset, 3000.0 * load, 0.006))
-        delta_p = 200.0 * load
-        observed = model.displacements_under(forces, delta_p) + rng.normal(0.0, noise, (model.n_vertices, 3))
-        observed[model.rim] = 0.0
-        out.append((observed, delta_p))
-    return out
+    """(observed (M, 3) m, delta_p Pa) frames of one of `fem.synthetic.PRESS_CLASSES`."""
+    return [(f.observed, f.delta_p) for f in press_sequence(model, kind, frames, noise, np.random.default_rng(seed))]
 
 
 @pytest.mark.parametrize("kind", ["growing", "jumping", "two"])
