@@ -11,7 +11,7 @@ cv2 = pytest.importorskip("cv2")
 
 from fault_helpers import (SIM_CALIBRATION, SIM_RECORDING, SIM_SENSOR, copy_recording, edited_json,  # noqa: E402
                            estimate_args, force_rmse, leftovers, read_rows, snapshot, tars)
-from fem import BubbleModel, elliptic_dome  # noqa: E402
+from fem import BubbleModel, UnconvergedSolveWarning, elliptic_dome  # noqa: E402
 from fem.synthetic import gaussian_press_forces  # noqa: E402
 from tactile.bubble import BubbleSensor, load_sensor, open_recording  # noqa: E402
 
@@ -160,10 +160,12 @@ def test_the_sparse_solver_bounds_its_work_and_reports_it():
     good = model.estimate(observed, 100.0, sparsity=3e-5)
     assert good.converged and 0 < good.iterations < 100
     start = time.perf_counter()
-    soft = model.with_parameters(stiffness=1e-12).estimate(observed, 100.0, sparsity=3e-5)
+    with pytest.warns(UnconvergedSolveWarning):
+        soft = model.with_parameters(stiffness=1e-12).estimate(observed, 100.0, sparsity=3e-5)
     assert not soft.converged and soft.iterations == 2000  # fem.sparse_solver.MAX_SWEEPS
     assert time.perf_counter() - start < 5.0
-    capped = model.estimate(observed, 100.0, sparsity=3e-5, max_iterations=3)
+    with pytest.warns(UnconvergedSolveWarning):
+        capped = model.estimate(observed, 100.0, sparsity=3e-5, max_iterations=3)
     assert not capped.converged and capped.iterations == 3
     assert model.estimate(observed, 100.0).converged  # the direct estimate has nothing to converge
 
@@ -177,7 +179,8 @@ def test_estimate_counts_and_flags_solves_stopped_at_their_bound(tmp_path, capsy
     lines = (recording / "frames.csv").read_text().splitlines(keepends=True)
     (recording / "frames.csv").write_text("".join(lines[:7]))
     start = time.perf_counter()
-    code, _, err = tars(capsys, *estimate_args(recording, tmp_path / "out", calibration=calibration))
+    with pytest.warns(UnconvergedSolveWarning):
+        code, _, err = tars(capsys, *estimate_args(recording, tmp_path / "out", calibration=calibration))
     assert time.perf_counter() - start < 20.0  # bounded: 2,000 sweeps per frame at most
     assert code == 0
     rows = read_rows(tmp_path / "out" / "estimates.csv")

@@ -6,7 +6,7 @@ import pytest
 
 cp = pytest.importorskip("cvxpy")
 
-from fem import BubbleModel, elliptic_dome  # noqa: E402
+from fem import BubbleModel, UnconvergedSolveWarning, elliptic_dome  # noqa: E402
 from fem.active_set import SquareColumns  # noqa: E402
 from fem.synthetic import gaussian_press_forces, moving_press  # noqa: E402
 from sparse_reference import clarabel_solution, estimate_objective  # noqa: E402
@@ -80,7 +80,8 @@ def test_the_limit_gives_way_where_lambda_is_not_small(problem):
 def test_default_method_is_admm_and_unknown_methods_are_refused(problem):
     model, frames = problem
     frame = frames[3]
-    assert model.estimate(frame.observed, frame.delta_p, sparsity=1e-12).solve.method == "admm"
+    with pytest.warns(UnconvergedSolveWarning):  # ADMM's thousand-sweep case: the cap, reported
+        assert model.estimate(frame.observed, frame.delta_p, sparsity=1e-12).solve.method == "admm"
     with pytest.raises(ValueError, match="method"):
         model.estimate(frame.observed, frame.delta_p, sparsity=1e-5, method="newton")
 
