@@ -1,0 +1,166 @@
+"""The simulated bubble's calibrations on freshly simulated presses: force-vector error and gain.
+
+Run: ``.venv/bin/python bench/bubble_fresh_presses.py [--seed 2027]`` (about 2 minutes on one
+core; writes under ``out/bench/fresh-presses/``).
+
+1. Simulates one press of each indenter with a seed no shipped file used (``tars simulate
+   bubble --presses 1 --seed SEED --width 160 --height 120 --frame-every 40``, the shipped
+   recordings' settings; 5 presses x 20 frames), unless that folder already holds them.
+2. Runs each shipped simulated-bubble calibration, ``data/calibrations/sim-bubble.json``
+   (linear) and ``sim-bubble-nonlinear.json`` (``tars calibrate ... --membrane nonlinear``; both
+   fitted on 4 frames of the first shipped press of each indenter, the commands are in the files), through the RGB-D front end over the fresh presses, group-sparse alone
+   and with the refit of `fem.debias` (``estimate(debias=True)``), and prints the force-vector
+   RMSE as % of the largest true |F|, the normal / shear RMSE as % of their peaks (split along
+   the estimated contact normal, as ``tars demo`` prints them), and each press's magnitude gain:
+   the least-squares slope of estimated on true |F| through the origin, over the press's valid
+   frames, and over its light frames (true |F| from 0.05 N to half the press's peak).
+3. Writes ``magnitudes.png`` (or ``--plot``; the README's is
+   ``--plot data/results/bubble-fresh-presses.png``): estimated against true |F| over every fresh frame, per estimator.
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+import common  # noqa: F401  (sets single-threaded BLAS before numpy loads)
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from calibration.bubble import Calibration  # noqa: E402
+from calibration.errors import error_table  # noqa: E402
+from tactile.bubble import load_sensor, open_recording  # noqa: E402
+from tactile.bubble.sensor import BubbleSensor  # noqa: E402
+from tactile.sim.bubble_commands import INDENTER_SIZES, simulate_recordings  # noqa: E402
+
+DATA = ROOT / "data"
+LIGHT_FRACTION = 0.5  # frames with true |F| below this share of their press's peak are "light"
+LIGHT_FLOOR_N = 0.05  # and above this (the frames out of contact are left out of the light gain)
+GAIN_RANGE = (0.85, 1.15)  # the issue's bound on every press's magnitude gain
+FORCE_TARGET = 7.0  # % of peak |F|, the issue's force-vector target
+
+
+def fresh_recordings(folder: Path, seed: int) -> list[Path]:
+    """One fresh press per indenter under ``folder`` (simulated when missing)."""
+    expected = [folder / f"sim-{kind}-0" for kind in INDENTER_SIZES]
+    if not all((path / "ground_truth.npz").exists() for path in expected):
+        simulate_recordings(folder, presses=1, seed=seed, width=160, height=120, frame_every=40)
+    return expected
+
+
+def press_estimates(directory: Path, calibration: Calibration, debias: bool):
+    """Net forces of one press through the calibrated front end: (estimated (F, 3) N, true (F, 3) N,
+    contact normals (F, 3)) over its valid frames, each solve warm-started from the previous."""
+    recording = open_recording(directory)
+    description = calibration.sensor_description(load_sensor(directory / "sensor.json"))
+    sensor = BubbleSensor.from_recording(recording, description, calibration.reference_rows(recording),
+                                         **calibration.sensor_parameters())
+    pressures = description.pressure_pa(recording.column(description.pressure_column))
+    mount = description.force_torque
+    truth = mount.forces_in_sensor(np.column_stack([recording.column(c) for c in mount.columns[:3]]))
+    estimated, kept, normals, previous = [], [], [], None
+    for row, frame in enumerate(recording.frames):
+        delta_p = sensor.delta_p(float(pressures[row]))
+        observation = sensor.observe(recording.color(frame), recording.depth(frame, description.depth_unit_m))
+        if not observation.quality.valid:
+            continue
+        displacements = sensor.displacements(observation, delta_p)
+        previous = sensor.model.estimate(displacements, delta_p, sparsity=sensor.sparsity, initial=previous)
+        estimate = sensor.model.estimate(displacements, delta_p, sparsity=sensor.sparsity, initial=previous,
+                                         debias=True) if debias else previous
+        estimated.append(estimate.net_force)
+        kept.append(truth[row])
+        normals.append(estimate.contact_normal)
+    return np.array(estimated), np.array(kept), np.array(normals)
+
+
+def gain(estimated, truth, rows=None) -> float:
+    """Least-squares slope of estimated on true |F| through the origin (over ``rows``)."""
+    e, t = np.linalg.norm(estimated, axis=1), np.linalg.norm(truth, axis=1)
+    if rows is not None:
+        e, t = e[rows], t[rows]
+    return float(e @ t / (t @ t)) if len(t) and t @ t > 0 else float("nan")
+
+
+def score(presses) -> dict:
+    """Pooled errors (% of peaks) and per-press gains of [(name, estimated, truth, normals)]."""
+    table = error_table(np.concatenate([p[1] for p in presses]), np.concatenate([p[2] for p in presses]),
+                        normals=np.concatenate([p[3] for p in presses]))
+    gains, light = {}, {}
+    for name, estimated, truth, _ in presses:
+        magnitude = np.linalg.norm(truth, axis=1)
+        gains[name] = gain(estimated, truth)
+        light[name] = gain(estimated, truth, np.flatnonzero((magnitude > LIGHT_FLOOR_N)
+                                                             & (magnitude < LIGHT_FRACTION * magnitude.max())))
+    return {"vector_pct": 100 * table["vector_rmse_n"] / table["peak_n"],
+            "normal_pct": 100 * table["normal_rmse_n"] / table["peak_normal_n"],
+            "shear_pct": 100 * table["shear_rmse_n"] / table["peak_shear_n"],
+            "gains": gains, "light_gains": light, "frames": table["n"]}
+
+
+def plot(results: dict, path: Path) -> None:
+    """Estimated against true |F| per estimator (one panel each, one colour per press)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(1, len(results), figsize=(3.6 * len(results), 3.8), sharex=True, sharey=True,
+                                squeeze=False)
+    top = max(np.linalg.norm(p[2], axis=1).max() for presses, _ in results.values() for p in presses) * 1.1
+    for axis, (label, (presses, figures)) in zip(axes[0], results.items()):
+        for name, estimated, truth, _ in presses:
+            axis.scatter(np.linalg.norm(truth, axis=1), np.linalg.norm(estimated, axis=1), s=10,
+                         label=f"{name.removeprefix('sim-').removesuffix('-0')} {figures['gains'][name]:.2f}")
+        axis.plot([0, top], [0, top], "k-", lw=0.8)
+        for bound in GAIN_RANGE:
+            axis.plot([0, top], [0, bound * top], "k:", lw=0.6)
+        axis.set_title(f"{label}\nvector RMSE {figures['vector_pct']:.1f}% of peak", fontsize=9)
+        axis.set_xlabel("true |F| (N)")
+        axis.legend(fontsize=7, title="press, gain", title_fontsize=7, loc="upper left")
+    axes[0][0].set_ylabel("estimated |F| (N)")
+    axes[0][0].set_xlim(0, top)
+    axes[0][0].set_ylim(0, top)
+    figure.tight_layout()
+    temporary = path.with_name(path.stem + ".partial.png")
+    figure.savefig(temporary, dpi=120)
+    plt.close(figure)
+    temporary.replace(path)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seed", type=int, default=2027, help="seed of the fresh presses (the shipped ones: 0)")
+    parser.add_argument("--out", default=str(ROOT / "out" / "bench" / "fresh-presses"), help="working folder")
+    parser.add_argument("--plot", default=None, help="where to write the plot (default: OUT/magnitudes.png)")
+    args = parser.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    directories = fresh_recordings(out / f"seed-{args.seed}", args.seed)
+    calibrations = {"linear": Calibration.load(DATA / "calibrations" / "sim-bubble.json"),
+                    "nonlinear": Calibration.load(DATA / "calibrations" / "sim-bubble-nonlinear.json")}
+    print(common.machine_line())
+    print(f"fresh presses: seed {args.seed}, {len(directories)} presses; gains: slope of estimated on true |F| "
+          f"(all frames / light frames, true |F| {LIGHT_FLOOR_N:g} N to {LIGHT_FRACTION:g} x the press's peak)")
+    print(f"{'membrane':>10s} {'estimate':>18s} | {'E*t':>5s} | vector % | normal % | shear % | gains")
+    results = {}
+    for label, calibration in calibrations.items():
+        for debias in (False, True):
+            presses = [(d.name, *press_estimates(d, calibration, debias)) for d in directories]
+            figures = score(presses)
+            estimator = "group-sparse + refit" if debias else "group-sparse"
+            results[f"{label}, {estimator}"] = (presses, figures)
+            gains = ", ".join(f"{figures['gains'][n]:.2f}/{figures['light_gains'][n]:.2f}" for n, *_ in presses)
+            inside = all(GAIN_RANGE[0] <= g <= GAIN_RANGE[1] for g in figures["gains"].values())
+            verdict = "met" if figures["vector_pct"] <= FORCE_TARGET and inside else "missed"
+            print(f"{label:>10s} {estimator:>18s} | {calibration.stiffness:5.0f} | {figures['vector_pct']:8.1f} | "
+                  f"{figures['normal_pct']:8.1f} | {figures['shear_pct']:7.1f} | {gains} ({verdict})", flush=True)
+    path = Path(args.plot) if args.plot else out / "magnitudes.png"
+    plot(results, path)
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
