@@ -104,7 +104,9 @@ def run_table(table: int, root, results, seeds: int = 1, tasks=None, ray_address
     runnable = [cell for cell in cells if cell.task not in blocked and (tasks is None or cell.task in tasks)]
     todo = [cell for cell in runnable if not finished(cell, root)]
     estimate = sum(estimate_seconds(todo, root))
-    log(f"table {table}: {len(cells)} cells, {len(cells) - len(todo)} finished, {len(todo)} to run; estimated "
+    done = sum(finished(cell, root) for cell in cells)
+    selected = "" if tasks is None else f" ({len(runnable)} of them on {', '.join(sorted(tasks))})"
+    log(f"table {table}: {len(cells)} cells{selected}, {done} finished, {len(todo)} to run now; estimated "
         f"{estimate / 3600:.1f} h on this machine's measured rates (one cell at a time)")
     write = lambda: write_table(table, entries, root, results, seeds, command)  # noqa: E731
     # A student run keeps a snapshot for every cell of any table that shares it (Table III's
