@@ -1,6 +1,7 @@
 """Robustness of the group-sparse solver: sequences a user's recordings would give, not only the benchmark press.
 
-Run: ``.venv/bin/python bench/bench_solver_robustness.py`` (``--quick`` for a short version).
+Run: ``.venv/bin/python bench/bench_solver_robustness.py`` (``--quick`` for a short version;
+``--vertices 2500`` for one mesh, method "auto" and Clarabel only).
 Classes of 16-frame sequences on elliptic domes (E*t 800 N/m): a growing, sliding press; a
 contact that jumps to a new place each frame; two contacts at once; across sparsity weights,
 noise levels and meshes. For each: the warm-started and cold medians (ms per frame, wall
@@ -61,9 +62,10 @@ def clarabel_seconds(model, frames, sparsity):
     return float(np.median(times))
 
 
-def report(model, kind, noise, sparsity, rng):
+def report(model, kind, noise, sparsity, rng, others=True):
+    """One line: method "auto" warm and cold, Clarabel, and (``others``) "admm" and "active-set"."""
     frames = press_sequence(model, kind, FRAMES, noise, rng)
-    for method in ("auto", "active-set"):
+    for method in ("auto", "active-set") if others else ("auto",):
         timed_run(model, frames, sparsity, True, method)  # factorisations and cached columns, once
     wall, cpu, results = timed_run(model, frames, sparsity, True, "auto")
     cold_wall, cold_cpu, _ = timed_run(model, frames, sparsity, False, "auto")
@@ -76,7 +78,7 @@ def report(model, kind, noise, sparsity, rng):
             f"{warm_median * 1e3:7.2f} {np.median(cpu[1:]) * 1e3:7.2f}  {np.median(cold_wall) * 1e3:7.2f} "
             f"{np.median(cold_cpu) * 1e3:7.2f}  {wall[1:].max() * 1e3:7.2f}  {gap:7.1e} {unconverged:3d}  "
             f"{clarabel * 1e3:8.1f} {clarabel / warm_median:6.0f}x  {methods}")
-    for method in ("admm", "active-set"):
+    for method in ("admm", "active-set") if others else ():
         warm, _, solved = timed_run(model, frames, sparsity, True, method)
         cold, _, _ = timed_run(model, frames, sparsity, False, method)
         line += (f"  {np.median(warm[1:]) * 1e3:6.2f} {np.median(cold) * 1e3:6.2f} "
@@ -87,6 +89,9 @@ def report(model, kind, noise, sparsity, rng):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer sparsity weights, noise levels and meshes")
+    parser.add_argument("--vertices", type=int, default=None,
+                        help="only this mesh: the three classes at 30 um and the --quick sparsity weights, "
+                             "method 'auto' and Clarabel (no 'admm' / 'active-set' columns, no extremes)")
     args = parser.parse_args()
     print(common.machine_line())
     print(f"E*t {STIFFNESS:g} N/m, {FRAMES} frames a sequence, tolerance 1e-4; times in ms per frame "
@@ -97,6 +102,13 @@ def main():
     print("    n class    lambda   um  warm:wall     cpu  cold:wall    cpu    worst      gap unc  clarabel  "
           "ratio  methods           admm:warm  cold            active-set:warm cold")
     rng = np.random.default_rng(0)
+    if args.vertices is not None:
+        vertices, triangles, rim = elliptic_dome(args.vertices)
+        model = BubbleModel(vertices, triangles, rim, stiffness=STIFFNESS)
+        for kind in ("growing", "jumping", "two"):
+            for sparsity in (1e-7, 1e-6, 1e-5, 1e-4):
+                report(model, kind, 30e-6, sparsity, rng, others=False)
+        return
     sparsities = (1e-7, 1e-6, 1e-5, 1e-4) if args.quick else (1e-7, 3e-7, 1e-6, 3e-6, 1e-5, 3e-5, 1e-4)
     meshes = (400,) if args.quick else (400, 2500)
     for n_vertices in meshes:
