@@ -139,26 +139,33 @@ class SolverState:
         return best
 
     def recorded(self, z: np.ndarray, w: np.ndarray, level: int, sweeps: int, balance: float,
-                 clamp) -> "SolverState":
-        """The state after a warm frame solved at ``level`` in ``sweeps`` sweeps, ending with
-        residual ``balance`` (nan if unknown); ``clamp`` keeps a level in the useful range.
+                 clamp, start: int | None = None) -> "SolverState":
+        """The state after a warm frame started at level ``start`` (None: ``level``) and solved
+        in ``sweeps`` sweeps, ending at ``level`` (the one ``z``, ``w`` belong to; method "auto"
+        may move it within the solve) with residual ``balance`` (nan if unknown); ``clamp``
+        keeps a level in the useful range.
 
-        A surge (more than SURGE times the level's mean) at the level of the frame before
-        means the contact moved the best level (a press starting or ending: 30 sweeps can
-        become 400). The change of the residual balance since that frame says where to:
-        the search restarts at ``level + round(change / BALANCE_SLOPE)`` with an empty record.
+        The record is kept by the level a frame started at, the one `next_level` chooses: keyed
+        by the level a balanced solve ended at, a neighbour that the balancing always left
+        stayed untried, and every warm frame started there (2,500 vertices, lambda 1e-7: each
+        started one level above the best and took 170-250 sweeps, cold ones 160-200).
+        A surge (more than SURGE times the start level's mean) at the level the frame before
+        ended at means the contact moved the best level (a press starting or ending: 30 sweeps
+        can become 400). The change of the residual balance since that frame says where to:
+        the search restarts at ``start + round(change / BALANCE_SLOPE)`` with an empty record.
         Every REPROBE_FRAMES frames the record keeps only its best level, so both
         neighbours are tried again (the best penalty drifts as the contact changes).
         """
+        start = level if start is None else start
         record = dict(self.sweeps)
-        mean, count = record.get(level, (0.0, 0))
+        mean, count = record.get(start, (0.0, 0))
         frames = self.frames + 1
-        comparable = level == self.level and np.isfinite(balance) and np.isfinite(self.balance)
+        comparable = start == self.level and np.isfinite(balance) and np.isfinite(self.balance)
         if count and sweeps > SURGE * mean and comparable:
-            target = clamp(level + int(np.round((balance - self.balance) / BALANCE_SLOPE)))
-            if target != level:
+            target = clamp(start + int(np.round((balance - self.balance) / BALANCE_SLOPE)))
+            if target != start:
                 return SolverState(z, w, level, {}, frames, balance, target)
-        record[level] = (mean + (sweeps - mean) / (count + 1), count + 1)
+        record[start] = (mean + (sweeps - mean) / (count + 1), count + 1)
         if frames % REPROBE_FRAMES == 0:
             best = min(record, key=lambda key: record[key][0])
             record = {best: record[best]}
@@ -319,6 +326,7 @@ class GroupSparseSolver:
             # vertices, at it at 2,500. Rescaling w keeps the multiplier rho * w.
             level = state.next_level(self._clamp)
             z, w = state.z.copy(), state.w * 2.0 ** (state.level - level)
+        start_level = level
         lu, rho = self._factor(level), 2.0**level
         root_rho = np.sqrt(rho)
         threshold = sparsity / rho
@@ -446,7 +454,7 @@ class GroupSparseSolver:
             # A cold start's sweep count is not comparable with warm starts': no record yet.
             next_state = SolverState(z, w, level, {}, 0, balance)
         else:
-            next_state = state.recorded(z, w, level, iteration, balance, self._clamp)
+            next_state = state.recorded(z, w, level, iteration, balance, self._clamp, start=start_level)
         return SolveResult(best_u, next_state, best_objective, gap, iteration, converged)
 
 

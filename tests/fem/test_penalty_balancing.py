@@ -11,6 +11,7 @@ import pytest
 cp = pytest.importorskip("cvxpy")
 
 from fem import BubbleModel, UnconvergedSolveWarning, elliptic_dome  # noqa: E402
+from fem.sparse_solver import SolverState  # noqa: E402
 from fem.synthetic import press_sequence  # noqa: E402
 from sparse_reference import clarabel_solution, estimate_objective  # noqa: E402
 
@@ -76,3 +77,34 @@ def test_a_capped_solve_is_flagged_and_warned_about(model):
     with warnings.catch_warnings():
         warnings.simplefilter("error", UnconvergedSolveWarning)
         assert model.estimate(observed, delta_p, sparsity=1e-6, method="auto").converged
+
+
+def test_the_warm_start_record_is_kept_by_the_level_a_frame_started_at():
+    # A balanced solve that the search started at level -12 and the balancing ended at -14 counts
+    # for -12, the level the search chose: the search goes on to try -14, then keeps to the best
+    # (-13). Kept by the end level, -12 stayed untried and every warm frame started there
+    # (2,500 vertices, lambda 1e-7: 170-250 sweeps a warm frame against 160-200 cold).
+    z = w = np.zeros(3)
+    clamp = lambda level: level  # noqa: E731
+    state = SolverState(z, w, -13, {-13: (145.0, 1)}, 1)
+    assert state.next_level(clamp) == -12
+    after = state.recorded(z, w, -14, 209, np.nan, clamp, start=-12)
+    assert after.level == -14 and after.sweeps == {-13: (145.0, 1), -12: (209.0, 1)}
+    assert after.next_level(clamp) == -14
+    assert after.recorded(z, w, -14, 273, np.nan, clamp, start=-14).next_level(clamp) == -13
+    # Without a start (method "admm": the level never moves within a solve) it is the end level.
+    assert state.recorded(z, w, -12, 150, np.nan, clamp).sweeps == {-13: (145.0, 1), -12: (150.0, 1)}
+
+
+@pytest.mark.parametrize("kind", ["growing", "two"])
+def test_warm_starts_take_no_more_sweeps_than_cold_ones_at_a_small_sparsity_weight(kind):
+    # At 1e-7 m^2/N the support is made by the noise, new each frame, so a warm start's iterates
+    # save little; what it keeps is the penalty its search found, and that must not cost sweeps.
+    vertices, triangles, rim = elliptic_dome(400)
+    model = BubbleModel(vertices, triangles, rim, stiffness=800.0)
+    previous, warm, cold = None, [], []
+    for observed, delta_p in sequence(model, kind, frames=8):
+        previous = model.estimate(observed, delta_p, sparsity=1e-7, initial=previous, method="auto")
+        warm.append(previous.iterations)
+        cold.append(model.estimate(observed, delta_p, sparsity=1e-7, method="auto").iterations)
+    assert sum(warm[1:]) <= sum(cold[1:]), (warm, cold)
