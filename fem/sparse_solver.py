@@ -116,6 +116,8 @@ class SolverState:
             (nan if unknown). At a fixed level it falls about BALANCE_SLOPE per level of
             the penalty, and it moves when the contact changes which level is best.
         target: the level to restart the search from, after a surge (None: ``level``).
+        balanced: ``level`` where in-solve balancing (method "auto") moved this frame's solve
+            there from the level it started at, else None.
     """
 
     z: np.ndarray
@@ -125,13 +127,17 @@ class SolverState:
     frames: int
     balance: float = np.nan
     target: int | None = None
+    balanced: int | None = None
 
     def next_level(self, clamp) -> int:
         """The level for the next warm frame: the target (or this state's level) while
-        nothing is recorded, then an untried neighbour of the best level so far (upwards
-        first), else the best. ``clamp`` keeps a level in the useful range."""
+        nothing is recorded; the level balancing moved the last solve to while no frame has
+        started there; then an untried neighbour of the best level so far (upwards first),
+        else the best. ``clamp`` keeps a level in the useful range."""
         if not self.sweeps:
             return clamp(self.level if self.target is None else self.target)
+        if self.balanced is not None and clamp(self.balanced) not in self.sweeps:
+            return clamp(self.balanced)
         best = min(self.sweeps, key=lambda level: self.sweeps[level][0])
         for neighbour in (clamp(best + 1), clamp(best - 1)):
             if neighbour not in self.sweeps:
@@ -148,7 +154,12 @@ class SolverState:
         The record is kept by the level a frame started at, the one `next_level` chooses: keyed
         by the level a balanced solve ended at, a neighbour that the balancing always left
         stayed untried, and every warm frame started there (2,500 vertices, lambda 1e-7: each
-        started one level above the best and took 170-250 sweeps, cold ones 160-200).
+        started one level above the best and took 170-250 sweeps, cold ones 160-200). Where
+        the balancing moved the solve, the next frame starts where it went (`balanced`) unless
+        a frame started there already: kept by start levels alone, the search stopped at the
+        best of three neighbours it had tried (the jumping press at 2,500 vertices, lambda
+        1e-6: 130 sweeps a frame at level -11, where following the balancing up finds -7 and
+        33).
         A surge (more than SURGE times the start level's mean) at the level the frame before
         ended at means the contact moved the best level (a press starting or ending: 30 sweeps
         can become 400). The change of the residual balance since that frame says where to:
@@ -169,7 +180,7 @@ class SolverState:
         if frames % REPROBE_FRAMES == 0:
             best = min(record, key=lambda key: record[key][0])
             record = {best: record[best]}
-        return SolverState(z, w, level, record, frames, balance)
+        return SolverState(z, w, level, record, frames, balance, balanced=level if level != start else None)
 
 
 @dataclass(frozen=True)
