@@ -117,7 +117,8 @@ class SolverState:
             the penalty, and it moves when the contact changes which level is best.
         target: the level to restart the search from, after a surge (None: ``level``).
         balanced: ``level`` where in-solve balancing (method "auto") moved this frame's solve
-            there from the level it started at, else None.
+            there from the level it started at in no more sweeps than the best level
+            recorded before it took, else None.
     """
 
     z: np.ndarray
@@ -155,11 +156,13 @@ class SolverState:
         by the level a balanced solve ended at, a neighbour that the balancing always left
         stayed untried, and every warm frame started there (2,500 vertices, lambda 1e-7: each
         started one level above the best and took 170-250 sweeps, cold ones 160-200). Where
-        the balancing moved the solve, the next frame starts where it went (`balanced`) unless
-        a frame started there already: kept by start levels alone, the search stopped at the
-        best of three neighbours it had tried (the jumping press at 2,500 vertices, lambda
-        1e-6: 130 sweeps a frame at level -11, where following the balancing up finds -7 and
-        33).
+        the balancing moved the solve and that took no more sweeps than the best level recorded
+        so far, the next frame starts where it went (`balanced`) unless a frame started there
+        already: kept by start levels alone, the search stopped at the best of three
+        neighbours it had tried (the jumping press at 2,500 vertices, lambda 1e-6: 130 sweeps
+        a frame at level -11, where following the balancing up finds -7 and 33); followed
+        also where it was slower, a solve balanced 8 levels down in 49 sweeps (best 42) sent
+        the next frame there, 497 sweeps (the same press at 1e-5).
         A surge (more than SURGE times the start level's mean) at the level the frame before
         ended at means the contact moved the best level (a press starting or ending: 30 sweeps
         can become 400). The change of the residual balance since that frame says where to:
@@ -180,7 +183,9 @@ class SolverState:
         if frames % REPROBE_FRAMES == 0:
             best = min(record, key=lambda key: record[key][0])
             record = {best: record[best]}
-        return SolverState(z, w, level, record, frames, balance, balanced=level if level != start else None)
+        best_before = min((mean for mean, _ in self.sweeps.values()), default=np.inf)
+        balanced = level if level != start and sweeps <= best_before else None
+        return SolverState(z, w, level, record, frames, balance, balanced=balanced)
 
 
 @dataclass(frozen=True)

@@ -81,25 +81,29 @@ def test_a_capped_solve_is_flagged_and_warned_about(model):
 
 def test_the_warm_start_record_is_kept_by_the_level_a_frame_started_at():
     # A balanced solve that the search started at level -12 and the balancing ended at -14 counts
-    # for -12, the level the search chose, and the next frame starts where the balancing went
-    # (-14); once both are tried the search keeps to the best (-13). Kept by the end level, -12
-    # stayed untried and every warm frame started there (2,500 vertices, lambda 1e-7: 170-250
-    # sweeps a warm frame against 160-200 cold).
+    # for -12, the level the search chose; the search then tries the other neighbour of the best
+    # (-13) and keeps to the best. Kept by the end level, -12 stayed untried and every warm frame
+    # started there (2,500 vertices, lambda 1e-7: 170-250 sweeps a warm frame, 160-200 cold).
     z = w = np.zeros(3)
     clamp = lambda level: level  # noqa: E731
     state = SolverState(z, w, -13, {-13: (145.0, 1)}, 1)
     assert state.next_level(clamp) == -12
     after = state.recorded(z, w, -14, 209, np.nan, clamp, start=-12)
-    assert after.level == -14 and after.balanced == -14
-    assert after.sweeps == {-13: (145.0, 1), -12: (209.0, 1)}
-    assert after.next_level(clamp) == -14
+    assert after.level == -14 and after.sweeps == {-13: (145.0, 1), -12: (209.0, 1)}
+    assert after.balanced is None and after.next_level(clamp) == -14  # slower than the best
     settled = after.recorded(z, w, -14, 273, np.nan, clamp, start=-14)
-    assert settled.balanced is None and settled.next_level(clamp) == -13
-    # Balancing that points past the tried neighbours is followed (the jumping press at 2,500
-    # vertices, lambda 1e-6: from -12 up to -7, 33 sweeps a frame instead of 130 at -11).
+    assert settled.next_level(clamp) == -13
+    # A balanced solve at least as fast as the best level is followed where no frame started
+    # yet (the jumping press at 2,500 vertices, lambda 1e-6: up to -7, 33 sweeps a frame
+    # instead of 130 at -11) ...
     climbing = SolverState(z, w, -10, {-12: (201.0, 1), -11: (128.0, 1), -10: (145.0, 1)}, 3)
     assert climbing.next_level(clamp) == -11  # the best, both its neighbours tried
-    assert climbing.recorded(z, w, -9, 128, np.nan, clamp, start=-11).next_level(clamp) == -9
+    followed = climbing.recorded(z, w, -9, 128, np.nan, clamp, start=-11)
+    assert followed.balanced == -9 and followed.next_level(clamp) == -9
+    # ... a slower one is not (the same press at 1e-5: balanced 8 levels down in 49 sweeps, best
+    # 42, the next frame there took 497).
+    jumped = SolverState(z, w, -3, {-3: (42.0, 1)}, 1).recorded(z, w, -10, 49, np.nan, clamp, start=-2)
+    assert jumped.balanced is None and jumped.next_level(clamp) == -4
     # Without a start (method "admm": the level never moves within a solve) it is the end level.
     assert state.recorded(z, w, -12, 150, np.nan, clamp).sweeps == {-13: (145.0, 1), -12: (150.0, 1)}
 
