@@ -116,6 +116,9 @@ class SolverState:
             (nan if unknown). At a fixed level it falls about BALANCE_SLOPE per level of
             the penalty, and it moves when the contact changes which level is best.
         target: the level to restart the search from, after a surge (None: ``level``).
+        balanced: ``level`` where in-solve balancing (method "auto") moved this frame's solve
+            there from the level it started at in no more sweeps than the best level
+            recorded before it took, else None.
     """
 
     z: np.ndarray
@@ -125,13 +128,17 @@ class SolverState:
     frames: int
     balance: float = np.nan
     target: int | None = None
+    balanced: int | None = None
 
     def next_level(self, clamp) -> int:
         """The level for the next warm frame: the target (or this state's level) while
-        nothing is recorded, then an untried neighbour of the best level so far (upwards
-        first), else the best. ``clamp`` keeps a level in the useful range."""
+        nothing is recorded; the level balancing moved the last solve to while no frame has
+        started there; then an untried neighbour of the best level so far (upwards first),
+        else the best. ``clamp`` keeps a level in the useful range."""
         if not self.sweeps:
             return clamp(self.level if self.target is None else self.target)
+        if self.balanced is not None and clamp(self.balanced) not in self.sweeps:
+            return clamp(self.balanced)
         best = min(self.sweeps, key=lambda level: self.sweeps[level][0])
         for neighbour in (clamp(best + 1), clamp(best - 1)):
             if neighbour not in self.sweeps:
@@ -139,30 +146,46 @@ class SolverState:
         return best
 
     def recorded(self, z: np.ndarray, w: np.ndarray, level: int, sweeps: int, balance: float,
-                 clamp) -> "SolverState":
-        """The state after a warm frame solved at ``level`` in ``sweeps`` sweeps, ending with
-        residual ``balance`` (nan if unknown); ``clamp`` keeps a level in the useful range.
+                 clamp, start: int | None = None) -> "SolverState":
+        """The state after a warm frame started at level ``start`` (None: ``level``) and solved
+        in ``sweeps`` sweeps, ending at ``level`` (the one ``z``, ``w`` belong to; method "auto"
+        may move it within the solve) with residual ``balance`` (nan if unknown); ``clamp``
+        keeps a level in the useful range.
 
-        A surge (more than SURGE times the level's mean) at the level of the frame before
-        means the contact moved the best level (a press starting or ending: 30 sweeps can
-        become 400). The change of the residual balance since that frame says where to:
-        the search restarts at ``level + round(change / BALANCE_SLOPE)`` with an empty record.
+        The record is kept by the level a frame started at, the one `next_level` chooses: keyed
+        by the level a balanced solve ended at, a neighbour that the balancing always left
+        stayed untried, and every warm frame started there (2,500 vertices, lambda 1e-7: each
+        started one level above the best and took 170-250 sweeps, cold ones 160-200). Where
+        the balancing moved the solve and that took no more sweeps than the best level recorded
+        so far, the next frame starts where it went (`balanced`) unless a frame started there
+        already: kept by start levels alone, the search stopped at the best of three
+        neighbours it had tried (the jumping press at 2,500 vertices, lambda 1e-6: 130 sweeps
+        a frame at level -11, where following the balancing up finds -7 and 33); followed
+        also where it was slower, a solve balanced 8 levels down in 49 sweeps (best 42) sent
+        the next frame there, 497 sweeps (the same press at 1e-5).
+        A surge (more than SURGE times the start level's mean) at the level the frame before
+        ended at means the contact moved the best level (a press starting or ending: 30 sweeps
+        can become 400). The change of the residual balance since that frame says where to:
+        the search restarts at ``start + round(change / BALANCE_SLOPE)`` with an empty record.
         Every REPROBE_FRAMES frames the record keeps only its best level, so both
         neighbours are tried again (the best penalty drifts as the contact changes).
         """
+        start = level if start is None else start
         record = dict(self.sweeps)
-        mean, count = record.get(level, (0.0, 0))
+        mean, count = record.get(start, (0.0, 0))
         frames = self.frames + 1
-        comparable = level == self.level and np.isfinite(balance) and np.isfinite(self.balance)
+        comparable = start == self.level and np.isfinite(balance) and np.isfinite(self.balance)
         if count and sweeps > SURGE * mean and comparable:
-            target = clamp(level + int(np.round((balance - self.balance) / BALANCE_SLOPE)))
-            if target != level:
+            target = clamp(start + int(np.round((balance - self.balance) / BALANCE_SLOPE)))
+            if target != start:
                 return SolverState(z, w, level, {}, frames, balance, target)
-        record[level] = (mean + (sweeps - mean) / (count + 1), count + 1)
+        record[start] = (mean + (sweeps - mean) / (count + 1), count + 1)
         if frames % REPROBE_FRAMES == 0:
             best = min(record, key=lambda key: record[key][0])
             record = {best: record[best]}
-        return SolverState(z, w, level, record, frames, balance)
+        best_before = min((mean for mean, _ in self.sweeps.values()), default=np.inf)
+        balanced = level if level != start and sweeps <= best_before else None
+        return SolverState(z, w, level, record, frames, balance, balanced=balanced)
 
 
 @dataclass(frozen=True)
@@ -319,6 +342,7 @@ class GroupSparseSolver:
             # vertices, at it at 2,500. Rescaling w keeps the multiplier rho * w.
             level = state.next_level(self._clamp)
             z, w = state.z.copy(), state.w * 2.0 ** (state.level - level)
+        start_level = level
         lu, rho = self._factor(level), 2.0**level
         root_rho = np.sqrt(rho)
         threshold = sparsity / rho
@@ -446,7 +470,7 @@ class GroupSparseSolver:
             # A cold start's sweep count is not comparable with warm starts': no record yet.
             next_state = SolverState(z, w, level, {}, 0, balance)
         else:
-            next_state = state.recorded(z, w, level, iteration, balance, self._clamp)
+            next_state = state.recorded(z, w, level, iteration, balance, self._clamp, start=start_level)
         return SolveResult(best_u, next_state, best_objective, gap, iteration, converged)
 
 
