@@ -93,9 +93,15 @@ def check_output_folder(path, patterns, option: str = "--out") -> Path:
     return path
 
 
+TARS_MODULE = Path(__file__).resolve().parents[1] / "policy" / "cli.py"  # ``python -m policy.cli`` runs ``tars``
+
+
 def command_line() -> str:
-    """The command line of this process, as a user would type it (``tars ...``)."""
-    return shlex.join(["tars", *sys.argv[1:]]) if sys.argv and sys.argv[0].endswith("tars") else shlex.join(sys.argv)
+    """The command line of this process, as a user would type it (``tars ...``, also when it was
+    started as ``python -m policy.cli``, so no machine path lands in a recorded command)."""
+    if sys.argv and (sys.argv[0].endswith("tars") or Path(sys.argv[0]).resolve() == TARS_MODULE):
+        return shlex.join(["tars", *sys.argv[1:]])
+    return shlex.join(sys.argv)
 
 
 def shipped_data_dir() -> Path:
