@@ -7,15 +7,17 @@ core; writes under ``out/bench/fresh-presses/``).
    bubble --presses 1 --seed SEED --width 160 --height 120 --frame-every 40``, the shipped
    recordings' settings; 5 presses x 20 frames), unless that folder already holds them.
 2. Runs each shipped simulated-bubble calibration, ``data/calibrations/sim-bubble.json``
-   (linear) and ``sim-bubble-nonlinear.json`` (``tars calibrate ... --membrane nonlinear``; both
-   fitted on 4 frames of the first shipped press of each indenter, the commands are in the files), through the RGB-D front end over the fresh presses, group-sparse alone
-   and with the refit of `fem.debias` (``estimate(debias=True)``), and prints the force-vector
-   RMSE as % of the largest true |F|, the normal / shear RMSE as % of their peaks (split along
-   the estimated contact normal, as ``tars demo`` prints them), and each press's magnitude gain:
+   (linear) and ``sim-bubble-nonlinear.json`` (``tars calibrate ... --membrane nonlinear``;
+   both fitted on 4 frames of the first shipped press of each indenter, the commands are in
+   the files), through the RGB-D front end over the fresh presses, group-sparse alone and with
+   the refit of `fem.debias` (``estimate(debias=True)``). It prints the force-vector RMSE as %
+   of the largest true |F|, the normal / shear RMSE as % of their peaks (split along the
+   estimated contact normal, as ``tars demo`` prints them), and each press's magnitude gain:
    the least-squares slope of estimated on true |F| through the origin, over the press's valid
    frames, and over its light frames (true |F| from 0.05 N to half the press's peak).
-3. Writes ``magnitudes.png`` (or ``--plot``; the README's is
-   ``--plot data/results/bubble-fresh-presses.png``): estimated against true |F| over every fresh frame, per estimator.
+3. Writes ``magnitudes.png`` (or ``--plot``; the README's is ``--plot
+   data/results/bubble-fresh-presses.png``): estimated against true |F| over every fresh
+   frame, per estimator.
 """
 
 import argparse
