@@ -15,6 +15,8 @@ core; writes under ``out/bench/fresh-presses/``).
    estimated contact normal, as ``tars demo`` prints them), and each press's magnitude gain:
    the least-squares slope of estimated on true |F| through the origin, over the press's valid
    frames, and over its light frames (true |F| from 0.05 N to half the press's peak).
+   Then the same calibrations fed the simulator's own displacements and pressure on its mesh
+   (`calibration.bubble_estimates.model_only_errors`): what the camera adds or hides.
 3. Writes ``magnitudes.png`` (or ``--plot``; the README's is ``--plot
    data/results/bubble-fresh-presses.png``): estimated against true |F| over every fresh
    frame, per estimator.
@@ -31,6 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from calibration.bubble import Calibration  # noqa: E402
+from calibration.bubble_estimates import model_only_errors  # noqa: E402
 from calibration.errors import error_table  # noqa: E402
 from tactile.bubble import load_sensor, open_recording  # noqa: E402
 from tactile.bubble.sensor import BubbleSensor  # noqa: E402
@@ -158,6 +161,10 @@ def main() -> int:
             verdict = "met" if figures["vector_pct"] <= FORCE_TARGET and inside else "missed"
             print(f"{label:>10s} {estimator:>18s} | {calibration.stiffness:5.0f} | {figures['vector_pct']:8.1f} | "
                   f"{figures['normal_pct']:8.1f} | {figures['shear_pct']:7.1f} | {gains} ({verdict})", flush=True)
+    for label, calibration in calibrations.items():
+        exact = model_only_errors(directories, calibration)
+        print(f"{label:>10s}, the simulator's own displacements (no camera), same calibration: vector "
+              f"{100 * exact['vector_rmse_n'] / exact['peak_n']:.1f}% of peak")
     path = Path(args.plot) if args.plot else out / "magnitudes.png"
     plot(results, path)
     print(f"wrote {path}")

@@ -152,17 +152,12 @@ class SolverState:
         may move it within the solve) with residual ``balance`` (nan if unknown); ``clamp``
         keeps a level in the useful range.
 
-        The record is kept by the level a frame started at, the one `next_level` chooses: keyed
-        by the level a balanced solve ended at, a neighbour that the balancing always left
-        stayed untried, and every warm frame started there (2,500 vertices, lambda 1e-7: each
-        started one level above the best and took 170-250 sweeps, cold ones 160-200). Where
-        the balancing moved the solve and that took no more sweeps than the best level recorded
-        so far, the next frame starts where it went (`balanced`) unless a frame started there
-        already: kept by start levels alone, the search stopped at the best of three
-        neighbours it had tried (the jumping press at 2,500 vertices, lambda 1e-6: 130 sweeps
-        a frame at level -11, where following the balancing up finds -7 and 33); followed
-        also where it was slower, a solve balanced 8 levels down in 49 sweeps (best 42) sent
-        the next frame there, 497 sweeps (the same press at 1e-5).
+        The record is kept by the level a frame started at, the one `next_level` chooses (keyed
+        by the level a balanced solve ended at, a neighbour the balancing always left stayed
+        untried and every warm frame started there). Where the balancing moved the solve in no
+        more sweeps than the best level recorded so far, the next frame starts where it went
+        (`balanced`), once: a slower balanced solve is not followed (it once sent the next frame
+        to 497 sweeps). The README's solver section has the sweeps before and after.
         A surge (more than SURGE times the start level's mean) at the level the frame before
         ended at means the contact moved the best level (a press starting or ending: 30 sweeps
         can become 400). The change of the residual balance since that frame says where to:
