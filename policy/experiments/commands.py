@@ -34,14 +34,16 @@ def add_tables_arguments(parser: argparse.ArgumentParser) -> None:
 def run_tables(args: argparse.Namespace) -> int:
     from policy.envs import TASKS
     from policy.experiments.cells import estimate_seconds
-    from policy.experiments.tables import (all_cells, layout, missing_teachers, render_markdown, run_table, update_readme,
-                                          write_table)
+    from policy.experiments.tables import (all_cells, layout, missing_teachers, render_markdown, restore_cells, run_table,
+                                          update_readme, write_table)
 
     for task in args.task or ():
         if task not in TASKS:
             raise ValueError(f"task: expected one of {sorted(TASKS)}, got {task!r}")
     results = args.results or shipped_data_dir() / "results"
     readme = args.readme or shipped_data_dir().parent / "README.md"
+    if args.estimate or args.report:
+        restore_cells(args.table, args.out, results, args.seeds)
     if args.estimate:
         cells = all_cells(layout(args.table, args.seeds))
         blocked = missing_teachers(cells)

@@ -96,6 +96,7 @@ def run_table(table: int, root, results, seeds: int = 1, tasks=None, ray_address
     """Finish ``table``'s missing cells in ``root`` (only those of ``tasks`` when given) and
     write ``results/table<N>.json`` (and its PNG); returns the table's JSON payload, which lists
     every entry, finished or not. Cells of a task without a teacher are skipped."""
+    restore_cells(table, root, results, seeds, log, **cell_settings)
     entries = layout(table, seeds, **cell_settings)
     cells = all_cells(entries)
     blocked = missing_teachers(cells)
@@ -171,8 +172,33 @@ def entry_result(entry: dict, root) -> dict:
                       training_steps=rows[0]["training"]["student_steps"],
                       training_wall_s=[r["training"]["student_wall_s"] + r["training"]["vta_wall_s"] for r in rows],
                       commands=[[r["training"]["command"], r["evaluation_command"]] for r in rows],
-                      cells=[{"key": r["key"], "definition": r["definition"]} for r in rows])
+                      cells=rows)
     return result
+
+
+def restore_cells(table: int, root, results, seeds: int = 1, log=print, **cell_settings) -> int:
+    """Write back into ``root/cells`` the finished cells that ``results/table<N>.json`` records
+    and ``root`` lacks (a fresh clone, a cache lost or made elsewhere), so that the table resumes
+    from what it records instead of rerunning those cells or dropping them from the JSON. Only a
+    record whose key is one of the table's current cells comes back (its definition is hashed
+    again, so a changed method or recipe makes it stale). Returns how many came back."""
+    path = Path(results) / f"table{table}.json"
+    if not path.is_file():
+        return 0
+    current = {cell.key() for cell in all_cells(layout(table, seeds, **cell_settings))}
+    restored = 0
+    for entry in json.loads(path.read_text())["entries"]:
+        for record in entry.get("cells", []):
+            target = Path(root) / "cells" / f"{record['key']}.json"
+            if record["key"] not in current or target.is_file():
+                continue
+            if definition_hash(record["definition"]) != record["key"]:
+                raise ValueError(f"{path}: cell {record['key']} does not hash to its key; the file was edited")
+            write_json_atomic(target, record)
+            restored += 1
+    if restored:
+        log(f"table {table}: {restored} finished cells restored from {path} into {Path(root) / 'cells'}")
+    return restored
 
 
 def write_table(table: int, entries: list[dict], root, results, seeds: int, command: str = "") -> dict:

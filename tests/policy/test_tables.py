@@ -16,7 +16,7 @@ import torch  # noqa: E402
 from policy.experiments import methods  # noqa: E402
 from policy.experiments.cells import Cell, definition_hash, estimate_seconds, run_cell, snapshot_steps  # noqa: E402
 from policy.experiments.tables import (TABLE_3_FRACTIONS, TABLES, all_cells, layout, readme_markers,  # noqa: E402
-                                       render_markdown, update_readme, write_table)
+                                       render_markdown, restore_cells, update_readme, write_table)
 from policy.networks.vtp import VTPConfig, VTPNetwork  # noqa: E402
 from policy.student.inputs import PROPRIO_DIM  # noqa: E402
 from policy.student.student import StudentNetworkPolicy  # noqa: E402
@@ -125,6 +125,27 @@ def test_cells_train_once_share_their_student_and_are_cached(tmp_path):
     assert run_cell(short, tmp_path, cells, progress=False) == first  # cached, not rerun
     assert (tmp_path / "cells" / f"{short.key()}.json").stat().st_mtime_ns == stamp
     assert estimate_seconds(cells, tmp_path) == [0.0, 0.0]
+
+
+def test_a_fresh_cache_resumes_from_the_cells_the_json_records(tmp_path):
+    entries = layout(3, steps=8, **TINY)
+    cell = entries[0]["cells"][0]  # vision only at 25%: 2 steps, no VTA
+    first = run_cell(cell, tmp_path / "old", all_cells(entries), progress=False)
+    write_table(3, entries, tmp_path / "old", tmp_path / "results", seeds=1)
+    fresh = tmp_path / "fresh"
+    assert restore_cells(3, fresh, tmp_path / "results", steps=8, log=lambda _: None, **TINY) == 1
+    assert json.loads((fresh / "cells" / f"{cell.key()}.json").read_text()) == first
+    again = write_table(3, entries, fresh, tmp_path / "results", seeds=1)  # the JSON keeps the cell
+    assert again["entries"][0]["finished"] and again["entries"][0]["successes"] == first["successes"]
+    assert restore_cells(3, fresh, tmp_path / "results", steps=8, log=lambda _: None, **TINY) == 0  # nothing twice
+    # A record of another recipe (here: other step counts) is stale and stays out.
+    assert restore_cells(3, tmp_path / "other", tmp_path / "results", steps=16, log=lambda _: None, **TINY) == 0
+    # A record whose definition no longer hashes to its key was edited: refused, loudly.
+    payload = json.loads((tmp_path / "results" / "table3.json").read_text())
+    payload["entries"][0]["cells"][0]["definition"]["steps"] = 3
+    (tmp_path / "results" / "table3.json").write_text(json.dumps(payload))
+    with pytest.raises(ValueError, match="edited"):
+        restore_cells(3, tmp_path / "edited", tmp_path / "results", steps=8, log=lambda _: None, **TINY)
 
 
 def test_markdown_comes_from_the_json_and_replaces_only_its_section(tmp_path):
