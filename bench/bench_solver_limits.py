@@ -9,6 +9,8 @@ Elliptic domes at E*t 800 N/m, 30 um noise, one core (BLAS limited to one thread
    augmented Lagrangian, a Newton polish of ADMM's support), of an interior-point method or of
    ADMM with per-vertex penalties needs anew, since R follows the frame's forces; beside them
    the median of cvxpy + Clarabel on one frame, so "20x Clarabel" reads as a number of solves.
+   Also the same matrix refactorised by QDLDL (an LDL^T, installed with cvxpy's OSQP) reusing
+   its symbolic analysis, as a per-frame refactorisation would: the sparse-Cholesky route.
 2. The ADMM floor, 400 vertices: for each class and sparsity weight the cold sweeps at every
    fixed penalty level of the ladder on four frames, the best level's median, and warm starts
    held at that level over the 16 frames (method "admm", in-solve balancing off): the warm
@@ -24,6 +26,7 @@ import time
 
 import common  # noqa: F401  (sets single-threaded BLAS before numpy loads)
 import numpy as np
+import qdldl
 import scipy.sparse as sp
 
 from fem import BubbleModel, elliptic_dome
@@ -76,10 +79,15 @@ def costs(n_vertices, rng):
     weights = sp.diags(np.repeat(2.0 ** rng.uniform(-16, -8, K.shape[0] // 3), 3))
     weighted = (sp.identity(K.shape[0]) + K @ weights @ K).tocsc()
     factor = milliseconds(lambda: spd_factor(weighted), 3)
+    ldl = qdldl.Solver(sp.triu(weighted, format="csc"))
+    reweighted = sp.triu(sp.identity(K.shape[0]) + K @ sp.diags(np.repeat(2.0 ** rng.uniform(-16, -8, K.shape[0] // 3), 3)) @ K,
+                         format="csc")
+    refactor = milliseconds(lambda: ldl.update(reweighted), 5)
     clarabel = clarabel_ms(model, observed, load, 1e-6)
     print(f"{model.n_vertices:5d} vertices ({K.shape[0]} dofs): ADMM sweep's complex solve {sweep:6.2f} ms, "
           f"solve with K {forward:6.2f} ms, factorisation of I + K R K {factor:7.1f} ms "
-          f"(= {factor / sweep:4.0f} sweeps' solves), cvxpy + Clarabel {clarabel:7.1f} ms "
+          f"(= {factor / sweep:4.0f} sweeps' solves), QDLDL refactorisation {refactor:7.1f} ms "
+          f"(= {refactor / sweep:4.0f}), cvxpy + Clarabel {clarabel:7.1f} ms "
           f"(= {clarabel / sweep:5.0f} sweeps' solves; 1/20 of it: {clarabel / 20:5.1f} ms)", flush=True)
 
 
