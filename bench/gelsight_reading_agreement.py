@@ -15,7 +15,7 @@ height map above the contact threshold, MuJoCo's wrench). Per task it prints:
   when it reads the GelSight contact points but MuJoCo's wrench (which half of the path costs).
 
 Run: ``python bench/gelsight_reading_agreement.py [--tasks Lift PullDrawer ...] [--episodes 3]
-[--oracle-wrench]`` (seeds from 0; each touching step renders and reads an image, about 80 ms).
+[--oracle-wrench] [--indentation force|penetration]`` (seeds from 0; each touching step renders and reads an image, about 80 ms).
 """
 
 import argparse
@@ -28,17 +28,21 @@ from policy.envs import TASKS
 from policy.rollout.episodes import make_env, run_episode
 from policy.student.student import StudentPolicy, student_environment
 from tactile.reading import TactileReading
+from tactile.sim.gelsight_sensing import INDENTATIONS
 
 
-def record(task: str, episodes: int, oracle_wrench: bool = False) -> tuple[np.ndarray, int]:
+def record(task: str, episodes: int, oracle_wrench: bool = False,
+           indentation: str = "force") -> tuple[np.ndarray, int]:
     """(K, 6) rows per touching pad reading over ``episodes`` student episodes (seeds from 0):
     oracle and GelSight normal force (N), oracle and GelSight point count, centroid distance
     (m, NaN when either has no points), deepest indentation (m); and the successes. With
-    ``oracle_wrench`` the student is given the GelSight points with MuJoCo's wrench."""
+    ``oracle_wrench`` the student is given the GelSight points with MuJoCo's wrench. ``indentation``:
+    what the rendered images show (`tactile.sim.gelsight_sensing`)."""
     path = f"data/policies/{task}/student"
     obs_mode, kwargs = student_environment(path, 1, "gelsight")
     env = make_env(task, obs_mode, **kwargs)
     world, rows = env.unwrapped, []
+    world._gelsight.indentation = indentation
     sensed_reading = type(world)._read_pad
 
     def read_both(self, index, rng):
@@ -66,14 +70,18 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=3)
     parser.add_argument("--oracle-wrench", action="store_true",
                         help="also run the episodes with GelSight points and MuJoCo's wrench")
+    parser.add_argument("--indentation", choices=INDENTATIONS, default="force",
+                        help="what the pads' images show: the gel law's indentation under MuJoCo's force "
+                             "(default) or MuJoCo's penetration of the box gel")
     args = parser.parse_args()
     torch.set_num_threads(1)
     print("| task | touching readings | normal force, oracle / GelSight median (N) | GelSight error, mean abs (N) "
           "| oracle N per mm of depth, median | points, oracle / GelSight median | centroid offset median (mm) | successes, GelSight | successes, GelSight points and MuJoCo's wrench |")
     print("|---|---|---|---|---|---|---|---|---|")
     for task in args.tasks:
-        rows, successes = record(task, args.episodes)
-        mixed = f"{record(task, args.episodes, oracle_wrench=True)[1]}/{args.episodes}" if args.oracle_wrench else ""
+        rows, successes = record(task, args.episodes, indentation=args.indentation)
+        mixed = (f"{record(task, args.episodes, oracle_wrench=True, indentation=args.indentation)[1]}/{args.episodes}"
+                 if args.oracle_wrench else "")
         rows = rows[rows[:, 2] > 0]  # the oracle sees contact
         if not len(rows):
             print(f"| {task} | 0 | | | | | | {successes}/{args.episodes} | {mixed} |")

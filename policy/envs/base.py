@@ -39,10 +39,11 @@ Observation (a dict; ``obs_mode="state"`` keeps only the first two keys):
   ``tactile_wrench`` (2, 6) N, N*m, left pad first.
 
 ``tactile_source="gelsight"`` (full mode only; the state mode rejects it) reads each pad through
-the sensor model instead of the ray-cast geometry (``tactile.sim.gelsight_sensing``): contact
-points from its rendered image against a reference image captured at every reset (on the gel
-plane, ``z = 0``), ``tactile_wrench`` from the wrench CNN; ``state``'s pad forces stay the
-simulator's.
+the sensor model instead of the ray-cast geometry (``tactile.sim.gelsight_sensing``): its image
+is rendered from the indentation the CNN's taxel gel would show under the simulator's force
+(``tactile.sim.gel_law``), contact points come from that image against a reference image
+captured at every reset (on the gel plane, ``z = 0``), ``tactile_wrench`` from the wrench CNN;
+``state``'s pad forces stay the simulator's.
 
 ``info`` carries ``is_success`` (plain data only, so the episode's infos compare and copy
 like any gymnasium info). In full mode ``env.unwrapped.readings`` holds the two pads'

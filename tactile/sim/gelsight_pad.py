@@ -246,7 +246,9 @@ class GelSightPad:
         self._rays_world = np.empty(self._directions.size)
         self._geom_ids = np.empty(len(grid), dtype=np.int32)
         self._distances = np.empty(len(grid))
-        self._cutoff = float(np.max(camera / self._directions[:, 2]))
+        # Rays reach a gel thickness beyond the gel plane: the height map needs only what lies
+        # below it, `surface_depths` also the gaps next to a contact.
+        self._cutoff = float(np.max((camera + self.config.geometry.gel_thickness) / self._directions[:, 2]))
 
     def pose(self, data: mujoco.MjData) -> np.ndarray:
         """(4, 4) float64: world_from_sensor at the current state."""
@@ -255,17 +257,21 @@ class GelSightPad:
         pose[:3, 3] = data.site_xpos[self.site_id]
         return pose
 
-    def height_map(self, data: mujoco.MjData) -> np.ndarray:
-        """(R, C) float64, m: indentation along each camera ray, clipped to [0, gel thickness]."""
+    def surface_depths(self, data: mujoco.MjData) -> np.ndarray:
+        """(R, C) float64, m: how far below the gel plane the first surface along each camera ray
+        lies (negative above it, -inf where the ray meets nothing up to a gel thickness above)."""
         rotation = data.site_xmat[self.site_id].reshape(3, 3)
         camera = self.config.camera_distance
         origin = data.site_xpos[self.site_id] - camera * rotation[:, 2]
         self._rays_world[:] = (self._directions @ rotation.T).ravel()
         mujoco.mj_multiRay(self.model, data, origin, self._rays_world, None, 1, self.body_id,
                            self._geom_ids, self._distances, None, len(self._distances), self._cutoff)
-        hit_z = np.where(self._distances >= 0, self._distances * self._directions[:, 2] - camera, 0.0)
-        depth = np.clip(-hit_z, 0.0, self.config.geometry.gel_thickness)
+        depth = np.where(self._distances >= 0, camera - self._distances * self._directions[:, 2], -np.inf)
         return depth.reshape(self.config.geometry.grid_shape)
+
+    def height_map(self, data: mujoco.MjData) -> np.ndarray:
+        """(R, C) float64, m: indentation along each camera ray, clipped to [0, gel thickness]."""
+        return np.clip(self.surface_depths(data), 0.0, self.config.geometry.gel_thickness)
 
     def wrench(self, data: mujoco.MjData) -> np.ndarray:
         """(6,) float64: force (N) and torque about the sensor origin (N*m) that contacts

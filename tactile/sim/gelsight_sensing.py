@@ -9,6 +9,13 @@ the contact mask from the image against the pad's reference image, up to ``num_p
 points drawn from it on the gel plane (sensor frame, m, ``z = 0``: an image alone gives no
 depth), and the shipped CNN's wrench through the linear adjustment.
 
+The indentation rendered (``indentation``): ``"force"`` (the default) the one the taxel gel the
+CNN learnt on would show under the simulator's normal force (`tactile.sim.gel_law`), or
+``"penetration"`` MuJoCo's penetration of the box gel as the rays see it. The environments' box
+gel sinks by an amount that depends on the pressed body's effective mass (about 7 N per mm on
+Lift's objects, 20-22 N/mm on the handles), so its penetration shows the CNN a force 1.4-4x too
+small on the handles; the taxel gel's law ties the depth to the force whatever is pressed.
+
 References: one per pad, an image of the untouched gel with its own sensor noise, captured by
 `capture_references` (the environments do so at every reset, the gripper open). A noise-free
 reference would not do: the detector's marker closing raises a noisy image by several grey
@@ -35,7 +42,11 @@ import numpy as np
 from tactile.gelsight.optics import OpticalConfig, render, render_reference
 from tactile.gelsight.pipeline import SENSOR, GelSightPipeline
 from tactile.reading import TactileReading
+from tactile.sim.gel_law import TaxelGelLaw
 from tactile.sim.gelsight_pad import GelSightPad
+from tactile.sim.gelsight_press import PRESS_PAD, PressConfig
+
+INDENTATIONS = ("force", "penetration")
 
 
 class GelSightSensing:
@@ -46,10 +57,16 @@ class GelSightSensing:
         optics: optical parameters of the rendering (default: the nominal Mini).
         pipeline: the image front end (default: the shipped CNN and adjustment in
             ``data/gelsight``, with the pads' geometry and ``num_points``).
+        indentation: ``"force"`` or ``"penetration"``, what the image shows (module docstring).
+        gel_law: the law ``"force"`` follows (default: the nominal law of the CNN's training
+            presses, `PRESS_PAD` pressed by the press indenter's mass).
     """
 
     def __init__(self, pads: Sequence[GelSightPad], optics: OpticalConfig | None = None,
-                 pipeline: GelSightPipeline | None = None):
+                 pipeline: GelSightPipeline | None = None, indentation: str = "force",
+                 gel_law: TaxelGelLaw | None = None):
+        if indentation not in INDENTATIONS:
+            raise ValueError(f"indentation: expected one of {INDENTATIONS}, got {indentation!r}")
         pads = tuple(pads)
         if not pads or not all(isinstance(pad, GelSightPad) for pad in pads):
             raise ValueError(f"pads: expected one or more GelSightPad, got {[type(p).__name__ for p in pads]}")
@@ -65,6 +82,8 @@ class GelSightSensing:
         self.pads = pads
         self.optics = optics or OpticalConfig()
         self.pipeline = pipeline
+        self.indentation = indentation
+        self.gel_law = gel_law or TaxelGelLaw.of_pad(PRESS_PAD, PressConfig().mass)
         self.references: tuple[np.ndarray, ...] | None = None  # (H, W, 3) uint8 per pad
         self._untouched_wrench: np.ndarray | None = None  # (6,) N, N*m
 
@@ -85,7 +104,23 @@ class GelSightSensing:
         ray-cast height map and the simulator's wrench on it (sensor noise drawn by ``rng``)."""
         self._check(index)
         pad = self.pads[index]
-        return render(pad.height_map(data), pad.wrench(data), pad.config.geometry, self.optics, rng)
+        wrench = pad.wrench(data)
+        return render(self.height_map(index, data, wrench), wrench, pad.config.geometry, self.optics, rng)
+
+    def height_map(self, index: int, data: mujoco.MjData, wrench: np.ndarray | None = None) -> np.ndarray:
+        """(R, C) m: the indentation pad ``index``'s image shows at the current state (``wrench``,
+        (6,) N, N*m on the pad in its frame, is read from ``data`` when None). With ``"force"``
+        the surface the rays see is moved along the pad normal until the gel law carries the
+        simulator's normal force; where the rays see no penetration the gel is untouched."""
+        pad = self.pads[index]
+        geometry = pad.config.geometry
+        depths = pad.surface_depths(data)
+        if self.indentation == "penetration" or not np.any(depths > pad.config.contact_threshold):
+            return np.clip(depths, 0.0, geometry.gel_thickness)
+        wrench = pad.wrench(data) if wrench is None else wrench
+        pitch = geometry.ray_stride * geometry.metres_per_pixel
+        indentation = self.gel_law.indentation_for_force(depths, -float(wrench[2]), pitch)
+        return np.minimum(indentation, geometry.gel_thickness)
 
     def read(self, index: int, data: mujoco.MjData, rng: np.random.Generator) -> TactileReading:
         """Pad ``index``'s reading at the current state: its rendered image against its reference.

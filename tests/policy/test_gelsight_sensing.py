@@ -17,6 +17,7 @@ from policy.envs.robot import RobotConfig, default_pad_config
 from tactile.gelsight.contact import iou, true_mask_image
 from tactile.gelsight.optics import OpticalConfig, render_reference
 from tactile.gelsight.pipeline import GelSightPipeline
+from tactile.sim.gelsight_sensing import GelSightSensing
 
 SEED = 0  # the scripted Lift grasp of seed 0 touches both pads from step 35 and succeeds at step 57
 CONTACT_STEP = 35
@@ -47,7 +48,7 @@ def _centroid(mask: np.ndarray) -> np.ndarray:
 def episode():
     """The scripted Lift episode of ``SEED`` with the GelSight source and every contact pixel:
     per step after the reset, the observation, each pad's GelSight mask (from its points) and
-    its oracle mask (the ray-cast height map above the contact threshold, at image pixels)."""
+    the mask of the indentation its image shows (above the contact threshold, at image pixels)."""
     env = gym.make(env_id("Lift"), tactile_source="gelsight", robot=EVERY_PIXEL)
     task = env.unwrapped
     policy = scripted_policy(env)
@@ -57,7 +58,8 @@ def episode():
         obs, _, terminated, truncated, info = env.step(policy(obs))
         done = terminated or truncated
         gelsight = [_pixel_mask(reading.points) for reading in task.readings]
-        oracle = [true_mask_image(pad.height_map(task.data) > PAD.contact_threshold, GEOMETRY) for pad in task.pads]
+        oracle = [true_mask_image(task._gelsight.height_map(i, task.data) > PAD.contact_threshold, GEOMETRY)
+                  for i in range(len(task.pads))]
         steps.append((obs, gelsight, oracle))
     assert info["is_success"]
     return task, steps
@@ -70,14 +72,13 @@ def test_the_contact_region_is_the_oracles(episode):
     overlap = np.array([iou(g, o) for g, o in frames])
     free = np.array([iou(~g, ~o) for g, o in frames])
     precision = np.array([(g & o).sum() / g.sum() for g, o in frames])
-    # The bulb's 28 mm sphere covers 94% of the pad once gripped (65-70% at the first touch), so
-    # a mask of the whole pad would score an IoU of 0.94: the untouched corners and the points'
-    # precision are what tell a detector from it. Measured (seed 0): IoU 0.950-0.972, precision
-    # 0.997-0.998 (the detector's mask lies inside the oracle's, shrunk at the rim by its
-    # erosion), IoU of the untouched regions 0.53-0.94 (the whole-pad mask: 0).
+    # The bulb's 28 mm sphere, indented as the taxel gel would be under MuJoCo's force, covers
+    # 28-31% of the pad at the first touch and 48-49% once gripped at 15 N. Measured (seed 0):
+    # IoU 0.940-0.953, precision 0.986-0.997 (the detector's mask lies inside the shown one,
+    # shrunk at the rim by its erosion), IoU of the untouched regions 0.946-0.976.
     assert overlap.min() > 0.93
-    assert precision.min() > 0.99
-    assert free.min() > 0.4
+    assert precision.min() > 0.98
+    assert free.min() > 0.9
     # Where the contact lies: the masks' centroids (m, sensor frame) agree to 0.2 mm (measured
     # 0.02-0.19 mm; the detector's lies 0.1-0.15 mm further along +y in the hold, its shading
     # rim being lopsided under the lights). The first touch is 0.85 mm off the pad's centre
@@ -118,26 +119,37 @@ def test_the_normal_force_agrees_with_the_simulators(episode):
     pressed = force > 0.5
     assert pressed.sum() >= 40
     assert np.all(cnn[pressed] < 0)
-    # Held at the gripper's full force (15 N) the CNN reads 22-24 N. The grasp lies outside its
-    # training presses (0.3-6 N, contacts over part of the pad, on the taxel gel whose force
-    # follows the indented volume; the environments' box gel does not), so only the rough
-    # magnitude is asked for; at the first touch (5.5-6.5 N) it reads 22 N already.
+    # Held at the gripper's full force (15 N) the CNN reads 0.92-0.95 of it, at the first touch
+    # (5.5 and 6.5 N) 6.2 and 7.2 N: the image shows the taxel gel's indentation under MuJoCo's
+    # force, which is what the CNN learnt, though 15 N lies beyond its training presses (0.3-6 N).
     hold = force > 0.95 * force.max()
     ratio = -cnn[hold] / force[hold]
     assert hold.sum() >= 20
-    assert np.all((ratio > 0.5) & (ratio < 2.0))  # measured 1.48-1.61
+    assert np.all((ratio > 0.8) & (ratio < 1.2))
+    # MuJoCo's own penetration of the box gel (about 7 N per mm on this bulb) shows the CNN a
+    # grasp deeper than the taxel gel's at that force: it read 22-24 N there (1.48-1.61x).
+    task, _ = episode
+    penetration = GelSightSensing(task.pads, indentation="penetration")
+    penetration.capture_references(np.random.default_rng(0))
+    for pad in range(len(task.pads)):
+        read = -penetration.read(pad, task.data, np.random.default_rng(1)).wrench[2]
+        assert read > 1.3 * task.pads[pad].wrench(task.data)[2] * -1.0
 
 
 def test_the_wrench_is_the_cnns_on_the_pads_image(episode):
     task, steps = episode
     # The grasp's last state read again with other sensor noise: the same wrench to within the
-    # noise's effect (measured over 10 frames: at most 0.26 N along z, 0.07 N across), where the
-    # simulator's differs from it by 8 N along z.
+    # noise's effect (measured: at most 0.05 N), and exactly the pipeline's reading of the pad's
+    # rendered image (the simulator's wrench differs from it by about 1 N along z).
     rng = np.random.default_rng(3)
+    sensing = task._gelsight
     for pad, reading in enumerate(task.readings):
-        again = task._gelsight.read(pad, task.data, rng)
+        again = sensing.read(pad, task.data, rng)
         np.testing.assert_allclose(again.wrench[:3], reading.wrench[:3], atol=0.5)
-        assert abs(task.pads[pad].wrench(task.data)[2] - reading.wrench[2]) > 4.0
+        first, second = np.random.default_rng(4), np.random.default_rng(4)
+        image = sensing.image(pad, task.data, second)
+        expected = sensing.pipeline.read(image, sensing.references[pad], second).wrench
+        np.testing.assert_array_equal(sensing.read(pad, task.data, first).wrench, expected)
     # An untouched pad reads the shipped CNN's response to an image equal to its reference.
     pipeline = GelSightPipeline.from_files(geometry=GEOMETRY)
     reference = render_reference(GEOMETRY, OpticalConfig(), np.random.default_rng(7))
