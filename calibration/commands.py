@@ -49,10 +49,11 @@ def default_rows(n_frames: int, count: int, reference_frames) -> list[int]:
 
 
 def add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of ``tars calibrate``; the fit's and the flow's settings are the fields of
-    `calibration.bubble.CalibrationConfig` and `tactile.bubble.FlowConfig`."""
+    """Arguments of ``tars calibrate``; the fit's, the flow's and the lifting's settings are the
+    fields of `calibration.bubble.CalibrationConfig`, `tactile.bubble.FlowConfig` and
+    `tactile.bubble.LiftConfig`."""
     from calibration.bubble import CalibrationConfig
-    from tactile.bubble import FlowConfig
+    from tactile.bubble import FlowConfig, LiftConfig
 
     parser.add_argument("recordings", nargs="+", type=Path, help="recording directories (punyo-press layout)")
     parser.add_argument("--sensor", required=True, type=Path, help="sensor description JSON")
@@ -65,13 +66,14 @@ def add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
     add_config_arguments(parser.add_argument_group("fit (CalibrationConfig)"), CalibrationConfig,
                          exclude=("reference_frames",))
     add_config_arguments(parser.add_argument_group("optical flow (FlowConfig)"), FlowConfig, prefix="flow-")
+    add_config_arguments(parser.add_argument_group("lifting to 3D (LiftConfig)"), LiftConfig, prefix="lift-")
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
     """Fit a bubble calibration, write it, print the fit report."""
     from calibration.bubble import CalibrationConfig, calibrate
     from calibration.bubble_estimates import estimate_recording
-    from tactile.bubble import FlowConfig, FrontEndConfig, load_sensor, open_recording
+    from tactile.bubble import FlowConfig, FrontEndConfig, LiftConfig, load_sensor, open_recording
     from tactile.commands import check_output_file
 
     check_output_file(args.out)
@@ -81,7 +83,8 @@ def run_calibrate(args: argparse.Namespace) -> int:
         recording.check_fits(description)
     reference = tuple(parse_rows(args.reference_frames))
     config = config_from_arguments(CalibrationConfig, args, reference_frames=reference)
-    front_end = FrontEndConfig(flow=config_from_arguments(FlowConfig, args, prefix="flow-"))
+    front_end = FrontEndConfig(flow=config_from_arguments(FlowConfig, args, prefix="flow-"),
+                               lift=config_from_arguments(LiftConfig, args, prefix="lift-"))
     if args.frames is None:
         share = max(config.max_frames // len(recordings), 1)
         rows = [default_rows(r.n_frames, share, reference) for r in recordings]

@@ -4,6 +4,7 @@ The umask 0o027 tells the right mode (0640) apart from ``mkstemp``'s owner-only 
 a hard-coded 0644; folders must be 0750.
 """
 
+import json
 import os
 import stat
 from pathlib import Path
@@ -59,7 +60,10 @@ def test_bubble_commands_write_plain_modes(tmp_path, umask):
         "--width", 40, "--height", 30, "--frame-every", 100)
     run("calibrate", recording, "--sensor", sensor, "--out", tmp_path / "cal" / "calibration.json",
         "--frames", "4:20:4", "--flow-scale", 1, "--stiffness-steps", 2, "--poisson-grid", 0.5,
-        "--sparsity-scales-m", 0, "--refine-steps", 0, "--min-frames", 2, "--min-contact-frames", 2)
+        "--sparsity-scales-m", 0, "--refine-steps", 0, "--min-frames", 2, "--min-contact-frames", 2,
+        "--lift-window", 2)
+    written = json.loads((tmp_path / "cal" / "calibration.json").read_text())
+    assert written["front_end"]["lift"]["window"] == 2 and written["front_end"]["flow"]["scale"] == 1
     run("estimate", recording, "--sensor", sensor, "--calibration", DATA / "calibrations" / "sim-bubble.json",
         "--out", tmp_path / "estimate")
     assert (tmp_path / "sim" / "sim-sphere-0" / "frames.csv").is_file()
