@@ -109,7 +109,7 @@ class Cell:
 
     def training_definition(self) -> dict:
         """What shapes the student run, its step count aside (Table III snapshots share a run)."""
-        config = asdict(self.student_config())
+        config = self.student_config().definition()
         config.pop("steps")
         return {"format": CELL_FORMAT, "method": get_method(self.method).to_dict(), "task": self.task,
                 "teacher": teacher_identity(self.teacher_path), "vta": self.vta_definition(), "student": config}

@@ -72,6 +72,10 @@ class StudentConfig:
         modality_flags: points carry the [tactile, visual] one-hot (False: all read as visual; the
             VA and PN+MLP baselines).
         touch: the student reads the pads' contact points and forces (False: vision only).
+        auxiliary_weight: weight of an auxiliary loss beside the mixture's: a head on the cloud
+            code regresses the object's and the goal's positions relative to the TCP
+            (`policy.student.inputs.auxiliary_targets`, privileged, read in training only; the
+            student never acts on it). 0: off, as in the TARS code.
     """
 
     steps: int = 20_000
@@ -93,6 +97,11 @@ class StudentConfig:
     threads: int = 1
     modality_flags: bool = True
     touch: bool = True
+    auxiliary_weight: float = 0.0
+
+    # Fields added after the paper's tables were first run, with the value that leaves a run as
+    # it was: `definition` leaves them out at that value, so cached table cells keep their keys.
+    ADDED_FIELDS = {"auxiliary_weight": 0.0}
 
     def __post_init__(self):
         from policy.student.inputs import student_cloud
@@ -110,6 +119,9 @@ class StudentConfig:
                              f"got {self.seed!r}")
         if not self.learning_rate > 0:
             raise ValueError(f"learning_rate: expected > 0, got {self.learning_rate!r}")
+        if isinstance(self.auxiliary_weight, bool) or not isinstance(self.auxiliary_weight, (int, float)) \
+                or not (np.isfinite(self.auxiliary_weight) and self.auxiliary_weight >= 0):
+            raise ValueError(f"auxiliary_weight: expected a finite weight >= 0, got {self.auxiliary_weight!r}")
         if self.learning_starts > self.buffer_size:
             raise ValueError(f"learning_starts: expected at most buffer_size={self.buffer_size}, got "
                              f"{self.learning_starts}")
@@ -117,10 +129,15 @@ class StudentConfig:
 
     def network_config(self):
         from policy.networks.vtp import VTPConfig
-        from policy.student.inputs import PROPRIO_DIM
+        from policy.student.inputs import AUXILIARY_DIM, PROPRIO_DIM
 
         return VTPConfig(proprio_dim=PROPRIO_DIM, hidden=tuple(self.hidden), components=self.components,
-                         scale_floor=self.scale_floor)
+                         scale_floor=self.scale_floor, auxiliary_outputs=AUXILIARY_DIM if self.auxiliary_weight else 0)
+
+    def definition(self) -> dict:
+        """The settings as a table cell's hash covers them (`ADDED_FIELDS` at their neutral value
+        left out)."""
+        return {k: v for k, v in asdict(self).items() if not (k in self.ADDED_FIELDS and v == self.ADDED_FIELDS[k])}
 
     @classmethod
     def from_dict(cls, data: dict) -> "StudentConfig":
@@ -137,20 +154,25 @@ def beta_at(config: StudentConfig, steps: int, updates: int) -> float:
 
 class StudentBuffer:
     """Ring buffer of student inputs and teacher labels (``capacity`` samples of a cloud of
-    ``points`` rows); points and features are kept as float16."""
+    ``points`` rows), and ``auxiliary_dim`` auxiliary targets per sample when above 0; points
+    and features are kept as float16."""
 
-    def __init__(self, capacity: int, points: int, proprio_dim: int, action_dim: int):
+    def __init__(self, capacity: int, points: int, proprio_dim: int, action_dim: int, auxiliary_dim: int = 0):
         self.arrays = {"points": np.zeros((capacity, points, 3), np.float16),
                        "features": np.zeros((capacity, points, 3), np.float16),
                        "mask": np.zeros((capacity, points), bool),
                        "proprio": np.zeros((capacity, proprio_dim), np.float32),
                        "actions": np.zeros((capacity, action_dim), np.float32)}
+        if auxiliary_dim:
+            self.arrays["auxiliary"] = np.zeros((capacity, auxiliary_dim), np.float32)
         self.capacity, self.size, self.next = capacity, 0, 0
 
-    def add(self, inputs: dict, action: np.ndarray) -> None:
+    def add(self, inputs: dict, action: np.ndarray, auxiliary: np.ndarray | None = None) -> None:
         for key, value in inputs.items():
             self.arrays[key][self.next] = value
         self.arrays["actions"][self.next] = action
+        if "auxiliary" in self.arrays:
+            self.arrays["auxiliary"][self.next] = auxiliary
         self.next = (self.next + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
@@ -202,7 +224,7 @@ def train_student(task: str, config: StudentConfig, out, teacher: str, vta: str 
     from policy.policies import load_policy
     from policy.rollout.episodes import make_env
     from policy.student.affordance import AffordanceModel
-    from policy.student.inputs import student_cloud
+    from policy.student.inputs import auxiliary_targets, student_cloud
     from policy.student.student import StudentNetworkPolicy
     from tactile.progress import progress_bar
 
@@ -217,7 +239,7 @@ def train_student(task: str, config: StudentConfig, out, teacher: str, vta: str 
     student = StudentNetworkPolicy(network, affordance, deterministic=not config.sample, seed=config.seed,
                                    modality_flags=config.modality_flags, touch=config.touch)
     buffer = StudentBuffer(config.buffer_size, student_cloud(config.points).num_points, network_config.proprio_dim,
-                           network_config.action_dim)
+                           network_config.action_dim, network_config.auxiliary_outputs)
     rng = np.random.default_rng(config.seed)
     identity = {"task": task, "teacher": teacher, "vta": vta}
     if resume:
@@ -244,7 +266,7 @@ def train_student(task: str, config: StudentConfig, out, teacher: str, vta: str 
             state["episodes"] += 1
         inputs = student.inputs(observation)
         label = np.asarray(expert(observation), dtype=np.float64)
-        buffer.add(inputs, label)
+        buffer.add(inputs, label, auxiliary_targets(observation) if config.auxiliary_weight else None)
         beta = beta_at(config, state["steps"], state["updates"])
         action = label if rng.random() < beta else student.act(inputs)
         observation, _, terminated, truncated, info = env.step(action)
@@ -256,7 +278,7 @@ def train_student(task: str, config: StudentConfig, out, teacher: str, vta: str 
             if not state["normalised"]:
                 network.set_normalisation(torch.as_tensor(buffer.arrays["proprio"][:buffer.size]))
                 state["normalised"] = True
-            losses.append(_update(network, optimiser, buffer.sample(rng, config.batch_size)))
+            losses.append(_update(network, optimiser, buffer.sample(rng, config.batch_size), config.auxiliary_weight))
             state["updates"] += 1
         bar.update(1)
         if state["steps"] % config.eval_every == 0 or state["steps"] == config.steps:
@@ -283,18 +305,23 @@ def train_student(task: str, config: StudentConfig, out, teacher: str, vta: str 
     return state
 
 
-def _update(network, optimiser, batch: dict) -> float:
-    """One Adam step on the mixture's negative log-likelihood of the teacher's actions."""
+def _update(network, optimiser, batch: dict, auxiliary_weight: float = 0.0) -> float:
+    """One Adam step on the mixture's negative log-likelihood of the teacher's actions, plus
+    ``auxiliary_weight`` times the auxiliary head's mean squared error when above 0; returns the
+    negative log-likelihood."""
     import torch
 
     network.train()
-    mixture = network(batch["points"], batch["features"], batch["mask"], batch["proprio"])
-    loss = -mixture.log_prob(batch["actions"]).mean()
+    code = network.encoder(batch["points"], batch["features"], batch["mask"])
+    nll = -network.mixture(code, batch["proprio"]).log_prob(batch["actions"]).mean()
+    loss = nll
+    if auxiliary_weight:
+        loss = nll + auxiliary_weight * (network.auxiliary(code) - batch["auxiliary"]).square().mean()
     optimiser.zero_grad()
     loss.backward()
     torch.nn.utils.clip_grad_norm_(network.parameters(), 1.0)
     optimiser.step()
-    return loss.item()
+    return nll.item()
 
 
 def _save_student(out: Path, network, config: StudentConfig, state: dict, affordance, vta) -> None:

@@ -44,6 +44,8 @@ class VTPConfig:
         hidden: widths of the MLP on [cloud code, proprioception].
         components: Gaussians in the action mixture.
         scale_floor: smallest standard deviation of a component (action units).
+        auxiliary_outputs: width of an auxiliary head on the cloud code (0: none), trained on
+            privileged targets and never used to act (`policy.learn.dagger`).
     """
 
     proprio_dim: int = 23
@@ -53,8 +55,12 @@ class VTPConfig:
     hidden: tuple = (512, 512, 512)
     components: int = 8
     scale_floor: float = 0.02
+    auxiliary_outputs: int = 0
 
     def __post_init__(self):
+        if isinstance(self.auxiliary_outputs, bool) or not isinstance(self.auxiliary_outputs, int) \
+                or self.auxiliary_outputs < 0:
+            raise ValueError(f"auxiliary_outputs: expected a non-negative integer, got {self.auxiliary_outputs!r}")
         for name in ("proprio_dim", "action_dim", "latent", "components"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -136,6 +142,8 @@ class VTPNetwork(nn.Module):
     Args of ``forward``: points (B, N, 3) float32 normalised xyz, features (B, N, 3) float32,
     mask (B, N) bool (True on real points), proprio (B, proprio_dim) float32 raw
     proprioception (normalised inside with the stored ``proprio_mean`` / ``proprio_std``).
+    ``forward`` is `mixture` of the encoder's code; `auxiliary` reads the same code (B,
+    auxiliary_outputs) when the config asks for the head.
     """
 
     def __init__(self, config: VTPConfig):
@@ -145,6 +153,8 @@ class VTPNetwork(nn.Module):
         self.trunk = _layers(config.hidden, config.latent + config.proprio_dim, last_plain=False)
         k, a = config.components, config.action_dim
         self.head = nn.Linear(config.hidden[-1], k * (1 + 2 * a))
+        if config.auxiliary_outputs:
+            self.auxiliary_head = nn.Linear(config.latent, config.auxiliary_outputs)
         self.register_buffer("proprio_mean", torch.zeros(config.proprio_dim))
         self.register_buffer("proprio_std", torch.ones(config.proprio_dim))
 
@@ -154,7 +164,16 @@ class VTPNetwork(nn.Module):
         self.proprio_std.copy_(proprio.std(0).clamp_min(1e-3))
 
     def forward(self, points, features, mask, proprio) -> Mixture:
-        code = self.encoder(points, features, mask)
+        return self.mixture(self.encoder(points, features, mask), proprio)
+
+    def auxiliary(self, code: torch.Tensor) -> torch.Tensor:
+        """(B, auxiliary_outputs) the auxiliary head on the cloud code (B, latent)."""
+        if not self.config.auxiliary_outputs:
+            raise ValueError("auxiliary: this network has no auxiliary head (auxiliary_outputs 0)")
+        return self.auxiliary_head(code)
+
+    def mixture(self, code: torch.Tensor, proprio: torch.Tensor) -> Mixture:
+        """The action mixture from the cloud code (B, latent) and raw proprioception."""
         proprio = (proprio - self.proprio_mean) / self.proprio_std
         out = self.head(self.trunk(torch.cat([code, proprio], dim=-1)))
         k, a = self.config.components, self.config.action_dim

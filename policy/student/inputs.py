@@ -76,6 +76,18 @@ def normalised_points(observation: dict) -> np.ndarray:
                                observation["cloud_mask"])
 
 
+AUXILIARY_DIM = 6  # auxiliary targets: the object's and the goal's positions relative to the TCP
+
+
+def auxiliary_targets(observation: dict) -> np.ndarray:
+    """(AUXILIARY_DIM,) float32 privileged targets of the student's auxiliary head (training
+    only): object - TCP and goal - TCP positions from the ``state``, divided by POINT_SCALE."""
+    state = np.asarray(observation["state"])
+    tcp = state[STATE["tcp_pos"]]
+    return (np.concatenate([state[STATE["object_pos"]] - tcp, state[STATE["goal"]] - tcp]) / POINT_SCALE
+            ).astype(np.float32)
+
+
 def without_touch(observation: dict) -> dict:
     """``observation`` as a vision-only robot would have it: the cloud's tactile rows masked out
     (empty slots) and the pads' wrenches zero."""

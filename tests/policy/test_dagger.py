@@ -145,3 +145,51 @@ def test_the_paper_configuration_runs_at_tiny_scale():
                                    AffordanceModel("hindsight"))
     action = student(observation)
     assert action.shape == (5,) and np.all(np.abs(action) <= 1)
+
+
+def test_the_auxiliary_head_learns_where_the_object_and_goal_are(tmp_path):
+    """With ``auxiliary_weight`` the buffer holds the privileged targets of every visited state
+    and the head on the cloud code is trained on them; the student still acts from the mixture."""
+    from policy.envs.base import STATE
+    from policy.learn.dagger import _update
+    from policy.networks.vtp import VTPNetwork
+    from policy.rollout.episodes import make_env
+    from policy.student.inputs import AUXILIARY_DIM, POINT_SCALE, auxiliary_targets, student_cloud
+
+    observation, _ = make_env("PickPlace", "full", cloud=student_cloud(160)).reset(seed=3)
+    state = observation["state"]
+    target = auxiliary_targets(observation)
+    np.testing.assert_allclose(target[:3] * POINT_SCALE, state[STATE["object_pos"]] - state[STATE["tcp_pos"]], atol=1e-6)
+    np.testing.assert_allclose(target[3:] * POINT_SCALE, state[STATE["goal"]] - state[STATE["tcp_pos"]], atol=1e-6)
+
+    config = StudentConfig(steps=40, eval_every=40, auxiliary_weight=1.0, **TINY)
+    assert config.network_config().auxiliary_outputs == AUXILIARY_DIM
+    assert "auxiliary_weight" not in StudentConfig(**TINY).definition()  # old cells keep their keys
+    assert StudentConfig(**TINY).network_config().auxiliary_outputs == 0
+    train_student("PickPlace", config, tmp_path / "run", "scripted", progress=False)
+    # The run's checkpointed buffer holds the targets beside the inputs, and the head, trained
+    # through the same update, fits a fixed batch of them.
+    archive = np.load(tmp_path / "run" / "checkpoint" / "buffer.npz")
+    assert archive["auxiliary"].shape[1] == AUXILIARY_DIM and np.abs(archive["auxiliary"][:40]).sum() > 0
+    torch.manual_seed(0)
+    network = VTPNetwork(config.network_config())
+    optimiser = torch.optim.Adam(network.parameters(), lr=1e-3)
+    buffer = StudentBuffer(40, 160, config.network_config().proprio_dim, 5, AUXILIARY_DIM)
+    for key in buffer.arrays:
+        buffer.arrays[key][...] = archive[key][:40]
+    buffer.size = 40
+    batch = buffer.sample(np.random.default_rng(0), 32)
+
+    def auxiliary_error():
+        with torch.no_grad():
+            code = network.encoder(batch["points"], batch["features"], batch["mask"])
+            return float((network.auxiliary(code) - batch["auxiliary"]).square().mean())
+
+    before = auxiliary_error()
+    for _ in range(60):
+        _update(network, optimiser, batch, auxiliary_weight=1.0)
+    assert auxiliary_error() < 0.2 * before
+    with pytest.raises(ValueError, match="auxiliary"):
+        VTPNetwork(StudentConfig(**TINY).network_config()).auxiliary(torch.zeros(1, 256))
+    with pytest.raises(ValueError, match="auxiliary_weight"):
+        StudentConfig(auxiliary_weight=-1.0)
