@@ -13,6 +13,10 @@ import gymnasium
 
 TASKS = {"Lift": ("LiftEnv", 120), "PickPlace": ("PickPlaceEnv", 250),
          "PullDrawer": ("PullDrawerEnv", 150), "OpenDoor": ("OpenDoorEnv", 150)}
+# Each task's world version: raise it with any change to the task's world (scene, physics,
+# control, reward, success, observations). The paper's table cells carry it in their keys
+# (`policy.experiments.cells`), so results from an older world are never read back as current.
+WORLD_VERSIONS = {"Lift": 1, "PickPlace": 1, "PullDrawer": 1, "OpenDoor": 1}
 
 
 def env_id(task: str) -> str:

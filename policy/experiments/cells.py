@@ -105,14 +105,16 @@ class Cell:
         config = self.vta_config()
         if config is None:
             return None
-        return {"task": self.task, "teacher": teacher_identity(self.teacher_path), "config": asdict(config)}
+        return {"task": self.task, **world_entry(self.task), "teacher": teacher_identity(self.teacher_path),
+                "config": asdict(config)}
 
     def training_definition(self) -> dict:
         """What shapes the student run, its step count aside (Table III snapshots share a run)."""
         config = self.student_config().definition()
         config.pop("steps")
         return {"format": CELL_FORMAT, "method": get_method(self.method).to_dict(), "task": self.task,
-                "teacher": teacher_identity(self.teacher_path), "vta": self.vta_definition(), "student": config}
+                **world_entry(self.task), "teacher": teacher_identity(self.teacher_path), "vta": self.vta_definition(),
+                "student": config}
 
     def definition(self) -> dict:
         """Everything the cell's result depends on (what its hash covers)."""
@@ -172,6 +174,15 @@ def _source_relative(path) -> str:
         return str(Path(path).resolve().relative_to(shipped_data_dir().parent))
     except ValueError:
         return portable_path(path)
+
+
+def world_entry(task: str) -> dict:
+    """``{"world": version}`` of ``task``'s world (`policy.envs.WORLD_VERSIONS`) for a definition;
+    empty at version 1, the world of the first cells, so that their keys stay."""
+    from policy.envs import WORLD_VERSIONS
+
+    version = WORLD_VERSIONS[task]
+    return {} if version == 1 else {"world": version}
 
 
 def snapshot_steps(cell: Cell, cells) -> list[int]:

@@ -86,6 +86,18 @@ def test_a_cell_key_covers_its_whole_definition(tmp_path):
         cell.training_definition())
 
 
+def test_a_new_world_version_makes_new_cells_and_vtas(monkeypatch):
+    from policy import envs
+
+    cell = Cell("tars", "Lift", **TINY)
+    other_task = Cell("tars", "PullDrawer", **TINY)
+    before = cell.key(), definition_hash(cell.vta_definition()), other_task.key()
+    monkeypatch.setitem(envs.WORLD_VERSIONS, "Lift", 2)
+    assert cell.definition()["world"] == 2 and cell.vta_definition()["world"] == 2
+    assert cell.key() != before[0] and definition_hash(cell.vta_definition()) != before[1]
+    assert other_task.key() == before[2]  # the other tasks' cells stay
+
+
 def test_the_tables_lay_out_the_papers_cells():
     one = layout(1)
     assert len(one) == 20 and {e["column"] for e in one} == {"Lift", "PickPlace", "PullDrawer", "OpenDoor"}
