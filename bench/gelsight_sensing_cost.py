@@ -6,7 +6,7 @@ timed), one thread for torch, OpenCV and BLAS. Steps split into those where a pa
 object (the GelSight source renders and reads its image) and those where none does (it reads
 the pads' references, nothing rendered). Then, at every touching step of the GelSight episodes,
 one pad's reading is taken apart: ray casting and the simulator's wrench (as the oracle does),
-rendering, contact extraction (marker closing and gel height, mask, points) and the CNN with
+the gel law's indentation under that force (`tactile.sim.gel_law`), rendering, contact extraction (marker closing and gel height, mask, points) and the CNN with
 the adjustment.
 
 Run: ``python bench/gelsight_sensing_cost.py [--episodes 3] [--seed 0]``.
@@ -27,7 +27,7 @@ from tactile.gelsight.contact import contact_mask, mask_points, prepare_pair
 from tactile.gelsight.optics import render
 
 SOURCES = ("oracle", "gelsight")
-PARTS = ("rays and wrench", "render", "extraction", "CNN and adjustment")
+PARTS = ("rays and wrench", "gel law", "render", "extraction", "CNN and adjustment")
 
 
 def _ms(function, *args) -> tuple[float, object]:
@@ -42,7 +42,8 @@ def pad_parts(task, index: int, rng: np.random.Generator) -> list[float]:
     same calls `GelSightSensing.read` makes through `GelSightPipeline.read`."""
     sensing, pad, data = task._gelsight, task.pads[index], task.data
     pipeline, reference = sensing.pipeline, sensing.references[index]
-    rays, (height, load) = _ms(lambda: (pad.height_map(data), pad.wrench(data)))
+    rays, (depths, load) = _ms(lambda: (pad.surface_depths(data), pad.wrench(data)))
+    law, height = _ms(sensing.shown_indentation, index, depths, load)
     rendering, image = _ms(lambda: render(height, load, pad.config.geometry, sensing.optics, rng))
 
     def extract():
@@ -53,7 +54,7 @@ def pad_parts(task, index: int, rng: np.random.Generator) -> list[float]:
     extraction, (prepared, _) = _ms(extract)
     cnn, _ = _ms(lambda: pipeline.adjustment.apply(
         pipeline.model.predict(image[None], reference[None], binned_heights=prepared.binned_height[None])[0]))
-    return [rays, rendering, extraction, cnn]
+    return [rays, law, rendering, extraction, cnn]
 
 
 def run(source: str, episodes: int, seed: int, parts: list | None = None) -> tuple[list, list]:

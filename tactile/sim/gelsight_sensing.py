@@ -113,11 +113,15 @@ class GelSightSensing:
         the surface the rays see is moved along the pad normal until the gel law carries the
         simulator's normal force; where the rays see no penetration the gel is untouched."""
         pad = self.pads[index]
+        return self.shown_indentation(index, pad.surface_depths(data), pad.wrench(data) if wrench is None else wrench)
+
+    def shown_indentation(self, index: int, depths: np.ndarray, wrench: np.ndarray) -> np.ndarray:
+        """`height_map` from pad ``index``'s surface depths (R, C) m (`GelSightPad.surface_depths`)
+        and the simulator's wrench on it (6,) N, N*m."""
+        pad = self.pads[index]
         geometry = pad.config.geometry
-        depths = pad.surface_depths(data)
         if self.indentation == "penetration" or not np.any(depths > pad.config.contact_threshold):
             return np.clip(depths, 0.0, geometry.gel_thickness)
-        wrench = pad.wrench(data) if wrench is None else wrench
         pitch = geometry.ray_stride * geometry.metres_per_pixel
         indentation = self.gel_law.indentation_for_force(depths, -float(wrench[2]), pitch)
         return np.minimum(indentation, geometry.gel_thickness)
