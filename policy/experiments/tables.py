@@ -177,27 +177,28 @@ def entry_result(entry: dict, root) -> dict:
 
 
 def restore_cells(table: int, root, results, seeds: int = 1, log=print, **cell_settings) -> int:
-    """Write back into ``root/cells`` the finished cells that ``results/table<N>.json`` records
-    and ``root`` lacks (a fresh clone, a cache lost or made elsewhere), so that the table resumes
-    from what it records instead of rerunning those cells or dropping them from the JSON. Only a
-    record whose key is one of the table's current cells comes back (its definition is hashed
-    again, so a changed method or recipe makes it stale). Returns how many came back."""
-    path = Path(results) / f"table{table}.json"
-    if not path.is_file():
-        return 0
+    """Write back into ``root/cells`` the finished cells of ``table`` that any
+    ``results/table<N>.json`` records (tables share cells) and ``root`` lacks (a fresh clone, a
+    cache lost or made elsewhere), so that the table resumes from what is recorded instead of
+    rerunning those cells or dropping them from its JSON. Only a record whose key is one of the
+    table's current cells comes back (its definition is hashed again, so a changed method or
+    recipe makes it stale). Returns how many came back."""
     current = {cell.key() for cell in all_cells(layout(table, seeds, **cell_settings))}
     restored = 0
-    for entry in json.loads(path.read_text())["entries"]:
-        for record in entry.get("cells", []):
-            target = Path(root) / "cells" / f"{record['key']}.json"
-            if record["key"] not in current or target.is_file():
-                continue
-            if definition_hash(record["definition"]) != record["key"]:
-                raise ValueError(f"{path}: cell {record['key']} does not hash to its key; the file was edited")
-            write_json_atomic(target, record)
-            restored += 1
+    for path in (Path(results) / f"table{number}.json" for number in TABLES):
+        if not path.is_file():
+            continue
+        for entry in json.loads(path.read_text())["entries"]:
+            for record in entry.get("cells", []):
+                target = Path(root) / "cells" / f"{record['key']}.json"
+                if record["key"] not in current or target.is_file():
+                    continue
+                if definition_hash(record["definition"]) != record["key"]:
+                    raise ValueError(f"{path}: cell {record['key']} does not hash to its key; the file was edited")
+                write_json_atomic(target, record)
+                restored += 1
     if restored:
-        log(f"table {table}: {restored} finished cells restored from {path} into {Path(root) / 'cells'}")
+        log(f"table {table}: {restored} finished cells restored from {results} into {Path(root) / 'cells'}")
     return restored
 
 

@@ -150,8 +150,16 @@ def test_a_fresh_cache_resumes_from_the_cells_the_json_records(tmp_path):
     again = write_table(3, entries, fresh, tmp_path / "results", seeds=1)  # the JSON keeps the cell
     assert again["entries"][0]["finished"] and again["entries"][0]["successes"] == first["successes"]
     assert restore_cells(3, fresh, tmp_path / "results", steps=8, log=lambda _: None, **TINY) == 0  # nothing twice
+    # Tables share cells: RS at 100% of Table III is Table I's RS on PickPlace, so Table I takes
+    # it back from table3.json alone.
+    rs = next(e for e in entries if e["method"] == "rs" and e["column"] == "100%")["cells"][0]
+    assert rs.key() in {c.key() for c in all_cells(layout(1, steps=8, **TINY))}
+    run_cell(rs, tmp_path / "old", all_cells(entries), progress=False)
+    write_table(3, entries, tmp_path / "old", tmp_path / "results", seeds=1)
+    assert restore_cells(1, tmp_path / "first", tmp_path / "results", steps=8, log=lambda _: None, **TINY) == 1
+    assert (tmp_path / "first" / "cells" / f"{rs.key()}.json").is_file()
     # A record of another recipe (here: other step counts) is stale and stays out.
-    assert restore_cells(3, tmp_path / "other", tmp_path / "results", steps=16, log=lambda _: None, **TINY) == 0
+    assert restore_cells(3, tmp_path / "other", tmp_path / "results", steps=40, log=lambda _: None, **TINY) == 0
     # A record whose definition no longer hashes to its key was edited: refused, loudly.
     payload = json.loads((tmp_path / "results" / "table3.json").read_text())
     payload["entries"][0]["cells"][0]["definition"]["steps"] = 3
