@@ -100,8 +100,8 @@ class GelSightSensing:
             raise ValueError("references: none captured yet; call capture_references(rng) with the gel untouched")
 
     def image(self, index: int, data: mujoco.MjData, rng: np.random.Generator) -> np.ndarray:
-        """(H, W, 3) uint8 RGB: pad ``index``'s image at the current state, rendered from its
-        ray-cast height map and the simulator's wrench on it (sensor noise drawn by ``rng``)."""
+        """(H, W, 3) uint8 RGB: pad ``index``'s image at the current state, rendered from
+        `height_map` and the simulator's wrench on it (sensor noise drawn by ``rng``)."""
         self._check(index)
         pad = self.pads[index]
         wrench = pad.wrench(data)
