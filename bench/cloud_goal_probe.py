@@ -21,11 +21,11 @@ import numpy as np
 import torch
 
 from policy.envs import TASKS
-from policy.envs.base import STATE
 from policy.networks.vtp import PointNetEncoder, VTPConfig
 from policy.policies import TeacherPolicy
 from policy.rollout.episodes import make_env
-from policy.student.inputs import POINT_SCALE, student_cloud, student_inputs
+from policy.student.inputs import POINT_SCALE, auxiliary_targets, student_cloud, student_inputs
+from tactile.commands import shipped_data_dir
 
 FIRST_SEED = 1000  # clear of the student-evaluation seeds
 EVERY = 3  # steps between kept frames
@@ -35,7 +35,7 @@ def record(task: str, episodes: int) -> tuple[np.ndarray, dict]:
     """Episode index per kept frame (F,) and the frames' tensors: points, features, mask, goal
     offsets (F, 2) in POINT_SCALE units."""
     env = make_env(task, "full", cloud=student_cloud(640))
-    teacher = TeacherPolicy(f"data/policies/{task}/teacher")
+    teacher = TeacherPolicy(shipped_data_dir() / "policies" / task / "teacher")
     episode_of, rows = [], {"points": [], "features": [], "mask": [], "goal": []}
     for episode in range(episodes):
         observation, _ = env.reset(seed=FIRST_SEED + episode)
@@ -43,10 +43,9 @@ def record(task: str, episodes: int) -> tuple[np.ndarray, dict]:
         while not done:
             if step % EVERY == 0:
                 inputs = student_inputs(observation)
-                state = observation["state"]
                 for key in ("points", "features", "mask"):
                     rows[key].append(inputs[key])
-                rows["goal"].append(((state[STATE["goal"]] - state[STATE["tcp_pos"]])[:2] / POINT_SCALE))
+                rows["goal"].append(auxiliary_targets(observation)[3:5])  # goal - TCP, x and y
                 episode_of.append(episode)
             observation, _, terminated, truncated, _ = env.step(teacher(observation))
             done, step = terminated or truncated, step + 1

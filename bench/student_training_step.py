@@ -1,7 +1,7 @@
 """What one DAgger update of the student costs, at the CPU and the paper's point counts, on a device.
 
 Run: ``.venv/bin/python bench/student_training_step.py [--device cpu|cuda] [--points 640 8192]
-[--batch 32 64] [--steps 20]`` (CPU: about 2 minutes for the defaults; on a GPU, seconds).
+[--batch 32 64] [--steps 20]`` (CPU, one thread: about 7 minutes for the defaults, most of it at 8192 points; on a GPU, seconds).
 
 For each point count, eight real observations (a scripted Lift episode in full mode with the
 student's cloud, `policy.student.inputs.student_cloud`) are tiled into batches of ``--batch``
@@ -31,14 +31,18 @@ from policy.student.inputs import student_cloud, student_inputs
 DISTINCT = 8  # observations tiled into a batch
 
 
-def batch_of(points: int, size: int, device: str) -> dict:
-    """A batch of ``size`` samples (dict of tensors on ``device``), ``DISTINCT`` observations tiled."""
+def observed_rows(points: int) -> list[dict]:
+    """``DISTINCT`` student inputs at ``points`` points, spread over a scripted Lift episode."""
     env = make_env("Lift", "full", cloud=student_cloud(points))
     kept = []
     run_episode(env, ScriptedPolicy(env.unwrapped), 0, "Lift", "scripted", observe=kept.append)
     frames = [kept[k] for k in np.linspace(0, len(kept) - 1, DISTINCT).round().astype(int)]
-    rows = [student_inputs(frame) for frame in frames]
-    batch = {key: torch.as_tensor(np.stack([rows[i % DISTINCT][key] for i in range(size)])).to(device)
+    return [student_inputs(frame) for frame in frames]
+
+
+def batch_of(rows: list[dict], size: int, device: str) -> dict:
+    """A batch of ``size`` samples (dict of tensors on ``device``), the ``rows`` tiled."""
+    batch = {key: torch.as_tensor(np.stack([rows[i % len(rows)][key] for i in range(size)])).to(device)
              for key in rows[0]}
     batch["actions"] = torch.zeros(size, 5, device=device).uniform_(-1, 1)
     return batch
@@ -81,8 +85,9 @@ def main() -> None:
         optimiser = torch.optim.Adam(network.parameters(), lr=config.learning_rate)
         vta = AffordanceModel("hindsight")
         vta.network.to(args.device).eval()
+        rows = observed_rows(points)
         for size in args.batch:
-            batch = batch_of(points, size, args.device)
+            batch = batch_of(rows, size, args.device)
             update = median_ms(lambda: _update(network, optimiser, batch), args.steps, args.device)
             cloud = {key: value[:1] for key, value in batch.items()}
             with torch.no_grad():

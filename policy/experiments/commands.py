@@ -23,7 +23,8 @@ def add_tables_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--readme", type=Path, default=None,
                         help="README whose table section is regenerated (default: the source tree's README.md)")
     parser.add_argument("--estimate", action="store_true", help="print what is missing and its estimated time, "
-                                                                "then stop")
+                                                                "then stop (like every run, it first restores "
+                                                                "into --out the cells the table JSONs record)")
     parser.add_argument("--report", action="store_true", help="only rewrite the JSON, PNG and README table from "
                                                               "the cells already finished in --out")
     parser.add_argument("--ray", default=None, metavar="ADDRESS",

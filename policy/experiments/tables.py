@@ -176,6 +176,29 @@ def entry_result(entry: dict, root) -> dict:
     return result
 
 
+CELL_RECORD_FIELDS = ("key", "definition", "cell", "successes", "episodes", "success_rate", "training",
+                      "evaluation_command")
+
+
+def recorded_cells(path: Path) -> list[dict]:
+    """The finished cells a ``table<N>.json`` records, each checked to carry what
+    :func:`entry_result` reads; a file that is not JSON, of another format or missing a field
+    raises a ``ValueError`` naming it."""
+    try:
+        payload = json.loads(path.read_text())
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{path}: not a table JSON ({error})") from None
+    if payload.get("format_version") != TABLE_FORMAT or not isinstance(payload.get("entries"), list):
+        raise ValueError(f"{path}: expected a table JSON of format_version {TABLE_FORMAT} with 'entries', "
+                         f"got format_version {payload.get('format_version')!r}")
+    records = [record for entry in payload["entries"] for record in entry.get("cells", [])]
+    for record in records:
+        missing = [field for field in CELL_RECORD_FIELDS if field not in record]
+        if missing:
+            raise ValueError(f"{path}: a recorded cell ({record.get('key', 'no key')}) lacks {', '.join(missing)}")
+    return records
+
+
 def restore_cells(table: int, root, results, seeds: int = 1, log=print, **cell_settings) -> int:
     """Write back into ``root/cells`` the finished cells of ``table`` that any
     ``results/table<N>.json`` records (tables share cells) and ``root`` lacks (a fresh clone, a
@@ -188,15 +211,14 @@ def restore_cells(table: int, root, results, seeds: int = 1, log=print, **cell_s
     for path in (Path(results) / f"table{number}.json" for number in TABLES):
         if not path.is_file():
             continue
-        for entry in json.loads(path.read_text())["entries"]:
-            for record in entry.get("cells", []):
-                target = Path(root) / "cells" / f"{record['key']}.json"
-                if record["key"] not in current or target.is_file():
-                    continue
-                if definition_hash(record["definition"]) != record["key"]:
-                    raise ValueError(f"{path}: cell {record['key']} does not hash to its key; the file was edited")
-                write_json_atomic(target, record)
-                restored += 1
+        for record in recorded_cells(path):
+            target = Path(root) / "cells" / f"{record['key']}.json"
+            if record["key"] not in current or target.is_file():
+                continue
+            if definition_hash(record["definition"]) != record["key"]:
+                raise ValueError(f"{path}: cell {record['key']} does not hash to its key; the file was edited")
+            write_json_atomic(target, record)
+            restored += 1
     if restored:
         log(f"table {table}: {restored} finished cells restored from {results} into {Path(root) / 'cells'}")
     return restored

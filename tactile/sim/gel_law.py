@@ -13,7 +13,7 @@ off by 23%.
 
 MuJoCo's contact on the environments' box gel does not follow any such law: its penetration for a
 given force scales with the effective mass of the body pressed (7 N per mm on Lift's objects,
-20-22 N/mm on the handles). `indentation_for_force` gives instead the indentation the taxel gel
+19-22 N/mm on the handles). `indentation_for_force` gives instead the indentation the taxel gel
 would show under the simulator's force: the object's surface moved along the pad normal by the
 one offset whose dilated profile carries that force, which is what the gel would do (a rigid
 object pressed further in). `tactile.sim.gelsight_sensing` renders that.
@@ -56,13 +56,16 @@ class TaxelGelLaw:
             raise ValueError(f"config: expected a taxel gel (gel_model='taxels'), got {config.gel_model!r}")
         if isinstance(mass, bool) or not (isinstance(mass, (int, float)) and np.isfinite(mass) and mass > 0):
             raise ValueError(f"mass: expected a positive mass in kg, got {mass!r}")
-        spring = mass * -config.taxel_solref[0] / (1.0 - config.taxel_solimp[0])  # N/m per taxel
+        dmin, dmax = config.taxel_solimp[:2]
+        if dmin != dmax:  # k / (1 - d) is the spring only where the impedance is constant
+            raise ValueError(f"config.taxel_solimp: expected a constant impedance (dmin == dmax), got {dmin}, {dmax}")
+        spring = mass * -config.taxel_solref[0] / (1.0 - dmax)  # N/m per taxel
         return cls(stiffness=spring / config.taxel_spacing**2, taxel_radius=config.taxel_radius)
 
     def spread(self, depths: np.ndarray, pitch: float) -> np.ndarray:
         """(R, C) m: how far each cell's taxel is pressed by a surface ``depths`` (R, C) m below the
         gel plane (-inf where there is no surface), on a square grid of ``pitch`` m."""
-        depths = np.asarray(depths, dtype=np.float64)
+        depths = checked_grid(depths, pitch)
         reach = int(np.floor(self.taxel_radius / pitch))
         offsets = np.arange(-reach, reach + 1) * pitch
         r2 = np.add.outer(offsets**2, offsets**2)
@@ -78,10 +81,9 @@ class TaxelGelLaw:
         """(R, C) m, >= 0: the height map of the surface ``depths`` (R, C) m (signed, -inf where
         none) moved along the pad normal until this law carries ``normal_force`` N. Zero
         everywhere when the force is not positive or there is no surface."""
-        depths = np.asarray(depths, dtype=np.float64)
-        if not (np.isfinite(normal_force) and pitch > 0):
-            raise ValueError(f"normal_force, pitch: expected finite values and a positive pitch, got "
-                             f"{normal_force!r}, {pitch!r}")
+        depths = checked_grid(depths, pitch)
+        if not np.isfinite(normal_force):
+            raise ValueError(f"normal_force: expected a finite force in N, got {normal_force!r}")
         spread = self.spread(depths, pitch)
         finite = np.sort(spread[np.isfinite(spread)])[::-1]
         if normal_force <= 0 or finite.size == 0:
@@ -93,6 +95,19 @@ class TaxelGelLaw:
         counts = np.arange(1, finite.size + 1)
         offsets = (target - np.cumsum(finite)) / counts
         below = np.append(finite[1:], -np.inf)
-        valid = (finite + offsets > 0) & (below + offsets <= 0)
-        offset = offsets[np.argmax(valid)]
+        pressed = finite + offsets > 0  # true at k = 1, where finite + offset is the target
+        valid = np.flatnonzero(pressed & (below + offsets <= 0))
+        offset = offsets[valid[0] if valid.size else np.flatnonzero(pressed)[-1]]  # else: rounding at a kink
         return np.maximum(depths + offset, 0.0)
+
+
+def checked_grid(depths, pitch: float) -> np.ndarray:
+    """``depths`` as a float (R, C) array of metres or -inf, and ``pitch`` a positive length in m;
+    anything else raises a ``ValueError`` naming the argument."""
+    depths = np.asarray(depths, dtype=np.float64)
+    if depths.ndim != 2 or np.isnan(depths).any() or np.isposinf(depths).any():
+        raise ValueError(f"depths: expected an (R, C) array of m (-inf where there is no surface), got shape "
+                         f"{depths.shape}{' with NaN or +inf' if depths.ndim == 2 else ''}")
+    if isinstance(pitch, bool) or not (isinstance(pitch, (int, float)) and np.isfinite(pitch) and pitch > 0):
+        raise ValueError(f"pitch: expected a positive grid spacing in m, got {pitch!r}")
+    return depths

@@ -267,6 +267,7 @@ class GelSightPad:
         mujoco.mj_multiRay(self.model, data, origin, self._rays_world, None, 1, self.body_id,
                            self._geom_ids, self._distances, None, len(self._distances), self._cutoff)
         depth = np.where(self._distances >= 0, camera - self._distances * self._directions[:, 2], -np.inf)
+        depth[depth < -self.config.geometry.gel_thickness] = -np.inf  # the cutoff reaches that far only at the corners
         return depth.reshape(self.config.geometry.grid_shape)
 
     def height_map(self, data: mujoco.MjData) -> np.ndarray:

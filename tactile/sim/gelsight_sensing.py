@@ -13,7 +13,7 @@ The indentation rendered (``indentation``): ``"force"`` (the default) the one th
 CNN learnt on would show under the simulator's normal force (`tactile.sim.gel_law`), or
 ``"penetration"`` MuJoCo's penetration of the box gel as the rays see it. The environments' box
 gel sinks by an amount that depends on the pressed body's effective mass (about 7 N per mm on
-Lift's objects, 20-22 N/mm on the handles), so its penetration shows the CNN a force 1.4-4x too
+Lift's objects, 19-22 N/mm on the handles), so its penetration shows the CNN a force 1.4-4x too
 small on the handles; the taxel gel's law ties the depth to the force whatever is pressed.
 
 References: one per pad, an image of the untouched gel with its own sensor noise, captured by
@@ -93,9 +93,12 @@ class GelSightSensing:
         if self._untouched_wrench is None:  # no contact points, so ``rng`` draws nothing here
             self._untouched_wrench = self.pipeline.read(self.references[0], self.references[0], rng).wrench
 
-    def _check(self, index: int) -> None:
+    def _check_index(self, index: int) -> None:
         if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < len(self.pads):
             raise ValueError(f"index: expected a pad index in [0, {len(self.pads)}), got {index!r}")
+
+    def _check(self, index: int) -> None:
+        self._check_index(index)
         if self.references is None:
             raise ValueError("references: none captured yet; call capture_references(rng) with the gel untouched")
 
@@ -112,12 +115,17 @@ class GelSightSensing:
         (6,) N, N*m on the pad in its frame, is read from ``data`` when None). With ``"force"``
         the surface the rays see is moved along the pad normal until the gel law carries the
         simulator's normal force; where the rays see no penetration the gel is untouched."""
+        self._check_index(index)
         pad = self.pads[index]
         return self.shown_indentation(index, pad.surface_depths(data), pad.wrench(data) if wrench is None else wrench)
 
     def shown_indentation(self, index: int, depths: np.ndarray, wrench: np.ndarray) -> np.ndarray:
         """`height_map` from pad ``index``'s surface depths (R, C) m (`GelSightPad.surface_depths`)
         and the simulator's wrench on it (6,) N, N*m."""
+        self._check_index(index)
+        wrench = np.asarray(wrench, dtype=np.float64)
+        if wrench.shape != (6,) or not np.isfinite(wrench).all():
+            raise ValueError(f"wrench: expected (6,) finite N, N*m, got shape {wrench.shape}")
         pad = self.pads[index]
         geometry = pad.config.geometry
         if self.indentation == "penetration" or not np.any(depths > pad.config.contact_threshold):

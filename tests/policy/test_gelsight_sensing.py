@@ -48,7 +48,8 @@ def _centroid(mask: np.ndarray) -> np.ndarray:
 def episode():
     """The scripted Lift episode of ``SEED`` with the GelSight source and every contact pixel:
     per step after the reset, the observation, each pad's GelSight mask (from its points) and
-    the mask of the indentation its image shows (above the contact threshold, at image pixels)."""
+    the mask of the indentation its image shows (above the contact threshold, at image pixels)
+    and the mask of MuJoCo's geometric penetration (the oracle source the students learnt)."""
     env = gym.make(env_id("Lift"), tactile_source="gelsight", robot=EVERY_PIXEL)
     task = env.unwrapped
     policy = scripted_policy(env)
@@ -60,14 +61,15 @@ def episode():
         gelsight = [_pixel_mask(reading.points) for reading in task.readings]
         oracle = [true_mask_image(task._gelsight.height_map(i, task.data) > PAD.contact_threshold, GEOMETRY)
                   for i in range(len(task.pads))]
-        steps.append((obs, gelsight, oracle))
+        geometric = [true_mask_image(pad.height_map(task.data) > PAD.contact_threshold, GEOMETRY) for pad in task.pads]
+        steps.append((obs, gelsight, oracle, geometric))
     assert info["is_success"]
     return task, steps
 
 
 def test_the_contact_region_is_the_oracles(episode):
     _, steps = episode
-    frames = [(g, o) for _, gelsight, oracle in steps for g, o in zip(gelsight, oracle) if o.any()]
+    frames = [(g, o) for _, gelsight, oracle, _ in steps for g, o in zip(gelsight, oracle) if o.any()]
     assert len(frames) >= 40  # both pads, from the first touch to the lift
     overlap = np.array([iou(g, o) for g, o in frames])
     free = np.array([iou(~g, ~o) for g, o in frames])
@@ -89,11 +91,25 @@ def test_the_contact_region_is_the_oracles(episode):
         assert _centroid(oracle)[0] > 0.5e-3
 
 
+def test_the_contact_region_is_centred_on_the_geometric_one_and_smaller(episode):
+    # Against MuJoCo's penetration footprint, which the students were trained on: the gel's
+    # region under the same force lies at the same place (centroids measured 0.12-0.65 mm apart,
+    # seed 0) but covers about half of it (IoU 0.41-0.50), the box gel sinking deeper than the
+    # taxel gel carrying the same force. This is the difference the README names as Lift's cost.
+    _, steps = episode
+    frames = [(g, m) for _, gelsight, _, geometric in steps for g, m in zip(gelsight, geometric) if g.any() and m.any()]
+    assert len(frames) >= 40
+    distance = np.array([np.linalg.norm(_centroid(g) - _centroid(m)) for g, m in frames])
+    overlap = np.array([iou(g, m) for g, m in frames])
+    assert distance.max() < 1e-3
+    assert np.all((overlap > 0.35) & (overlap < 0.6))
+
+
 def test_no_points_while_nothing_touches(episode):
     _, steps = episode
     before = steps[:CONTACT_STEP]
-    assert all(obs["state"][STATE["pad_force"]].max() == 0 for obs, _, _ in before)
-    assert all(obs["tactile_mask"].sum() == 0 and not g.any() for obs, gelsight, _ in before for g in gelsight)
+    assert all(obs["state"][STATE["pad_force"]].max() == 0 for obs, *_ in before)
+    assert all(obs["tactile_mask"].sum() == 0 and not g.any() for obs, gelsight, *_ in before for g in gelsight)
     untouched = before[-1][0]["tactile_wrench"]
     # The untouched pads read their reference against itself (no rendering): the CNN's response
     # to a zero input, measured 0.013 N along z and 0.012 N across.
@@ -114,8 +130,8 @@ def test_no_points_while_nothing_touches(episode):
 
 def test_the_normal_force_agrees_with_the_simulators(episode):
     _, steps = episode
-    force = np.array([obs["state"][STATE["pad_force"]] for obs, _, _ in steps])  # (T, 2) N, the simulator's
-    cnn = np.array([obs["tactile_wrench"][:, 2] for obs, _, _ in steps])  # (T, 2) N, on the pad: -z presses
+    force = np.array([obs["state"][STATE["pad_force"]] for obs, *_ in steps])  # (T, 2) N, the simulator's
+    cnn = np.array([obs["tactile_wrench"][:, 2] for obs, *_ in steps])  # (T, 2) N, on the pad: -z presses
     pressed = force > 0.5
     assert pressed.sum() >= 40
     assert np.all(cnn[pressed] < 0)
@@ -140,7 +156,7 @@ def test_the_wrench_is_the_cnns_on_the_pads_image(episode):
     task, steps = episode
     # The grasp's last state read again with other sensor noise: the same wrench to within the
     # noise's effect (measured: at most 0.05 N), and exactly the pipeline's reading of the pad's
-    # rendered image (the simulator's wrench differs from it by about 1 N along z).
+    # rendered image (how near that is to the simulator's force: the test above).
     rng = np.random.default_rng(3)
     sensing = task._gelsight
     for pad, reading in enumerate(task.readings):

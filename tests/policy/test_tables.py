@@ -166,6 +166,15 @@ def test_a_fresh_cache_resumes_from_the_cells_the_json_records(tmp_path):
     (tmp_path / "results" / "table3.json").write_text(json.dumps(payload))
     with pytest.raises(ValueError, match="edited"):
         restore_cells(3, tmp_path / "edited", tmp_path / "results", steps=8, log=lambda _: None, **TINY)
+    # A record without its result, or a file that is not a table JSON, is named, not half-restored.
+    del payload["entries"][0]["cells"][0]["successes"]
+    (tmp_path / "results" / "table3.json").write_text(json.dumps(payload))
+    with pytest.raises(ValueError, match="table3.json.*lacks successes"):
+        restore_cells(3, tmp_path / "partial", tmp_path / "results", steps=8, log=lambda _: None, **TINY)
+    assert not (tmp_path / "partial" / "cells").exists()
+    (tmp_path / "results" / "table3.json").write_text("{")
+    with pytest.raises(ValueError, match="table3.json: not a table JSON"):
+        restore_cells(3, tmp_path / "broken", tmp_path / "results", steps=8, log=lambda _: None, **TINY)
 
 
 def test_markdown_comes_from_the_json_and_replaces_only_its_section(tmp_path):

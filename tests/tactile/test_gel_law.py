@@ -45,6 +45,8 @@ def test_the_nominal_law_is_the_taxel_springs():
         TaxelGelLaw.of_pad(PRESS_PAD, -1.0)
     with pytest.raises(ValueError, match="stiffness"):
         TaxelGelLaw(stiffness=0.0, taxel_radius=1e-3)
+    with pytest.raises(ValueError, match="constant impedance"):  # k / (1 - d) holds only at a fixed d
+        TaxelGelLaw.of_pad(GelSightPadConfig(gel_model="taxels", taxel_solimp=(0.01, 0.5, 0.001, 0.5, 2.0)), 0.02)
 
 
 @pytest.mark.parametrize("depth", [0.2e-3, 0.8e-3])
@@ -100,3 +102,9 @@ def test_nothing_pressed_shows_nothing():
     assert not LAW.indentation_for_force(np.full((4, 4), -np.inf), 3.0, PITCH).any()
     with pytest.raises(ValueError, match="normal_force"):
         LAW.indentation_for_force(surface, np.nan, PITCH)
+    with pytest.raises(ValueError, match="pitch"):
+        LAW.force(surface, 0.0)
+    with pytest.raises(ValueError, match=r"depths: expected an \(R, C\) array.*shape \(4,\)"):
+        LAW.spread(np.zeros(4), PITCH)
+    with pytest.raises(ValueError, match="depths: .*NaN"):
+        LAW.indentation_for_force(np.full((4, 4), np.nan), 1.0, PITCH)
