@@ -79,6 +79,12 @@ def groups(cells: list[Cell]) -> list[list[Cell]]:
     return [sorted(group, key=lambda c: (c.steps, c.downsample, c.object_name or "")) for group in grouped.values()]
 
 
+def cheapest_first(grouped: list[list[Cell]], root) -> list[list[Cell]]:
+    """``grouped`` (see `groups`) shortest estimated first, so that a run cut short (a session's
+    end) has finished as many cells as its time allowed."""
+    return sorted(grouped, key=lambda group: sum(estimate_seconds(group, root)))
+
+
 def missing_teachers(cells: list[Cell]) -> dict[str, str]:
     """Task -> the reason its cells cannot run (no teacher weights)."""
     from policy.experiments.cells import missing_teacher
@@ -114,7 +120,7 @@ def run_table(table: int, root, results, seeds: int = 1, tasks=None, ray_address
     # points of training), whichever table trains it first.
     sharing = [cell for number in TABLES for cell in all_cells(layout(number, seeds, **cell_settings))]
     if ray_address is None:
-        for group in groups(todo):
+        for group in cheapest_first(groups(todo), root):
             for cell in group:
                 if progress:
                     log(f"cell: {cell.describe()}")
@@ -126,7 +132,8 @@ def run_table(table: int, root, results, seeds: int = 1, tasks=None, ray_address
 
 
 def _run_on_ray(todo: list[Cell], cells: list[Cell], root, address: str, write) -> None:
-    """VTAs first (one task each), then one task per group of cells sharing a student; ``root``
+    """VTAs first (one task each), then one task per group of cells sharing a student, the
+    cheapest queued first; ``root``
     must be a folder every worker sees (a shared file system)."""
     import ray
 
@@ -146,7 +153,7 @@ def _run_on_ray(todo: list[Cell], cells: list[Cell], root, address: str, write) 
     def finish(group):
         return [run_cell(cell, root, cells, progress=False) for cell in group]
 
-    pending = [ray.remote(num_cpus=1)(finish).remote(group) for group in groups(todo)]
+    pending = [ray.remote(num_cpus=1)(finish).remote(group) for group in cheapest_first(groups(todo), root)]
     while pending:
         done, pending = ray.wait(pending)
         ray.get(done)

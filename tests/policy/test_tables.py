@@ -15,8 +15,8 @@ import torch  # noqa: E402
 
 from policy.experiments import methods  # noqa: E402
 from policy.experiments.cells import Cell, definition_hash, estimate_seconds, run_cell, snapshot_steps  # noqa: E402
-from policy.experiments.tables import (TABLE_3_FRACTIONS, TABLES, all_cells, layout, readme_markers,  # noqa: E402
-                                       render_markdown, restore_cells, update_readme, write_table)
+from policy.experiments.tables import (TABLE_3_FRACTIONS, TABLES, all_cells, cheapest_first, groups,  # noqa: E402
+                                       layout, readme_markers, render_markdown, restore_cells, update_readme, write_table)
 from policy.networks.vtp import VTPConfig, VTPNetwork  # noqa: E402
 from policy.student.inputs import PROPRIO_DIM  # noqa: E402
 from policy.student.student import StudentNetworkPolicy  # noqa: E402
@@ -137,6 +137,9 @@ def test_cells_train_once_share_their_student_and_are_cached(tmp_path):
     assert run_cell(short, tmp_path, cells, progress=False) == first  # cached, not rerun
     assert (tmp_path / "cells" / f"{short.key()}.json").stat().st_mtime_ns == stamp
     assert estimate_seconds(cells, tmp_path) == [0.0, 0.0]
+    # Queued cheapest first: the finished run's group (nothing left) before a fresh one.
+    fresh = Cell("rs", "Lift", steps=10, **TINY)
+    assert cheapest_first(groups([fresh, short, long_ds]), tmp_path) == [[short, long_ds], [fresh]]
 
 
 def test_a_fresh_cache_resumes_from_the_cells_the_json_records(tmp_path):
