@@ -133,15 +133,13 @@ def run_table(table: int, root, results, seeds: int = 1, tasks=None, ray_address
 
 def _run_on_ray(todo: list[Cell], cells: list[Cell], root, address: str, write) -> None:
     """VTAs first (one task each), then one task per group of cells sharing a student, the
-    cheapest queued first; ``root``
-    must be a folder every worker sees (a shared file system)."""
+    cheapest queued first; ``root`` must be a folder every worker sees (a shared file system)."""
     import ray
 
     from policy.experiments.cells import cell_vta
+    from policy.ray_cluster import join_ray
 
-    if not ray.is_initialized():
-        ray.init(address=None if address == "local" else address, include_dashboard=False, log_to_driver=False,
-                 configure_logging=False)
+    join_ray(address)
     vta_jobs, seen = [], set()
     for cell in todo:
         definition = cell.vta_definition()

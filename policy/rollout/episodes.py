@@ -184,11 +184,10 @@ def _collect_on_ray(task, spec, seeds, address, progress) -> list[Episode]:
     import ray
     from ray.util import ActorPool
 
+    from policy.ray_cluster import join_ray
     from tactile.progress import progress_bar
 
-    if not ray.is_initialized():
-        ray.init(address=None if address == "local" else address, include_dashboard=False,
-                 log_to_driver=False, configure_logging=False)
+    join_ray(address)
     workers = max(1, min(len(seeds), int(ray.available_resources().get("CPU", 1))))
     remote = ray.remote(num_cpus=1)(EpisodeWorker)
     pool = ActorPool([remote.remote(task, spec) for _ in range(workers)])
