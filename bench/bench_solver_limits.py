@@ -10,7 +10,11 @@ Elliptic domes at E*t 800 N/m, 30 um noise, one core (BLAS limited to one thread
    ADMM with per-vertex penalties needs anew, since R follows the frame's forces; beside them
    the median of cvxpy + Clarabel on one frame, so "20x Clarabel" reads as a number of solves.
    Also the same matrix refactorised by QDLDL (an LDL^T, installed with cvxpy's OSQP) reusing
-   its symbolic analysis, as a per-frame refactorisation would: the sparse-Cholesky route.
+   its symbolic analysis, as a per-frame refactorisation would: the sparse-Cholesky route; and
+   by CHOLMOD's supernodal Cholesky when scikit-sparse is installed (not a project dependency:
+   it builds from source against SuiteSparse, e.g. ``scikit-sparse==0.4.16`` on Debian 12's
+   ``libsuitesparse-dev``, and its speed follows the BLAS CHOLMOD links, e.g. OpenBLAS).
+   ``--costs`` runs this part alone.
 2. The ADMM floor, 400 vertices: for each class and sparsity weight the cold sweeps at every
    fixed penalty level of the ladder on four frames, the best level's median, and warm starts
    held at that level over the 16 frames (method "admm", in-solve balancing off): the warm
@@ -80,15 +84,30 @@ def costs(n_vertices, rng):
     weighted = (sp.identity(K.shape[0]) + K @ weights @ K).tocsc()
     factor = milliseconds(lambda: spd_factor(weighted), 3)
     ldl = qdldl.Solver(sp.triu(weighted, format="csc"))
-    reweighted = sp.triu(sp.identity(K.shape[0]) + K @ sp.diags(np.repeat(2.0 ** rng.uniform(-16, -8, K.shape[0] // 3), 3)) @ K,
-                         format="csc")
-    refactor = milliseconds(lambda: ldl.update(reweighted), 5)
+    reweighted = (sp.identity(K.shape[0]) + K @ sp.diags(np.repeat(2.0 ** rng.uniform(-16, -8, K.shape[0] // 3), 3))
+                  @ K).tocsc()
+    upper = sp.triu(reweighted, format="csc")
+    refactor = milliseconds(lambda: ldl.update(upper), 5)
+    cholmod = cholmod_refactor_ms(weighted, reweighted)
     clarabel = clarabel_ms(model, observed, load, 1e-6)
     print(f"{model.n_vertices:5d} vertices ({K.shape[0]} dofs): ADMM sweep's complex solve {sweep:6.2f} ms, "
           f"solve with K {forward:6.2f} ms, factorisation of I + K R K {factor:7.1f} ms "
           f"(= {factor / sweep:4.0f} sweeps' solves), QDLDL refactorisation {refactor:7.1f} ms "
-          f"(= {refactor / sweep:4.0f}), cvxpy + Clarabel {clarabel:7.1f} ms "
+          f"(= {refactor / sweep:4.0f}), CHOLMOD refactorisation "
+          f"{'(scikit-sparse not installed)' if cholmod is None else f'{cholmod:7.1f} ms (= {cholmod / sweep:4.0f})'}, "
+          f"cvxpy + Clarabel {clarabel:7.1f} ms "
           f"(= {clarabel / sweep:5.0f} sweeps' solves; 1/20 of it: {clarabel / 20:5.1f} ms)", flush=True)
+
+
+def cholmod_refactor_ms(weighted, reweighted):
+    """Median wall ms of CHOLMOD's supernodal numeric refactorisation of ``reweighted`` reusing
+    the symbolic analysis of ``weighted`` (same pattern), or None without scikit-sparse."""
+    try:
+        from sksparse.cholmod import analyze
+    except ImportError:
+        return None
+    symbolic = analyze(weighted)
+    return milliseconds(lambda: symbolic.cholesky(reweighted), 11)
 
 
 def fixed_level_sweeps(solver, data, sparsity, level, warm):
@@ -185,12 +204,15 @@ def floors(model, kinds, rng):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="the growing press only")
+    parser.add_argument("--costs", action="store_true", help="part 1 only (the linear-algebra costs)")
     args = parser.parse_args()
     print(common.machine_line())
     rng = np.random.default_rng(0)
     start = time.perf_counter()
     for n_vertices in (400, 2500):
         costs(n_vertices, rng)
+    if args.costs:
+        return
     vertices, triangles, rim = elliptic_dome(400)
     model = BubbleModel(vertices, triangles, rim, stiffness=STIFFNESS)
     floors(model, ("growing",) if args.quick else ("growing", "jumping", "two"), rng)
