@@ -1,7 +1,7 @@
 """What one DAgger update of the student costs, at the CPU and the paper's point counts, on a device.
 
 Run: ``.venv/bin/python bench/student_training_step.py [--device cpu|cuda] [--points 640 8192]
-[--batch 32 64] [--steps 20]`` (CPU, one thread: about 7 minutes for the defaults, most of it at 8192 points; on a GPU, seconds).
+[--batch 32 64] [--steps 20]`` (CPU, one thread: over 5 minutes for the defaults, from its own figures of 4.1 and 10.6 s a step at 8192 points; on a GPU, seconds).
 
 For each point count, eight real observations (a scripted Lift episode in full mode with the
 student's cloud, `policy.student.inputs.student_cloud`) are tiled into batches of ``--batch``
