@@ -74,7 +74,8 @@ def staged_process(sensor, color, depth, pressure):
         return (quality, None), (checks, flow_s, lifting, verdict, 0.0, 0.0)
     displacements = sensor.displacements(dataclasses.replace(observation, quality=quality), delta_p)
     t7 = time.perf_counter()
-    estimate = sensor.model.estimate(displacements, delta_p, sparsity=sensor.sparsity, initial=sensor.last_estimate)
+    estimate = sensor.model.estimate(displacements, delta_p, sparsity=sensor.sparsity_after(sensor.last_estimate),
+                                     initial=sensor.last_estimate)
     sensor.last_estimate = estimate
     t8 = time.perf_counter()
     return (quality, estimate), (checks, flow_s, lifting, verdict, t7 - t6, t8 - t7)

@@ -7,10 +7,12 @@ core; writes under ``out/bench/fresh-presses/``).
    bubble --presses 1 --seed SEED --width 160 --height 120 --frame-every 40``, the shipped
    recordings' settings; 5 presses x 20 frames), unless that folder already holds them.
 2. Runs each shipped simulated-bubble calibration, ``data/calibrations/sim-bubble.json``
-   (linear) and ``sim-bubble-nonlinear.json`` (``tars calibrate ... --membrane nonlinear``;
-   both fitted on 4 frames of the first shipped press of each indenter, the commands are in
-   the files), through the RGB-D front end over the fresh presses, group-sparse alone and with
-   the refit of `fem.debias` (``estimate(debias=True)``). It prints the force-vector RMSE as %
+   (linear), ``sim-bubble-nonlinear.json`` (``tars calibrate ... --membrane nonlinear``) and
+   ``sim-bubble-nonlinear-scaled.json`` (the same plus ``--force-scaled-sparsity``: each
+   frame's lambda follows the previous frame's force, `tactile.bubble.sensor`; all fitted on
+   4 frames of the first shipped press of each indenter, the commands are in the files),
+   through the RGB-D front end over the fresh presses, group-sparse alone and with the refit
+   of `fem.debias` (``estimate(debias=True)``). It prints the force-vector RMSE as %
    of the largest true |F|, the normal / shear RMSE as % of their peaks (split along the
    estimated contact normal, as ``tars demo`` prints them), and each press's magnitude gain:
    the least-squares slope of estimated on true |F| through the origin, over the press's valid
@@ -71,8 +73,9 @@ def press_estimates(directory: Path, calibration: Calibration, debias: bool):
         if not observation.quality.valid:
             continue
         displacements = sensor.displacements(observation, delta_p)
-        previous = sensor.model.estimate(displacements, delta_p, sparsity=sensor.sparsity, initial=previous)
-        estimate = sensor.model.estimate(displacements, delta_p, sparsity=sensor.sparsity, initial=previous,
+        sparsity = sensor.sparsity_after(previous)
+        previous = sensor.model.estimate(displacements, delta_p, sparsity=sparsity, initial=previous)
+        estimate = sensor.model.estimate(displacements, delta_p, sparsity=sparsity, initial=previous,
                                          debias=True) if debias else previous
         estimated.append(estimate.net_force)
         kept.append(truth[row])
@@ -105,16 +108,19 @@ def score(presses) -> dict:
 
 
 def plot(results: dict, path: Path) -> None:
-    """Estimated against true |F| per estimator (one panel each, one colour per press)."""
+    """Estimated against true |F| per estimator (one panel each, one colour per press; two estimators
+    of each calibration to a row)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    figure, axes = plt.subplots(1, len(results), figsize=(3.6 * len(results), 3.8), sharex=True, sharey=True,
+    columns = 2
+    rows = -(-len(results) // columns)
+    figure, axes = plt.subplots(rows, columns, figsize=(3.8 * columns, 3.6 * rows), sharex=True, sharey=True,
                                 squeeze=False)
     top = max(np.linalg.norm(p[2], axis=1).max() for presses, _ in results.values() for p in presses) * 1.1
-    for axis, (label, (presses, figures)) in zip(axes[0], results.items()):
+    for axis, (label, (presses, figures)) in zip(axes.ravel(), results.items()):
         for name, estimated, truth, _ in presses:
             axis.scatter(np.linalg.norm(truth, axis=1), np.linalg.norm(estimated, axis=1), s=10,
                          label=f"{name.removeprefix('sim-').removesuffix('-0')} {figures['gains'][name]:.2f}")
@@ -122,9 +128,11 @@ def plot(results: dict, path: Path) -> None:
         for bound in GAIN_RANGE:
             axis.plot([0, top], [0, bound * top], "k:", lw=0.6)
         axis.set_title(f"{label}\nvector RMSE {figures['vector_pct']:.1f}% of peak", fontsize=9)
-        axis.set_xlabel("true |F| (N)")
         axis.legend(fontsize=7, title="press, gain", title_fontsize=7, loc="upper left")
-    axes[0][0].set_ylabel("estimated |F| (N)")
+    for axis in axes[-1]:
+        axis.set_xlabel("true |F| (N)")
+    for axis in axes[:, 0]:
+        axis.set_ylabel("estimated |F| (N)")
     axes[0][0].set_xlim(0, top)
     axes[0][0].set_ylim(0, top)
     figure.tight_layout()
@@ -144,11 +152,13 @@ def main() -> int:
     out.mkdir(parents=True, exist_ok=True)
     directories = fresh_recordings(out / f"seed-{args.seed}", args.seed)
     calibrations = {"linear": Calibration.load(DATA / "calibrations" / "sim-bubble.json"),
-                    "nonlinear": Calibration.load(DATA / "calibrations" / "sim-bubble-nonlinear.json")}
+                    "nonlinear": Calibration.load(DATA / "calibrations" / "sim-bubble-nonlinear.json"),
+                    "nonlinear, force-scaled": Calibration.load(DATA / "calibrations"
+                                                                / "sim-bubble-nonlinear-scaled.json")}
     print(common.machine_line())
     print(f"fresh presses: seed {args.seed}, {len(directories)} presses; gains: slope of estimated on true |F| "
           f"(all frames / light frames, true |F| {LIGHT_FLOOR_N:g} N to {LIGHT_FRACTION:g} x the press's peak)")
-    print(f"{'membrane':>10s} {'estimate':>18s} | {'E*t':>5s} | vector % | normal % | shear % | gains")
+    print(f"{'calibration':>23s} {'estimate':>20s} | {'E*t':>5s} | vector % | normal % | shear % | gains")
     results = {}
     for label, calibration in calibrations.items():
         for debias in (False, True):
@@ -159,9 +169,11 @@ def main() -> int:
             gains = ", ".join(f"{figures['gains'][n]:.2f}/{figures['light_gains'][n]:.2f}" for n, *_ in presses)
             inside = all(GAIN_RANGE[0] <= g <= GAIN_RANGE[1] for g in figures["gains"].values())
             verdict = "met" if figures["vector_pct"] <= FORCE_TARGET and inside else "missed"
-            print(f"{label:>10s} {estimator:>18s} | {calibration.stiffness:5.0f} | {figures['vector_pct']:8.1f} | "
+            print(f"{label:>23s} {estimator:>20s} | {calibration.stiffness:5.0f} | {figures['vector_pct']:8.1f} | "
                   f"{figures['normal_pct']:8.1f} | {figures['shear_pct']:7.1f} | {gains} ({verdict})", flush=True)
     for label, calibration in calibrations.items():
+        if calibration.reference_force_n is not None:
+            continue  # the model-only pass has no stream of sensor frames to scale lambda along
         exact = model_only_errors(directories, calibration)
         print(f"{label:>10s}, the simulator's own displacements (no camera), same calibration: vector "
               f"{100 * exact['vector_rmse_n'] / exact['peak_n']:.1f}% of peak")

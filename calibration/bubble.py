@@ -42,7 +42,8 @@ GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 STIFFNESS_RANGE = (10.0, 1.0e5)  # N/m, E*t of any membrane a soft bubble is made of (latex: ~800)
 MAX_SPARSITY_SCALE_M = 0.1  # m: lambda * E*t beyond the bubble's own size thresholds every force away
 MEMBRANE_CHOICES = MEMBRANES + ("auto",)  # CalibrationConfig.membrane: a model, or "auto" (the better fit)
-PARAMETER_KEYS = ("stiffness_n_per_m", "poisson", "sparsity_m2_per_n", "membrane")  # a file's "parameters"
+PARAMETER_KEYS = ("stiffness_n_per_m", "poisson", "sparsity_m2_per_n", "membrane",  # a file's "parameters"
+                  "sparsity_reference_force_n")
 
 
 @dataclass(frozen=True)
@@ -65,6 +66,10 @@ class CalibrationConfig:
         membrane: the membrane model fitted: "linear" (default), "nonlinear" (`fem.nonlinear`,
             the reference taken as unstressed) or "auto" (both, on the same frames; the one
             with the lower Huber loss is kept, linear on a tie).
+        force_scaled_sparsity: record a reference force, the median true |F| of the fitting
+            frames, so that sensors built from the calibration scale each frame's lambda to the
+            force's size (`tactile.bubble.sensor`, force-scaled sparsity). The fit itself is made
+            at the fixed lambda either way.
     """
 
     reference_frames: tuple[int, ...] = (0,)
@@ -80,6 +85,7 @@ class CalibrationConfig:
     contact_displacement_m: float = 1.0e-3
     contact_vertices: int = 3
     membrane: str = field(default="linear", metadata={"choices": MEMBRANE_CHOICES})
+    force_scaled_sparsity: bool = False
 
     def __post_init__(self):
         if self.membrane not in MEMBRANE_CHOICES:
@@ -121,6 +127,8 @@ class Calibration:
         stiffness: E * t, N/m. poisson: dimensionless. sparsity: lambda, m^2/N.
         membrane: the membrane model the parameters belong to, one of `fem.model.MEMBRANES`
             ("linear" for files that do not say).
+        reference_force_n: N, force-scaled sparsity's reference force (`tactile.bubble.sensor`), or
+            None (files without it: the same lambda on every frame).
         mount: the F/T mount used for ground truth (fitted when ``mount_fitted``), or None.
         mount_fitted: whether rotation and bias were calibrated here.
         config: the `CalibrationConfig`. front_end: the front end's settings (dict).
@@ -143,6 +151,7 @@ class Calibration:
     report: dict = field(default_factory=dict)
     command: str = ""
     membrane: str = "linear"
+    reference_force_n: float | None = None
     source: str = field(default="<calibration>", compare=False)
 
     def __post_init__(self):
@@ -151,10 +160,11 @@ class Calibration:
 
     def sensor_parameters(self) -> dict:
         """The keyword parameters of `tactile.bubble.BubbleSensor.from_reference` (and
-        ``from_recording``) that this calibration fixes: stiffness, poisson, sparsity, membrane
-        and the front end's config."""
+        ``from_recording``) that this calibration fixes: stiffness, poisson, sparsity, membrane,
+        force-scaled sparsity's reference force and the front end's config."""
         return {"stiffness": self.stiffness, "poisson": self.poisson, "sparsity": self.sparsity,
-                "membrane": self.membrane, "config": self.front_end_config()}
+                "membrane": self.membrane, "reference_force_n": self.reference_force_n,
+                "config": self.front_end_config()}
 
     def membrane_model(self, vertices, triangles, boundary=None):
         """The calibrated `fem.BubbleModel` on a given reference mesh (vertices (M, 3) m,
@@ -203,9 +213,12 @@ class Calibration:
         return [int(np.flatnonzero(frames == n)[0]) for n in numbers]
 
     def to_dict(self) -> dict:
+        parameters = {"stiffness_n_per_m": self.stiffness, "poisson": self.poisson,
+                      "sparsity_m2_per_n": self.sparsity, "membrane": self.membrane}
+        if self.reference_force_n is not None:
+            parameters["sparsity_reference_force_n"] = self.reference_force_n
         return {"format_version": FORMAT_VERSION, "kind": KIND, "sensor": self.sensor,
-                "parameters": {"stiffness_n_per_m": self.stiffness, "poisson": self.poisson,
-                               "sparsity_m2_per_n": self.sparsity, "membrane": self.membrane},
+                "parameters": parameters,
                 "force_torque_mount": None if self.mount is None else {**self.mount.to_dict(),
                                                                        "fitted": self.mount_fitted},
                 "config": asdict(self.config), "front_end": self.front_end, "data": self.data,
@@ -242,6 +255,10 @@ class Calibration:
                                  fields.required(source, "parameters", parameters, "sparsity_m2_per_n"), 0.0,
                                  MAX_SPARSITY_SCALE_M / stiffness, "m^2/N (lambda * E*t at most "
                                  f"{MAX_SPARSITY_SCALE_M:g} m)")
+        reference_force = parameters.get("sparsity_reference_force_n")  # absent: a fixed lambda
+        if reference_force is not None:
+            reference_force = fields.number(source, "parameters.sparsity_reference_force_n", reference_force,
+                                            0.0, None, "N", low_open=True)
         mount_data = data.get("force_torque_mount")
         mount, fitted = None, False
         if mount_data is not None:
@@ -277,7 +294,8 @@ class Calibration:
         calibration = cls(sensor=fields.string(source, "sensor", fields.required(source, "", data, "sensor")),
                           stiffness=stiffness, poisson=poisson, sparsity=sparsity, mount=mount, mount_fitted=fitted,
                           config=config, front_end=front_end, data=entries, report=report,
-                          command=str(data.get("command", "")), membrane=membrane, source=source)
+                          command=str(data.get("command", "")), membrane=membrane, reference_force_n=reference_force,
+                          source=source)
         return calibration
 
     def sensor_description(self, description):
@@ -586,8 +604,10 @@ def calibrate(sources, description, config: CalibrationConfig = CalibrationConfi
     data = [{"recording": portable_path(recording.directory), "rows": rows.tolist(),
              "frames": recording.frames[rows].tolist(),
              "reference_frames": recording.frames[reference].tolist()} for recording, rows in sources]
+    # Force-scaled sparsity's reference: the fitting frames' median force, the size the lambda was fitted at.
+    reference_force = float(np.median(np.linalg.norm(truth, axis=1))) if config.force_scaled_sparsity else None
     return Calibration(sensor=description.name, stiffness=float(stiffness), poisson=float(poisson),
                        sparsity=float(scale / stiffness), mount=fitted if mount.calibrate else mount,
                        mount_fitted=mount.calibrate, config=config, front_end=front_end.to_dict(), data=data,
                        report=report, command=command or "calibration.bubble.calibrate (Python call)",
-                       membrane=membrane)
+                       membrane=membrane, reference_force_n=reference_force)

@@ -5,6 +5,14 @@ Pipeline per frame: dense flow of the printed pattern against the reference imag
 depth (`tactile.bubble.lifting`), zero-force fill of unobserved vertices, then the membrane
 FEM's estimate (`fem.BubbleModel.estimate`) with the calibrated stiffness, Poisson ratio and
 sparsity, warm-started from the previous frame.
+
+Force-scaled sparsity (``reference_force_n``, which ``tars calibrate --force-scaled-sparsity``
+records): the group-sparse estimate shrinks every contact by about the same force, lambda times
+the membrane's stiffness, so a light press loses a larger share of itself than a heavy one. With
+a reference force, each frame's lambda is the calibrated one times ``|F_prev| / reference_force_n``
+(clipped to [`SPARSITY_SHARE_FLOOR`, 1]), ``F_prev`` the previous valid frame's net force: below the
+reference the shrinkage stays the same share of the force, at and above it nothing changes. The
+first frame of a stream, and the first after `BubbleSensor.reset`, take the full lambda.
 """
 
 from __future__ import annotations
@@ -24,6 +32,9 @@ from tactile.bubble.recording import Recording
 from tactile.reading import ReadingQuality, TactileReading
 
 DEPTH_COUNTS = 65535  # the largest value of a 16-bit depth image
+# Force-scaled sparsity: lambda never below this share of the calibrated one (the light frames' noise
+# stays bounded; chosen on the held-out simulated presses, README).
+SPARSITY_SHARE_FLOOR = 0.25
 MIN_PATTERN_CONTRAST = 1.0  # grey levels: the reference shows the printed pattern where its local contrast exceeds this
 
 
@@ -188,6 +199,8 @@ class BubbleSensor:
         description: the `SensorDescription`.
         model: the `fem.BubbleModel` on the fitted reference mesh (stiffness, poisson, membrane).
         sparsity: m^2/N, lambda of the group-sparse estimate (0 = direct).
+        reference_force_n: N, the force at and above which the full ``sparsity`` applies (force-scaled
+            sparsity, see the module docstring), or None: the same lambda on every frame.
         reference_pressure_pa: Pa, absolute air pressure of the reference frames.
         mesh_fit: the `DomeFit` of the reference mesh.
         config: the `FrontEndConfig`.
@@ -195,9 +208,12 @@ class BubbleSensor:
 
     def __init__(self, description: SensorDescription, model: BubbleModel, tracker: VertexTracker,
                  reference_color: np.ndarray, reference_pressure_pa: float, sparsity: float,
-                 mesh_fit: DomeFit, config: FrontEndConfig):
+                 mesh_fit: DomeFit, config: FrontEndConfig, reference_force_n: float | None = None):
         if not np.isfinite(sparsity) or sparsity < 0:
             raise ValueError(f"sparsity: expected lambda >= 0 m^2/N, got {sparsity!r}")
+        if reference_force_n is not None and not (np.isfinite(reference_force_n) and reference_force_n > 0):
+            raise ValueError(f"reference_force_n: expected a force > 0 N or None, got {reference_force_n!r}")
+        self.reference_force_n = None if reference_force_n is None else float(reference_force_n)
         self.description = description
         self.model = model
         self.tracker = tracker
@@ -220,7 +236,7 @@ class BubbleSensor:
     def from_reference(cls, description: SensorDescription, colors, depths, pressures_pa, ray_x, ray_y,
                        stiffness: float = 800.0, poisson: float = 0.5, sparsity: float = 0.0,
                        config: FrontEndConfig = FrontEndConfig(), reference: str = "the reference frames",
-                       membrane: str = "linear") -> "BubbleSensor":
+                       membrane: str = "linear", reference_force_n: float | None = None) -> "BubbleSensor":
         """Fit the reference mesh to contact-free frames and build the sensor.
 
         Args:
@@ -234,6 +250,7 @@ class BubbleSensor:
             reference: what the reference frames are, for messages (e.g. "frames [0] of rec").
             membrane: the membrane model, "linear" or "nonlinear" (`fem.BubbleModel`; the
                 nonlinear one with the reference taken as unstressed).
+            reference_force_n: N, force-scaled sparsity's reference force (module docstring), or None.
 
         Raises:
             SensorDescriptionError: when the reference frames show less than
@@ -255,7 +272,8 @@ class BubbleSensor:
                             contact_threshold=config.contact_threshold_pa, membrane=membrane)
         tracker = VertexTracker(vertices, triangles, rim, reference_depth, ray_x, ray_y, description.pinhole,
                                 description.mesh_from_camera, config.lift)
-        sensor = cls(description, model, tracker, colors[0], float(np.mean(pressures)), sparsity, fit, config)
+        sensor = cls(description, model, tracker, colors[0], float(np.mean(pressures)), sparsity, fit, config,
+                     reference_force_n)
         sensor._check_reference_view(reference)
         return sensor
 
@@ -324,7 +342,8 @@ class BubbleSensor:
                        **parameters) -> "BubbleSensor":
         """`from_reference` on frames of a recording (rows of frames.csv, e.g. ``(0, 1, 2)``).
 
-        Keyword parameters as `from_reference` (stiffness, poisson, sparsity, config, membrane).
+        Keyword parameters as `from_reference` (stiffness, poisson, sparsity, config, membrane,
+        reference_force_n).
         """
         recording.check_fits(description)
         rows = [int(k) for k in reference_frames]
@@ -348,7 +367,16 @@ class BubbleSensor:
             model = model.with_parameters(stiffness=stiffness, poisson=poisson)
         return BubbleSensor(self.description, model, self.tracker, self.reference_color,
                             self.reference_pressure_pa, self.sparsity if sparsity is None else sparsity,
-                            self.mesh_fit, self.config)
+                            self.mesh_fit, self.config, self.reference_force_n)
+
+    def sparsity_after(self, previous: Estimate | None) -> float:
+        """m^2/N: lambda of the frame that follows ``previous`` (None: the first of a stream), the
+        calibrated ``sparsity`` scaled to ``previous``'s net force when ``reference_force_n`` is set
+        (module docstring)."""
+        if self.reference_force_n is None or previous is None:
+            return self.sparsity
+        share = float(np.linalg.norm(previous.net_force)) / self.reference_force_n
+        return self.sparsity * min(max(share, SPARSITY_SHARE_FLOOR), 1.0)
 
     def reset(self) -> None:
         """Forget the previous frame (flow and solver warm starts), e.g. before a new recording."""
@@ -455,7 +483,8 @@ class BubbleSensor:
             return BubbleFrame(observation.quality, None, observation)
         displacements = self.displacements(observation, delta_p)
         initial = self.last_estimate if self.last_estimate is not None and self.last_estimate.model is self.model else None
-        estimate = self.model.estimate(displacements, delta_p, sparsity=self.sparsity, initial=initial)
+        estimate = self.model.estimate(displacements, delta_p, sparsity=self.sparsity_after(initial),
+                                       initial=initial)
         self.last_estimate = estimate
         return BubbleFrame(observation.quality, estimate, observation)
 

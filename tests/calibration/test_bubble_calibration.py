@@ -188,6 +188,23 @@ def test_membrane_model_survives_the_file_round_trip(tmp_path):
     assert np.abs(linear.forces - rebuilt.estimate(displacements, 50.0).forces).max() > 1e-3  # N: not linear
 
 
+def test_the_reference_force_survives_the_file_round_trip_and_is_checked(tmp_path):
+    calibration = Calibration(sensor="s", stiffness=1200.0, poisson=0.4, sparsity=2e-6, mount=None,
+                              mount_fitted=False, config=CalibrationConfig(force_scaled_sparsity=True), front_end={},
+                              data=[], reference_force_n=0.9)
+    loaded = Calibration.load(calibration.save(tmp_path / "c.json"))
+    assert loaded == calibration and loaded.sensor_parameters()["reference_force_n"] == 0.9
+    data = json.loads((tmp_path / "c.json").read_text())
+    assert data["parameters"]["sparsity_reference_force_n"] == 0.9
+    for bad in (0.0, -1.0, "1 N"):
+        (tmp_path / "c.json").write_text(json.dumps({**data, "parameters": {**data["parameters"],
+                                                                            "sparsity_reference_force_n": bad}}))
+        with pytest.raises(ValueError, match="c.json: parameters.sparsity_reference_force_n: expected a finite number"):
+            Calibration.load(tmp_path / "c.json")
+    shipped = Calibration.load(DATA / "calibrations" / "punyo-press.json")  # written before the field
+    assert shipped.reference_force_n is None and shipped.sensor_parameters()["reference_force_n"] is None
+
+
 def test_a_file_without_the_membrane_field_loads_as_linear(tmp_path):
     shipped = Calibration.load(DATA / "calibrations" / "punyo-press.json")  # written before the field
     assert "membrane" not in json.loads((DATA / "calibrations" / "punyo-press.json").read_text())["parameters"]

@@ -1,8 +1,9 @@
 """The shipped simulated-bubble calibrations on a press they were not fitted on.
 
 `sim-box_edge-1` is the held-out press ``tars demo`` plots: its light frames are where the
-linear membrane reads low. Both files were fitted on 4 frames of the first press of each
-indenter (the commands are recorded in them).
+linear membrane reads low. The files were fitted on 4 frames of the first press of each
+indenter (the commands are recorded in them); `sim-bubble-nonlinear-scaled.json` is the nonlinear
+fit with force-scaled sparsity (`tactile.bubble.sensor`).
 """
 
 from pathlib import Path
@@ -20,7 +21,16 @@ PEAK_FRAME = 9  # the frame of the largest true |F| in HELD_OUT
 # Net force (N, mesh frame) at PEAK_FRAME, as the shipped files gave it when they were made
 # (true: -0.032, 0.307, -1.121 N).
 REFERENCE_PEAK_FORCE = {"sim-bubble.json": (0.0039, 0.1207, -0.7186),
-                        "sim-bubble-nonlinear.json": (-0.0677, 0.2217, -1.0536)}
+                        "sim-bubble-nonlinear.json": (-0.0677, 0.2217, -1.0536),
+                        "sim-bubble-nonlinear-scaled.json": (-0.0679, 0.2218, -1.0534)}
+
+
+def gain(table, rows=None) -> float:
+    """Least-squares slope of estimated on true |F| through the origin (over ``rows``)."""
+    magnitude, truth = np.linalg.norm(table.wrench[:, :3], axis=1), np.linalg.norm(table.truth, axis=1)
+    if rows is not None:
+        magnitude, truth = magnitude[rows], truth[rows]
+    return float(magnitude @ truth / (truth @ truth))
 
 
 def held_out_table(name: str):
@@ -43,13 +53,32 @@ def test_a_shipped_calibration_reproduces_its_reference_estimate(name):
 def test_the_nonlinear_calibration_reads_the_held_out_press_at_its_size():
     """Linear 23% of the peak |F| on this press; nonlinear 9% (measured when shipped)."""
     errors = {}
-    for name in REFERENCE_PEAK_FORCE:
+    for name in ("sim-bubble.json", "sim-bubble-nonlinear.json"):
         _, table = held_out_table(name)
         table_errors = pooled_errors([table])
         errors[name] = table_errors["vector_rmse_n"] / table_errors["peak_n"]
-        magnitude, truth = np.linalg.norm(table.wrench[:, :3], axis=1), np.linalg.norm(table.truth, axis=1)
-        errors[name, "gain"] = float(magnitude @ truth / (truth @ truth))
+        errors[name, "gain"] = gain(table)
     assert errors["sim-bubble-nonlinear.json"] <= 0.12
     assert errors["sim-bubble-nonlinear.json"] <= 0.5 * errors["sim-bubble.json"]
     assert 0.85 <= errors["sim-bubble-nonlinear.json", "gain"] <= 1.15
     assert errors["sim-bubble.json", "gain"] < 0.85  # the linear membrane's low reading, as the demo plots it
+
+
+def test_force_scaled_sparsity_reads_the_light_frames_at_their_size():
+    """The same nonlinear fit, lambda scaled to the previous frame's force below the fitting
+    frames' median (0.92 N): the frames lighter than that read at 0.876 of their size with the
+    fixed lambda and 0.956 with the scaled one (measured when shipped), the heavy ones as before."""
+    fixed_calibration, fixed = held_out_table("sim-bubble-nonlinear.json")
+    scaled_calibration, scaled = held_out_table("sim-bubble-nonlinear-scaled.json")
+    assert fixed_calibration.reference_force_n is None
+    assert scaled_calibration.reference_force_n == pytest.approx(0.919, abs=1e-3)
+    assert (scaled_calibration.stiffness, scaled_calibration.poisson, scaled_calibration.sparsity) == \
+        (fixed_calibration.stiffness, fixed_calibration.poisson, fixed_calibration.sparsity)
+    truth = np.linalg.norm(fixed.truth, axis=1)
+    light = np.flatnonzero((truth > 0.05) & (truth < scaled_calibration.reference_force_n))
+    assert len(light) >= 8
+    assert gain(fixed, light) < 0.9
+    assert abs(gain(scaled, light) - 1.0) < 0.06
+    assert abs(gain(scaled) - 1.0) < abs(gain(fixed) - 1.0) - 0.02
+    fixed_errors, scaled_errors = pooled_errors([fixed]), pooled_errors([scaled])
+    assert scaled_errors["vector_rmse_n"] <= 1.05 * fixed_errors["vector_rmse_n"]  # the noise let in stays small

@@ -291,3 +291,35 @@ def test_a_nonlinear_calibration_builds_a_nonlinear_sensor(tmp_path):
     with pytest.raises(ValueError, match="membrane: expected one of"):
         BubbleSensor.from_reference(description, [texture(rng)], [depth], [101300.0], ray_x, ray_y,
                                     membrane="quadratic")
+
+
+def test_force_scaled_sparsity_follows_the_previous_force(tmp_path):
+    """lambda = calibrated lambda x |F_prev| / reference force, clipped to [floor, 1]; the full
+    lambda on a stream's first frame and without a reference force."""
+    from fem.estimate import Estimate
+    from tactile.bubble.sensor import SPARSITY_SHARE_FLOOR
+
+    rng = np.random.default_rng(7)
+    description = SensorDescription.from_dict(description_dict(), source="tiny.json")
+    ray_x, ray_y = camera_rays()
+    depth = np.full((H, W), 0.07)
+    scaled = BubbleSensor.from_reference(description, [texture(rng)], [depth], [101300.0], ray_x, ray_y,
+                                         sparsity=2e-5, reference_force_n=2.0)
+    fixed = BubbleSensor.from_reference(description, [texture(rng)], [depth], [101300.0], ray_x, ray_y,
+                                        sparsity=2e-5)
+
+    def after(sensor, net_force):
+        forces = np.zeros((sensor.model.n_vertices, 3))
+        forces[np.flatnonzero(sensor.model.interior)[0]] = net_force
+        return sensor.sparsity_after(Estimate(sensor.model, forces, np.zeros_like(forces), 0.0))
+
+    assert scaled.sparsity_after(None) == 2e-5
+    assert after(scaled, (0.0, 0.6, -0.8)) == pytest.approx(1e-5)  # |F| = 1 N, half the reference
+    assert after(scaled, (0.0, 0.0, -5.0)) == 2e-5
+    assert after(scaled, (0.0, 0.0, 0.0)) == pytest.approx(SPARSITY_SHARE_FLOOR * 2e-5)
+    assert after(fixed, (0.0, 0.6, -0.8)) == 2e-5
+    assert scaled.with_parameters(stiffness=1000.0).reference_force_n == 2.0
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="reference_force_n: expected a force > 0 N"):
+            BubbleSensor.from_reference(description, [texture(rng)], [depth], [101300.0], ray_x, ray_y,
+                                        reference_force_n=bad)
