@@ -172,10 +172,8 @@ def main() -> int:
             print(f"{label:>23s} {estimator:>20s} | {calibration.stiffness:5.0f} | {figures['vector_pct']:8.1f} | "
                   f"{figures['normal_pct']:8.1f} | {figures['shear_pct']:7.1f} | {gains} ({verdict})", flush=True)
     for label, calibration in calibrations.items():
-        if calibration.reference_force_n is not None:
-            continue  # the model-only pass has no stream of sensor frames to scale lambda along
         exact = model_only_errors(directories, calibration)
-        print(f"{label:>10s}, the simulator's own displacements (no camera), same calibration: vector "
+        print(f"{label:>23s}, the simulator's own displacements (no camera), same calibration: vector "
               f"{100 * exact['vector_rmse_n'] / exact['peak_n']:.1f}% of peak")
     path = Path(args.plot) if args.plot else out / "magnitudes.png"
     plot(results, path)

@@ -67,9 +67,10 @@ class CalibrationConfig:
             the reference taken as unstressed) or "auto" (both, on the same frames; the one
             with the lower Huber loss is kept, linear on a tie).
         force_scaled_sparsity: record a reference force, the median true |F| of the fitting
-            frames, so that sensors built from the calibration scale each frame's lambda to the
-            force's size (`tactile.bubble.sensor`, force-scaled sparsity). The fit itself is made
-            at the fixed lambda either way.
+            frames in contact, so that sensors built from the calibration scale each frame's
+            lambda to the force's size (`tactile.bubble.sensor`, force-scaled sparsity). The fit
+            itself, and the report's fitting-frame errors, are at the fixed lambda either way;
+            the report's other frames are streamed through the sensor, so at the scaled one.
     """
 
     reference_frames: tuple[int, ...] = (0,)
@@ -157,6 +158,9 @@ class Calibration:
     def __post_init__(self):
         if self.membrane not in MEMBRANES:
             raise ValueError(f"membrane: expected one of {MEMBRANES}, got {self.membrane!r}")
+        if self.reference_force_n is not None and not (math.isfinite(self.reference_force_n)
+                                                       and self.reference_force_n > 0):
+            raise ValueError(f"reference_force_n: expected a force > 0 N or None, got {self.reference_force_n!r}")
 
     def sensor_parameters(self) -> dict:
         """The keyword parameters of `tactile.bubble.BubbleSensor.from_reference` (and
@@ -274,6 +278,10 @@ class Calibration:
         if config.membrane not in ("auto", membrane):
             raise fields.FieldError(f"{source}: parameters.membrane: {membrane!r}, but the fit's config.membrane "
                                     f"asked for {config.membrane!r}")
+        if config.force_scaled_sparsity != (reference_force is not None):
+            raise fields.FieldError(f"{source}: parameters.sparsity_reference_force_n: "
+                                    f"{'missing' if reference_force is None else 'present'}, but the fit's "
+                                    f"config.force_scaled_sparsity is {config.force_scaled_sparsity}")
         front_end = fields.mapping(source, "front_end", fields.required(source, "", data, "front_end"))
         FrontEndConfig.from_dict(front_end, source, "front_end")
         entries = fields.required(source, "", data, "data")
@@ -462,6 +470,14 @@ def _golden_log(function, low: float, high: float, steps: int) -> float:
     return math.exp(best[1])
 
 
+def contact_frames(measured: list, config: CalibrationConfig) -> np.ndarray:
+    """(n,) bool over the frames of ``measured`` (`MeasuredFrames`, in order): those in contact,
+    at least ``config.contact_vertices`` vertices moving more than ``config.contact_displacement_m``."""
+    moving = np.concatenate([[np.sum(np.linalg.norm(o.displacements, axis=1) > config.contact_displacement_m)
+                              for o in m.observations] for m in measured])
+    return moving >= config.contact_vertices
+
+
 def fit_parameters(measured: list, mount, config: CalibrationConfig, progress: bool = False,
                    membrane: str = "linear"):
     """The search of the module docstring over measured frames, for one membrane model.
@@ -479,9 +495,7 @@ def fit_parameters(measured: list, mount, config: CalibrationConfig, progress: b
         ValueError: when fewer than ``config.min_contact_frames`` frames show contact.
     """
     total = sum(len(m.observations) for m in measured)
-    moving = np.concatenate([[np.sum(np.linalg.norm(o.displacements, axis=1) > config.contact_displacement_m)
-                              for o in m.observations] for m in measured])
-    n_contact = int(np.sum(moving >= config.contact_vertices))
+    n_contact = int(np.sum(contact_frames(measured, config)))
     if n_contact < config.min_contact_frames:
         raise ValueError(f"frames: only {n_contact} of {total} calibration frames show contact ({config.contact_vertices} "
                          f"vertices moving more than {config.contact_displacement_m * 1e3:.2g} mm); at least "
@@ -604,8 +618,12 @@ def calibrate(sources, description, config: CalibrationConfig = CalibrationConfi
     data = [{"recording": portable_path(recording.directory), "rows": rows.tolist(),
              "frames": recording.frames[rows].tolist(),
              "reference_frames": recording.frames[reference].tolist()} for recording, rows in sources]
-    # Force-scaled sparsity's reference: the fitting frames' median force, the size the lambda was fitted at.
-    reference_force = float(np.median(np.linalg.norm(truth, axis=1))) if config.force_scaled_sparsity else None
+    reference_force = None
+    if config.force_scaled_sparsity:  # the contact frames' median force, the size the lambda was fitted at
+        reference_force = float(np.median(np.linalg.norm(truth[contact_frames(measured, config)], axis=1)))
+        if not reference_force > 0:
+            raise ValueError(f"frames: the contact frames' median true |F| is {reference_force:g} N; force-scaled "
+                             "sparsity needs frames pressed with a force the F/T sensor reads")
     return Calibration(sensor=description.name, stiffness=float(stiffness), poisson=float(poisson),
                        sparsity=float(scale / stiffness), mount=fitted if mount.calibrate else mount,
                        mount_fitted=mount.calibrate, config=config, front_end=front_end.to_dict(), data=data,

@@ -147,8 +147,10 @@ def pooled_errors(tables) -> dict:
 
 
 def model_only_errors(recording_dirs, calibration: Calibration) -> dict:
-    """Errors of the calibrated FEM (its membrane model) fed the simulator's own displacements
-    and pressure (no camera) on the simulator's mesh, over simulated recordings; as `pooled_errors`."""
+    """Errors of the calibrated FEM (its membrane model and sparsity, force-scaled where the
+    calibration says) fed the simulator's own displacements and pressure (no camera) on the
+    simulator's mesh, over simulated recordings; as `pooled_errors`."""
+    from tactile.bubble.sensor import force_scaled_sparsity
     from tactile.sim.bubble_recording import read_ground_truth
 
     estimated, truth, normals = [], [], []
@@ -158,8 +160,8 @@ def model_only_errors(recording_dirs, calibration: Calibration) -> dict:
         previous, estimates = None, []
         for k in range(len(ground.t_s)):
             delta_p = float(ground.pressure_pa[k] - ground.reference_pressure_pa)
-            previous = model.estimate(ground.displacements[k], delta_p, sparsity=calibration.sparsity,
-                                      initial=previous)
+            sparsity = force_scaled_sparsity(calibration.sparsity, calibration.reference_force_n, previous)
+            previous = model.estimate(ground.displacements[k], delta_p, sparsity=sparsity, initial=previous)
             estimates.append(previous)
         estimated.append(np.array([e.net_force for e in estimates]))
         truth.append(ground.net_wrench[:, :3])

@@ -128,8 +128,10 @@ def format_calibration(calibration) -> str:
              f"{calibration.sparsity:.3g} m^2/N",
              f"fit: {calibration.report['fit_seconds']:.1f} s, {calibration.report['evaluations']} evaluations"]
     if calibration.reference_force_n is not None:
-        lines.append(f"force-scaled sparsity: the full lambda from {calibration.reference_force_n:.3g} N (the fitting "
-                     "frames' median force), less in proportion below it")
+        from tactile.bubble.sensor import SPARSITY_SHARE_FLOOR
+
+        lines.append(f"force-scaled sparsity: the full lambda from {calibration.reference_force_n:.3g} N (the contact "
+                     f"frames' median force), less in proportion below it, down to {SPARSITY_SHARE_FLOOR:g} x lambda")
     candidates = calibration.report.get("membrane_candidates", {})
     if len(candidates) > 1:
         lines.append("membrane models fitted on the same frames (the lower loss kept): " + "; ".join(

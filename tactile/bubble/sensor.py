@@ -7,12 +7,13 @@ FEM's estimate (`fem.BubbleModel.estimate`) with the calibrated stiffness, Poiss
 sparsity, warm-started from the previous frame.
 
 Force-scaled sparsity (``reference_force_n``, which ``tars calibrate --force-scaled-sparsity``
-records): the group-sparse estimate shrinks every contact by about the same force, lambda times
-the membrane's stiffness, so a light press loses a larger share of itself than a heavy one. With
-a reference force, each frame's lambda is the calibrated one times ``|F_prev| / reference_force_n``
-(clipped to [`SPARSITY_SHARE_FLOOR`, 1]), ``F_prev`` the previous valid frame's net force: below the
-reference the shrinkage stays the same share of the force, at and above it nothing changes. The
-first frame of a stream, and the first after `BubbleSensor.reset`, take the full lambda.
+records): the group-sparse estimate shrinks every contact by about the same force, set by lambda
+and the membrane's stiffness, so a light press loses a larger share of itself than a heavy one.
+With a reference force, each frame's lambda is the calibrated one times ``|F_prev| /
+reference_force_n`` (clipped to [`SPARSITY_SHARE_FLOOR`, 1]; `force_scaled_sparsity`), ``F_prev``
+the previous valid frame's net force: below the reference the shrinkage stays the same share of
+the force, at and above it nothing changes. The first frame of a stream, and the first after
+`BubbleSensor.reset`, take the full lambda.
 """
 
 from __future__ import annotations
@@ -36,6 +37,16 @@ DEPTH_COUNTS = 65535  # the largest value of a 16-bit depth image
 # stays bounded; chosen on the held-out simulated presses, README).
 SPARSITY_SHARE_FLOOR = 0.25
 MIN_PATTERN_CONTRAST = 1.0  # grey levels: the reference shows the printed pattern where its local contrast exceeds this
+
+
+def force_scaled_sparsity(sparsity: float, reference_force_n: float | None, previous: Estimate | None) -> float:
+    """m^2/N: lambda of the frame after ``previous`` (an `Estimate`; None: a stream's first frame),
+    the calibrated ``sparsity`` times ``|F_prev| / reference_force_n`` clipped to
+    [`SPARSITY_SHARE_FLOOR`, 1] (module docstring); ``sparsity`` itself when either is None."""
+    if reference_force_n is None or previous is None:
+        return sparsity
+    share = float(np.linalg.norm(previous.net_force)) / reference_force_n
+    return sparsity * min(max(share, SPARSITY_SHARE_FLOOR), 1.0)
 
 
 class InvalidFrameError(ValueError):
@@ -361,7 +372,8 @@ class BubbleSensor:
 
     def with_parameters(self, stiffness: float | None = None, poisson: float | None = None,
                         sparsity: float | None = None) -> "BubbleSensor":
-        """A sensor on the same reference with other membrane parameters (no warm-start state)."""
+        """A sensor on the same reference with other membrane parameters (no warm-start state; the
+        force-scaled sparsity's ``reference_force_n`` kept)."""
         model = self.model
         if stiffness is not None or poisson is not None:
             model = model.with_parameters(stiffness=stiffness, poisson=poisson)
@@ -372,14 +384,12 @@ class BubbleSensor:
     def sparsity_after(self, previous: Estimate | None) -> float:
         """m^2/N: lambda of the frame that follows ``previous`` (None: the first of a stream), the
         calibrated ``sparsity`` scaled to ``previous``'s net force when ``reference_force_n`` is set
-        (module docstring)."""
-        if self.reference_force_n is None or previous is None:
-            return self.sparsity
-        share = float(np.linalg.norm(previous.net_force)) / self.reference_force_n
-        return self.sparsity * min(max(share, SPARSITY_SHARE_FLOOR), 1.0)
+        (`force_scaled_sparsity`)."""
+        return force_scaled_sparsity(self.sparsity, self.reference_force_n, previous)
 
     def reset(self) -> None:
-        """Forget the previous frame (flow and solver warm starts), e.g. before a new recording."""
+        """Forget the previous frame (flow and solver warm starts, and the force that scales the next
+        frame's lambda, which is then the full one), e.g. before a new recording."""
         self.flow.reset()
         self.last_estimate = None
 

@@ -201,6 +201,17 @@ def test_the_reference_force_survives_the_file_round_trip_and_is_checked(tmp_pat
                                                                             "sparsity_reference_force_n": bad}}))
         with pytest.raises(ValueError, match="c.json: parameters.sparsity_reference_force_n: expected a finite number"):
             Calibration.load(tmp_path / "c.json")
+    for parameters, config, message in (
+            ({}, {"force_scaled_sparsity": True}, "sparsity_reference_force_n: missing, but the fit's "
+                                                  "config.force_scaled_sparsity is True"),
+            ({"sparsity_reference_force_n": 0.9}, {"force_scaled_sparsity": False}, "present, but")):
+        kept = {k: v for k, v in data["parameters"].items() if k != "sparsity_reference_force_n"}
+        (tmp_path / "c.json").write_text(json.dumps({**data, "parameters": {**kept, **parameters},
+                                                     "config": {**data["config"], **config}}))
+        with pytest.raises(ValueError, match=message):
+            Calibration.load(tmp_path / "c.json")
+    with pytest.raises(ValueError, match="reference_force_n: expected a force > 0 N or None, got 0.0"):
+        replace(calibration, reference_force_n=0.0)
     shipped = Calibration.load(DATA / "calibrations" / "punyo-press.json")  # written before the field
     assert shipped.reference_force_n is None and shipped.sensor_parameters()["reference_force_n"] is None
 

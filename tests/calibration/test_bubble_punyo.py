@@ -78,7 +78,7 @@ def test_quick_calibration_from_eight_frames(recording, description):
     assert calibration.reference_force_n == pytest.approx(np.median(np.linalg.norm(truth[rows], axis=1)), rel=1e-9)
     table = estimate_recording(recording, description, calibration, progress=False)
     errors = table.errors([k for k in PRESS if k not in rows])
-    assert errors["vector_rmse_n"] < 0.40, errors  # measured 0.29 N
+    assert errors["vector_rmse_n"] < 0.40, errors  # measured 0.297 N (0.307 N with a fixed lambda)
 
 
 def test_auto_keeps_the_linear_membrane_on_the_real_press(recording, description):

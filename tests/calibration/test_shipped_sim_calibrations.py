@@ -6,6 +6,7 @@ indenter (the commands are recorded in them); `sim-bubble-nonlinear-scaled.json`
 fit with force-scaled sparsity (`tactile.bubble.sensor`).
 """
 
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +24,9 @@ PEAK_FRAME = 9  # the frame of the largest true |F| in HELD_OUT
 REFERENCE_PEAK_FORCE = {"sim-bubble.json": (0.0039, 0.1207, -0.7186),
                         "sim-bubble-nonlinear.json": (-0.0677, 0.2217, -1.0536),
                         "sim-bubble-nonlinear-scaled.json": (-0.0679, 0.2218, -1.0534)}
+LIGHT_FRAME = 4  # a press-in frame, true |F| 0.60 N (0.235, -0.137, -0.539 N): where force-scaled sparsity acts
+REFERENCE_LIGHT_FORCE = {"sim-bubble-nonlinear.json": (0.1183, -0.0952, -0.4169),
+                         "sim-bubble-nonlinear-scaled.json": (0.1332, -0.0836, -0.6496)}
 
 
 def gain(table, rows=None) -> float:
@@ -33,6 +37,7 @@ def gain(table, rows=None) -> float:
     return float(magnitude @ truth / (truth @ truth))
 
 
+@lru_cache(maxsize=None)
 def held_out_table(name: str):
     calibration = Calibration.load(DATA / "calibrations" / name)
     recording = open_recording(HELD_OUT)
@@ -48,6 +53,8 @@ def test_a_shipped_calibration_reproduces_its_reference_estimate(name):
     assert table.valid.all()
     assert int(np.argmax(np.linalg.norm(table.truth, axis=1))) == PEAK_FRAME
     np.testing.assert_allclose(table.wrench[PEAK_FRAME, :3], REFERENCE_PEAK_FORCE[name], atol=2e-3)
+    if name in REFERENCE_LIGHT_FORCE:
+        np.testing.assert_allclose(table.wrench[LIGHT_FRAME, :3], REFERENCE_LIGHT_FORCE[name], atol=2e-3)
 
 
 def test_the_nonlinear_calibration_reads_the_held_out_press_at_its_size():
@@ -67,7 +74,7 @@ def test_the_nonlinear_calibration_reads_the_held_out_press_at_its_size():
 def test_force_scaled_sparsity_reads_the_light_frames_at_their_size():
     """The same nonlinear fit, lambda scaled to the previous frame's force below the fitting
     frames' median (0.92 N): the frames lighter than that read at 0.876 of their size with the
-    fixed lambda and 0.956 with the scaled one (measured when shipped), the heavy ones as before."""
+    fixed lambda and 0.956 with the scaled one (measured when shipped), the heavier ones as before."""
     fixed_calibration, fixed = held_out_table("sim-bubble-nonlinear.json")
     scaled_calibration, scaled = held_out_table("sim-bubble-nonlinear-scaled.json")
     assert fixed_calibration.reference_force_n is None
@@ -80,5 +87,7 @@ def test_force_scaled_sparsity_reads_the_light_frames_at_their_size():
     assert gain(fixed, light) < 0.9
     assert abs(gain(scaled, light) - 1.0) < 0.06
     assert abs(gain(scaled) - 1.0) < abs(gain(fixed) - 1.0) - 0.02
+    heavy = np.flatnonzero(truth >= scaled_calibration.reference_force_n)
+    assert len(heavy) >= 4 and abs(gain(scaled, heavy) - gain(fixed, heavy)) < 0.01
     fixed_errors, scaled_errors = pooled_errors([fixed]), pooled_errors([scaled])
     assert scaled_errors["vector_rmse_n"] <= 1.05 * fixed_errors["vector_rmse_n"]  # the noise let in stays small

@@ -293,9 +293,10 @@ def test_a_nonlinear_calibration_builds_a_nonlinear_sensor(tmp_path):
                                     membrane="quadratic")
 
 
-def test_force_scaled_sparsity_follows_the_previous_force(tmp_path):
+def test_force_scaled_sparsity_follows_the_previous_force():
     """lambda = calibrated lambda x |F_prev| / reference force, clipped to [floor, 1]; the full
-    lambda on a stream's first frame and without a reference force."""
+    lambda on a stream's first frame, after a reset and without a reference force; `process`
+    solves with it."""
     from fem.estimate import Estimate
     from tactile.bubble.sensor import SPARSITY_SHARE_FLOOR
 
@@ -303,7 +304,8 @@ def test_force_scaled_sparsity_follows_the_previous_force(tmp_path):
     description = SensorDescription.from_dict(description_dict(), source="tiny.json")
     ray_x, ray_y = camera_rays()
     depth = np.full((H, W), 0.07)
-    scaled = BubbleSensor.from_reference(description, [texture(rng)], [depth], [101300.0], ray_x, ray_y,
+    reference = texture(rng)
+    scaled = BubbleSensor.from_reference(description, [reference], [depth], [101300.0], ray_x, ray_y,
                                          sparsity=2e-5, reference_force_n=2.0)
     fixed = BubbleSensor.from_reference(description, [texture(rng)], [depth], [101300.0], ray_x, ray_y,
                                         sparsity=2e-5)
@@ -319,6 +321,12 @@ def test_force_scaled_sparsity_follows_the_previous_force(tmp_path):
     assert after(scaled, (0.0, 0.0, 0.0)) == pytest.approx(SPARSITY_SHARE_FLOOR * 2e-5)
     assert after(fixed, (0.0, 0.6, -0.8)) == 2e-5
     assert scaled.with_parameters(stiffness=1000.0).reference_force_n == 2.0
+    first = scaled.process(reference, depth, 101300.0).estimate  # no contact: |F| = 0 N
+    second = scaled.process(reference, depth, 101300.0).estimate
+    assert first.sparsity == 2e-5
+    assert second.sparsity == pytest.approx(SPARSITY_SHARE_FLOOR * 2e-5)
+    scaled.reset()
+    assert scaled.process(reference, depth, 101300.0).estimate.sparsity == 2e-5
     for bad in (0.0, -1.0, float("nan")):
         with pytest.raises(ValueError, match="reference_force_n: expected a force > 0 N"):
             BubbleSensor.from_reference(description, [texture(rng)], [depth], [101300.0], ray_x, ray_y,
