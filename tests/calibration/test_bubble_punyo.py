@@ -66,7 +66,8 @@ def test_shipped_calibration_beats_the_reference(recording, description, shipped
 
 
 def test_quick_calibration_from_eight_frames(recording, description):
-    """With force-scaled sparsity: its reference is the fitting frames' median true |F|."""
+    """With force-scaled sparsity: its reference is the median true |F| of the fitting frames in
+    contact, the six inside the press (52 and 58 come before it)."""
     rows = [52, 58, 64, 68, 72, 80, 88, 96]
     config = CalibrationConfig(reference_frames=(0, 1, 2, 3, 4), stiffness_bounds=(1000.0, 9000.0),
                                stiffness_steps=3, poisson_grid=(0.3,), sparsity_scales_m=(3.0e-3,),
@@ -75,7 +76,8 @@ def test_quick_calibration_from_eight_frames(recording, description):
     assert 1000.0 < calibration.stiffness < 8000.0  # the shipped fit: ~3000 N/m
     mount = calibration.sensor_description(description).force_torque
     truth = mount.forces_in_sensor(np.column_stack([recording.column(c) for c in mount.columns[:3]]))
-    assert calibration.reference_force_n == pytest.approx(np.median(np.linalg.norm(truth[rows], axis=1)), rel=1e-9)
+    pressed = [row for row in rows if row in PRESS]
+    assert calibration.reference_force_n == pytest.approx(np.median(np.linalg.norm(truth[pressed], axis=1)), rel=1e-9)
     table = estimate_recording(recording, description, calibration, progress=False)
     errors = table.errors([k for k in PRESS if k not in rows])
     assert errors["vector_rmse_n"] < 0.40, errors  # measured 0.297 N (0.307 N with a fixed lambda)
