@@ -155,7 +155,9 @@ def main() -> int:
                     "nonlinear": Calibration.load(DATA / "calibrations" / "sim-bubble-nonlinear.json"),
                     "nonlinear, force-scaled": Calibration.load(DATA / "calibrations"
                                                                 / "sim-bubble-nonlinear-scaled.json")}
-    print(common.machine_line())
+    import mujoco
+
+    print(f"{common.machine_line()}, mujoco {mujoco.__version__} (the fresh presses are simulated on this machine)")
     print(f"fresh presses: seed {args.seed}, {len(directories)} presses; gains: slope of estimated on true |F| "
           f"(all frames / light frames, true |F| {LIGHT_FLOOR_N:g} N to {LIGHT_FRACTION:g} x the press's peak)")
     print(f"{'calibration':>23s} {'estimate':>20s} | {'E*t':>5s} | vector % | normal % | shear % | gains")
