@@ -365,6 +365,18 @@ def _save_checkpoint(checkpoint: Path, config, network, optimiser, rng, buffer, 
         "rng": rng.bit_generator.state, "sampling": student.generator.get_state(), "state": state})
 
 
+def same_source(stored, given) -> bool:
+    """Whether a checkpoint's teacher or VTA ``stored`` is ``given``: the same name (e.g.
+    "scripted", or None for no VTA), or paths to the same existing folder however spelt
+    (relative or absolute)."""
+    if stored == given:
+        return True
+    if stored is None or given is None:
+        return False
+    stored, given = Path(stored), Path(given)
+    return stored.exists() and given.exists() and stored.resolve() == given.resolve()
+
+
 def _load_checkpoint(checkpoint: Path, identity: dict, config, network, optimiser, rng, buffer, student) -> dict:
     import torch
 
@@ -373,7 +385,8 @@ def _load_checkpoint(checkpoint: Path, identity: dict, config, network, optimise
     except (OSError, RuntimeError) as error:
         raise ValueError(f"resume: no readable student checkpoint in {str(checkpoint)!r} ({error})") from error
     state = stored["state"]
-    if {key: state[key] for key in identity} != identity:
+    same = state["task"] == identity["task"] and all(same_source(state[k], identity[k]) for k in ("teacher", "vta"))
+    if not same:
         raise ValueError(f"resume: the checkpoint in {str(checkpoint)!r} is of {[state[k] for k in identity]}, "
                          f"not {list(identity.values())} (task, teacher, vta)")
     check_only_steps_changed(asdict(StudentConfig.from_dict(stored["config"])), asdict(config))

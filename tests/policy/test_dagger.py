@@ -11,7 +11,7 @@ pytest.importorskip("mujoco")
 
 import torch  # noqa: E402
 
-from policy.learn.dagger import StudentBuffer, StudentConfig, beta_at, train_student  # noqa: E402
+from policy.learn.dagger import StudentBuffer, StudentConfig, beta_at, same_source, train_student  # noqa: E402
 from policy.learn.vta import VTAConfig, train_vta  # noqa: E402
 from policy.rollout.episodes import PolicySpec, collect  # noqa: E402
 from policy.student.affordance import AffordanceModel  # noqa: E402
@@ -79,10 +79,22 @@ def test_resume_continues_and_checks_its_settings(run, tmp_path):
                       progress=False)
     with pytest.raises(ValueError, match="no readable"):
         train_student("Lift", config, tmp_path, "scripted", resume=True, progress=False)
+    with pytest.raises(ValueError, match=r"is of \['Lift', 'scripted', None\], not \['Lift', 'another'"):
+        train_student("Lift", config, out, "another", resume=True, progress=False)
     longer = StudentConfig(**{**config.__dict__, "steps": 195})
     resumed = train_student("Lift", longer, out, "scripted", resume=True, command="again", progress=False)
     assert resumed["steps"] == 195 and resumed["updates"] == state["updates"] + 65
     assert resumed["resumed_with"] == ["again"] and len(resumed["log"]) == 3
+
+
+def test_resume_knows_a_teacher_or_vta_folder_however_it_is_spelt(tmp_path, monkeypatch):
+    (tmp_path / "teacher").mkdir()
+    (tmp_path / "other").mkdir()
+    monkeypatch.chdir(tmp_path)
+    assert same_source(str(tmp_path / "teacher"), "teacher") and same_source("teacher", "./teacher/")
+    assert not same_source("teacher", "other") and not same_source("teacher", "missing")
+    assert same_source("scripted", "scripted") and same_source(None, None)
+    assert not same_source(None, "teacher") and not same_source("scripted", None)
 
 
 def test_the_collector_runs_a_student_in_its_cloud(run):
