@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from policy import seeds as seed_ranges
-from policy.learn.resume import check_only_steps_changed
+from policy.learn.resume import check_only_steps_changed, same_source
 from tactile.files import atomic_path, portable_path, write_csv_atomic, write_json_atomic, write_torch_atomic
 
 LOG_COLUMNS = ("steps", "episodes", "updates", "wall_s", "beta", "loss", "train_success", "eval_success",
@@ -363,18 +363,6 @@ def _save_checkpoint(checkpoint: Path, config, network, optimiser, rng, buffer, 
     write_torch_atomic(checkpoint / "state.pt", {
         "config": asdict(config), "network": network.state_dict(), "optimiser": optimiser.state_dict(),
         "rng": rng.bit_generator.state, "sampling": student.generator.get_state(), "state": state})
-
-
-def same_source(stored, given) -> bool:
-    """Whether a checkpoint's teacher or VTA ``stored`` is ``given``: the same name (e.g.
-    "scripted", or None for no VTA), or paths to the same existing folder however spelt
-    (relative or absolute)."""
-    if stored == given:
-        return True
-    if stored is None or given is None:
-        return False
-    stored, given = Path(stored), Path(given)
-    return stored.exists() and given.exists() and stored.resolve() == given.resolve()
 
 
 def _load_checkpoint(checkpoint: Path, identity: dict, config, network, optimiser, rng, buffer, student) -> dict:

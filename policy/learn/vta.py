@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from policy import seeds as seed_ranges
-from policy.learn.resume import check_only_steps_changed
+from policy.learn.resume import check_only_steps_changed, same_source
 from tactile.files import atomic_path, portable_path, save_figure_atomic, write_csv_atomic, write_json_atomic, write_torch_atomic
 
 LOG_COLUMNS = ("step", "wall_s", "loss", "held_out_auroc")
@@ -321,7 +321,7 @@ def _load_checkpoint(out: Path, task, config, teacher, model, optimiser, rng) ->
         checkpoint = torch.load(out / "checkpoint.pt", map_location="cpu", weights_only=False)
     except (OSError, RuntimeError) as error:
         raise ValueError(f"resume: no readable VTA checkpoint in {str(out)!r} ({error})") from error
-    if (checkpoint["task"], checkpoint["teacher"]) != (task, teacher):
+    if checkpoint["task"] != task or not same_source(checkpoint["teacher"], teacher):
         raise ValueError(f"resume: the checkpoint in {str(out)!r} is of task {checkpoint['task']!r} and teacher "
                          f"{checkpoint['teacher']!r}, not {task!r} and {teacher!r}")
     check_only_steps_changed(asdict(VTAConfig(**checkpoint["config"])), asdict(config))

@@ -11,7 +11,8 @@ pytest.importorskip("mujoco")
 
 import torch  # noqa: E402
 
-from policy.learn.dagger import StudentBuffer, StudentConfig, beta_at, same_source, train_student  # noqa: E402
+from policy.learn.dagger import StudentBuffer, StudentConfig, beta_at, train_student  # noqa: E402
+from policy.learn.resume import same_source  # noqa: E402
 from policy.learn.vta import VTAConfig, train_vta  # noqa: E402
 from policy.rollout.episodes import PolicySpec, collect  # noqa: E402
 from policy.student.affordance import AffordanceModel  # noqa: E402
