@@ -57,8 +57,8 @@ def fresh_recordings(folder: Path, seed: int) -> list[Path]:
 
 
 def press_estimates(directory: Path, calibration: Calibration, debias: bool):
-    """Net forces of one press through the calibrated front end: (estimated (F, 3) N, true (F, 3) N,
-    contact normals (F, 3)) over its valid frames, each solve warm-started from the previous."""
+    """Net forces of one press streamed through the calibrated sensor (`BubbleSensor.process`):
+    (estimated (F, 3) N, true (F, 3) N, contact normals (F, 3)) over its valid frames."""
     recording = open_recording(directory)
     description = calibration.sensor_description(load_sensor(directory / "sensor.json"))
     sensor = BubbleSensor.from_recording(recording, description, calibration.reference_rows(recording),
@@ -66,17 +66,17 @@ def press_estimates(directory: Path, calibration: Calibration, debias: bool):
     pressures = description.pressure_pa(recording.column(description.pressure_column))
     mount = description.force_torque
     truth = mount.forces_in_sensor(np.column_stack([recording.column(c) for c in mount.columns[:3]]))
-    estimated, kept, normals, previous = [], [], [], None
+    estimated, kept, normals = [], [], []
     for row, frame in enumerate(recording.frames):
-        delta_p = sensor.delta_p(float(pressures[row]))
-        observation = sensor.observe(recording.color(frame), recording.depth(frame, description.depth_unit_m))
-        if not observation.quality.valid:
+        result = sensor.process(recording.color(frame), recording.depth(frame, description.depth_unit_m),
+                                float(pressures[row]))
+        if result.estimate is None:
             continue
-        displacements = sensor.displacements(observation, delta_p)
-        sparsity = sensor.sparsity_after(previous)
-        previous = sensor.model.estimate(displacements, delta_p, sparsity=sparsity, initial=previous)
-        estimate = sensor.model.estimate(displacements, delta_p, sparsity=sparsity, initial=previous,
-                                         debias=True) if debias else previous
+        estimate = result.estimate
+        if debias:  # the refit of this frame's sparse estimate, warm-started from it
+            delta_p = estimate.delta_p
+            estimate = sensor.model.estimate(sensor.displacements(result.observation, delta_p), delta_p,
+                                             sparsity=estimate.sparsity, initial=estimate, debias=True)
         estimated.append(estimate.net_force)
         kept.append(truth[row])
         normals.append(estimate.contact_normal)
