@@ -154,7 +154,9 @@ def main() -> int:
     calibrations = {"linear": Calibration.load(DATA / "calibrations" / "sim-bubble.json"),
                     "nonlinear": Calibration.load(DATA / "calibrations" / "sim-bubble-nonlinear.json"),
                     "nonlinear, force-scaled": Calibration.load(DATA / "calibrations"
-                                                                / "sim-bubble-nonlinear-scaled.json")}
+                                                                / "sim-bubble-nonlinear-scaled.json"),
+                    "nonlinear, pre-stressed": Calibration.load(DATA / "calibrations"
+                                                                / "sim-bubble-prestressed.json")}
     import mujoco
 
     print(f"{common.machine_line()}, mujoco {mujoco.__version__} (the fresh presses are simulated on this machine)")

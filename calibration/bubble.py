@@ -14,9 +14,13 @@ point is refined by golden-section search on log stiffness and re-checked over t
 grid. Displacements are measured once per frame; only the FEM estimate is repeated.
 
 Membrane model (``CalibrationConfig.membrane``): the search runs on the linear membrane
-(the default), on the geometrically nonlinear one (`fem.nonlinear`, the reference taken as
-unstressed), or on both over the same frames ("auto"), keeping the model with the lower
-loss; the calibration records which (``parameters.membrane``; files without it are linear).
+(the default), on the geometrically nonlinear one (`fem.nonlinear`), or on both over the same
+frames ("auto"), keeping the model with the lower loss; the calibration records which
+(``parameters.membrane``; files without it are linear). The nonlinear model's search is
+repeated at every rest-height ratio of ``CalibrationConfig.rest_height_ratios`` (the
+stress-free shape the reference dome was inflated from, `fem.geometry.lowered_dome`; the
+default, 1 alone, takes the reference as unstressed), and the ratio with the lower loss is
+kept and recorded (``parameters.rest_height_ratio``).
 """
 
 from __future__ import annotations
@@ -43,7 +47,7 @@ STIFFNESS_RANGE = (10.0, 1.0e5)  # N/m, E*t of any membrane a soft bubble is mad
 MAX_SPARSITY_SCALE_M = 0.1  # m: lambda * E*t beyond the bubble's own size thresholds every force away
 MEMBRANE_CHOICES = MEMBRANES + ("auto",)  # CalibrationConfig.membrane: a model, or "auto" (the better fit)
 PARAMETER_KEYS = ("stiffness_n_per_m", "poisson", "sparsity_m2_per_n", "membrane",  # a file's "parameters"
-                  "sparsity_reference_force_n")
+                  "sparsity_reference_force_n", "rest_height_ratio")
 
 
 @dataclass(frozen=True)
@@ -63,9 +67,13 @@ class CalibrationConfig:
         contact_displacement_m: a frame is in contact when at least ``contact_vertices``
             vertices move more than this (a single outlier does not make a contact).
         contact_vertices: see ``contact_displacement_m``.
-        membrane: the membrane model fitted: "linear" (default), "nonlinear" (`fem.nonlinear`,
-            the reference taken as unstressed) or "auto" (both, on the same frames; the one
-            with the lower Huber loss is kept, linear on a tie).
+        membrane: the membrane model fitted: "linear" (default), "nonlinear" (`fem.nonlinear`)
+            or "auto" (both, on the same frames; the one with the lower Huber loss is kept,
+            linear on a tie).
+        rest_height_ratios: the nonlinear model's rest shapes tried, each the reference dome
+            lowered to that share of its height (`fem.geometry.lowered_dome`), in (0, 1]; 1
+            takes the reference as unstressed. Each ratio gets the whole search; the lowest
+            loss is kept.
         force_scaled_sparsity: record a reference force, the median true |F| of the fitting
             frames in contact, so that sensors built from the calibration scale each frame's
             lambda to the force's size (`tactile.bubble.sensor`, force-scaled sparsity). The fit
@@ -87,6 +95,7 @@ class CalibrationConfig:
     contact_vertices: int = 3
     membrane: str = field(default="linear", metadata={"choices": MEMBRANE_CHOICES})
     force_scaled_sparsity: bool = False
+    rest_height_ratios: tuple[float, ...] = (1.0,)
 
     def __post_init__(self):
         if self.membrane not in MEMBRANE_CHOICES:
@@ -104,6 +113,12 @@ class CalibrationConfig:
         if any(not 0.0 <= s <= MAX_SPARSITY_SCALE_M for s in self.sparsity_scales_m) or not self.sparsity_scales_m:
             raise ValueError(f"sparsity_scales_m: expected values in [0, {MAX_SPARSITY_SCALE_M:g}] m, got "
                              f"{self.sparsity_scales_m}")
+        if not self.rest_height_ratios or any(not 0.0 < r <= 1.0 for r in self.rest_height_ratios):
+            raise ValueError(f"rest_height_ratios: expected one or more values in (0, 1], got "
+                             f"{self.rest_height_ratios}")
+        if self.membrane == "linear" and self.rest_height_ratios != (1.0,):
+            raise ValueError(f"rest_height_ratios: the linear membrane has no rest shape; expected (1.0,) with "
+                             f"membrane 'linear', got {self.rest_height_ratios}")
         if self.stiffness_steps < 2 or self.huber_n <= 0 or not 1 <= self.min_frames <= self.max_frames:
             raise ValueError(f"calibration config: stiffness_steps >= 2, huber_n > 0 N, "
                              f"1 <= min_frames <= max_frames; got {self}")
@@ -130,6 +145,9 @@ class Calibration:
             ("linear" for files that do not say).
         reference_force_n: N, force-scaled sparsity's reference force (`tactile.bubble.sensor`), or
             None (files without it: the same lambda on every frame).
+        rest_height_ratio: the nonlinear membrane's rest shape, the reference dome lowered to
+            this share of its height (`fem.geometry.lowered_dome`); None for the linear model
+            and for files without it (the nonlinear reference then unstressed).
         mount: the F/T mount used for ground truth (fitted when ``mount_fitted``), or None.
         mount_fitted: whether rotation and bias were calibrated here.
         config: the `CalibrationConfig`. front_end: the front end's settings (dict).
@@ -153,6 +171,7 @@ class Calibration:
     command: str = ""
     membrane: str = "linear"
     reference_force_n: float | None = None
+    rest_height_ratio: float | None = None
     source: str = field(default="<calibration>", compare=False)
 
     def __post_init__(self):
@@ -161,23 +180,26 @@ class Calibration:
         if self.reference_force_n is not None and not (math.isfinite(self.reference_force_n)
                                                        and self.reference_force_n > 0):
             raise ValueError(f"reference_force_n: expected a force > 0 N or None, got {self.reference_force_n!r}")
+        if self.rest_height_ratio is not None and (self.membrane != "nonlinear" or not 0.0 < self.rest_height_ratio <= 1):
+            raise ValueError(f"rest_height_ratio: expected None, or a share in (0, 1] with the nonlinear membrane; got "
+                             f"{self.rest_height_ratio!r} with the {self.membrane} one")
 
     def sensor_parameters(self) -> dict:
         """The keyword parameters of `tactile.bubble.BubbleSensor.from_reference` (and
         ``from_recording``) that this calibration fixes: stiffness, poisson, sparsity, membrane,
-        force-scaled sparsity's reference force and the front end's config."""
+        its rest-height ratio, force-scaled sparsity's reference force and the front end's config."""
         return {"stiffness": self.stiffness, "poisson": self.poisson, "sparsity": self.sparsity,
-                "membrane": self.membrane, "reference_force_n": self.reference_force_n,
-                "config": self.front_end_config()}
+                "membrane": self.membrane, "rest_height_ratio": self.rest_height_ratio,
+                "reference_force_n": self.reference_force_n, "config": self.front_end_config()}
 
     def membrane_model(self, vertices, triangles, boundary=None):
         """The calibrated `fem.BubbleModel` on a given reference mesh (vertices (M, 3) m,
         triangles (T, 3) int, rim indices ``boundary``): its membrane model, E*t and Poisson
-        ratio (the sparsity is the estimate's, ``self.sparsity``)."""
+        ratio, and the nonlinear one's rest shape (the sparsity is the estimate's, ``self.sparsity``)."""
         from fem import BubbleModel
 
         return BubbleModel(vertices, triangles, boundary, stiffness=self.stiffness, poisson=self.poisson,
-                           membrane=self.membrane)
+                           membrane=self.membrane, rest_height_ratio=self.rest_height_ratio)
 
     def reference_frame_numbers(self) -> list[int] | None:
         """The frame numbers of the reference frames, which a recording estimated with this
@@ -221,6 +243,8 @@ class Calibration:
                       "sparsity_m2_per_n": self.sparsity, "membrane": self.membrane}
         if self.reference_force_n is not None:
             parameters["sparsity_reference_force_n"] = self.reference_force_n
+        if self.rest_height_ratio is not None:
+            parameters["rest_height_ratio"] = self.rest_height_ratio
         return {"format_version": FORMAT_VERSION, "kind": KIND, "sensor": self.sensor,
                 "parameters": parameters,
                 "force_torque_mount": None if self.mount is None else {**self.mount.to_dict(),
@@ -263,6 +287,10 @@ class Calibration:
         if reference_force is not None:
             reference_force = fields.number(source, "parameters.sparsity_reference_force_n", reference_force,
                                             0.0, None, "N", low_open=True)
+        rest_height_ratio = parameters.get("rest_height_ratio")  # absent: an unstressed (or linear) reference
+        if rest_height_ratio is not None:
+            rest_height_ratio = fields.number(source, "parameters.rest_height_ratio", rest_height_ratio, 0.0, 1.0,
+                                              "(share of the reference's height)", low_open=True)
         mount_data = data.get("force_torque_mount")
         mount, fitted = None, False
         if mount_data is not None:
@@ -278,6 +306,11 @@ class Calibration:
         if config.membrane not in ("auto", membrane):
             raise fields.FieldError(f"{source}: parameters.membrane: {membrane!r}, but the fit's config.membrane "
                                     f"asked for {config.membrane!r}")
+        if rest_height_ratio is not None and (membrane != "nonlinear" or rest_height_ratio not in
+                                              [float(r) for r in config.rest_height_ratios]):
+            raise fields.FieldError(f"{source}: parameters.rest_height_ratio: {rest_height_ratio!r}, but the fit "
+                                    f"searched the {membrane} membrane at rest_height_ratios "
+                                    f"{list(config.rest_height_ratios)}")
         if config.force_scaled_sparsity != (reference_force is not None):
             raise fields.FieldError(f"{source}: parameters.sparsity_reference_force_n: "
                                     f"{'missing' if reference_force is None else 'present'}, but the fit's "
@@ -303,7 +336,7 @@ class Calibration:
                           stiffness=stiffness, poisson=poisson, sparsity=sparsity, mount=mount, mount_fitted=fitted,
                           config=config, front_end=front_end, data=entries, report=report,
                           command=str(data.get("command", "")), membrane=membrane, reference_force_n=reference_force,
-                          source=source)
+                          rest_height_ratio=rest_height_ratio, source=source)
         return calibration
 
     def sensor_description(self, description):
@@ -479,15 +512,18 @@ def contact_frames(measured: list, config: CalibrationConfig) -> np.ndarray:
 
 
 def fit_parameters(measured: list, mount, config: CalibrationConfig, progress: bool = False,
-                   membrane: str = "linear"):
+                   membrane: str = "linear", rest_height_ratio: float | None = None):
     """The search of the module docstring over measured frames, for one membrane model.
 
     Args:
         measured: `MeasuredFrames` of one or more recordings.
         mount: the nominal `ForceTorqueMount`; fitted too when ``mount.calibrate``.
-        config: the search's settings (its ``membrane`` is not read here: see `fit_membrane`).
+        config: the search's settings (its ``membrane`` and ``rest_height_ratios`` are not read
+            here: see `fit_membrane`).
         membrane: the membrane model searched, one of `fem.model.MEMBRANES` (the measured
             frames' models are rebuilt with it).
+        rest_height_ratio: the nonlinear model's rest shape (`fem.BubbleModel`), or None for
+            the measured models' own.
     Returns:
         ``(stiffness N/m, poisson, sparsity scale lambda*E m, loss N^2, rotation (3, 3), bias (3,) N,
         estimated net forces (n, 3) N, contact frame count, evaluations)``.
@@ -502,7 +538,9 @@ def fit_parameters(measured: list, mount, config: CalibrationConfig, progress: b
                          f"{config.min_contact_frames} are needed")
     if membrane not in MEMBRANES:
         raise ValueError(f"membrane: expected one of {MEMBRANES}, got {membrane!r}")
-    measured = [dataclasses.replace(m, model=m.model.with_parameters(membrane=membrane)) for m in measured]
+    measured = [dataclasses.replace(m, model=m.model.with_parameters(membrane=membrane,
+                                                                     rest_height_ratio=rest_height_ratio))
+                for m in measured]
     objective = _Objective(measured, mount, mount.calibrate, config.huber_n)
     low, high = config.stiffness_bounds
     grid = np.exp(np.linspace(math.log(low), math.log(high), config.stiffness_steps))
@@ -526,26 +564,33 @@ def fit_parameters(measured: list, mount, config: CalibrationConfig, progress: b
 def fit_membrane(measured: list, mount, config: CalibrationConfig, progress: bool = False):
     """`fit_parameters` for the membrane model ``config.membrane`` names, or for each of
     `fem.model.MEMBRANES` on the same frames when it is "auto", keeping the lowest Huber loss
-    (the first, linear, on a tie).
+    (the first, linear, on a tie); the nonlinear model at each of ``config.rest_height_ratios``
+    (the first on a tie).
 
     Returns:
-        ``(membrane, the chosen model's fit_parameters tuple, candidates)``, ``candidates``
-        ``{membrane: {"huber_loss_n2", "vector_rmse_n" (N, net force against the F/T through
-        that fit's mount), "stiffness_n_per_m", "poisson", "sparsity_scale_m", "evaluations"}}``
-        for every model fitted.
+        ``(membrane, rest_height_ratio, the chosen fit's fit_parameters tuple, candidates)``:
+        ``rest_height_ratio`` None for the linear model; ``candidates`` ``{label: {"membrane",
+        "rest_height_ratio", "huber_loss_n2", "vector_rmse_n" (N, net force against the F/T
+        through that fit's mount), "stiffness_n_per_m", "poisson", "sparsity_scale_m",
+        "evaluations"}}`` for every fit, labelled by its membrane (and ratio, when several).
     """
     names = MEMBRANES if config.membrane == "auto" else (config.membrane,)
     raw = np.concatenate([m.raw_forces for m in measured])
+    searches = [(name, None) if name == "linear" else (name, float(ratio))
+                for name in names for ratio in (config.rest_height_ratios if name == "nonlinear" else (None,))]
+    several = len(config.rest_height_ratios) > 1
     fits, candidates = {}, {}
-    for name in names:
-        fit = fits[name] = fit_parameters(measured, mount, config, progress, membrane=name)
+    for name, ratio in searches:
+        label = f"{name} at rest height {ratio:g}" if ratio is not None and several else name
+        fit = fits[label] = fit_parameters(measured, mount, config, progress, membrane=name, rest_height_ratio=ratio)
         stiffness, poisson, scale, loss, rotation, bias, estimated, _, evaluations = fit
         residual = np.linalg.norm(estimated - (raw - bias) @ rotation.T, axis=1)
-        candidates[name] = {"huber_loss_n2": float(loss), "vector_rmse_n": float(np.sqrt(np.mean(residual**2))),
-                            "stiffness_n_per_m": float(stiffness), "poisson": float(poisson),
-                            "sparsity_scale_m": float(scale), "evaluations": int(evaluations)}
-    chosen = min(names, key=lambda name: fits[name][3])
-    return chosen, fits[chosen], candidates
+        candidates[label] = {"membrane": name, "rest_height_ratio": ratio, "huber_loss_n2": float(loss),
+                             "vector_rmse_n": float(np.sqrt(np.mean(residual**2))),
+                             "stiffness_n_per_m": float(stiffness), "poisson": float(poisson),
+                             "sparsity_scale_m": float(scale), "evaluations": int(evaluations)}
+    chosen = min(candidates, key=lambda label: fits[label][3])
+    return candidates[chosen]["membrane"], candidates[chosen]["rest_height_ratio"], fits[chosen], candidates
 
 
 def calibrate(sources, description, config: CalibrationConfig = CalibrationConfig(), front_end=None,
@@ -597,7 +642,7 @@ def calibrate(sources, description, config: CalibrationConfig = CalibrationConfi
     if valid_total < config.min_frames:
         raise ValueError(f"frames: only {valid_total} of {total} calibration frames are valid (the front end could not "
                          f"see the others), at least {config.min_frames} are needed")
-    membrane, fit, candidates = fit_membrane(measured, description.force_torque, config, progress)
+    membrane, rest_height_ratio, fit, candidates = fit_membrane(measured, description.force_torque, config, progress)
     stiffness, poisson, scale, loss, rotation, bias, estimated, n_contact, _ = fit
     evaluations = sum(c["evaluations"] for c in candidates.values())
     fit_seconds = time.perf_counter() - start
@@ -628,4 +673,5 @@ def calibrate(sources, description, config: CalibrationConfig = CalibrationConfi
                        sparsity=float(scale / stiffness), mount=fitted if mount.calibrate else mount,
                        mount_fitted=mount.calibrate, config=config, front_end=front_end.to_dict(), data=data,
                        report=report, command=command or "calibration.bubble.calibrate (Python call)",
-                       membrane=membrane, reference_force_n=reference_force)
+                       membrane=membrane, reference_force_n=reference_force,
+                       rest_height_ratio=rest_height_ratio if config.rest_height_ratios != (1.0,) else None)

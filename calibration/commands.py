@@ -125,7 +125,9 @@ def format_calibration(calibration) -> str:
     """A terminal summary of a calibration and its fit report."""
     lines = [f"sensor {calibration.sensor}: {calibration.membrane} membrane, stiffness E*t = "
              f"{calibration.stiffness:.1f} N/m, poisson = {calibration.poisson:.2f}, sparsity = "
-             f"{calibration.sparsity:.3g} m^2/N",
+             f"{calibration.sparsity:.3g} m^2/N"
+             + (f", rest shape at {calibration.rest_height_ratio:g} of the reference's height"
+                if calibration.rest_height_ratio is not None else ""),
              f"fit: {calibration.report['fit_seconds']:.1f} s, {calibration.report['evaluations']} evaluations"]
     if calibration.reference_force_n is not None:
         from tactile.bubble.sensor import SPARSITY_SHARE_FLOOR

@@ -40,6 +40,9 @@ def add_demo_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--membrane", choices=MEMBRANE_CHOICES, default="linear",
                         help="membrane model of the simulated bubble's calibration: linear, nonlinear, or auto "
                              "(both fitted, the lower loss kept) (default: %(default)s)")
+    parser.add_argument("--rest-height-ratios", type=float, nargs="+", default=[1.0],
+                        help="the nonlinear model's rest shapes searched, shares of the reference dome's height "
+                             "(CalibrationConfig.rest_height_ratios; default: 1, the reference unstressed)")
 
 
 def run_model_check(out: Path, rng: np.random.Generator) -> dict:
@@ -94,9 +97,9 @@ def print_error_table(title: str, table: dict) -> None:
               f"{100 * shear_share:.1f}% of peak {table['peak_shear_n']:.2f} N")
 
 
-def run_simulated(out: Path, data: Path, membrane: str = "linear") -> dict:
-    """Calibrate on the first press of each indenter (``membrane``: the
-    `CalibrationConfig.membrane` choice), estimate the others, print the tables."""
+def run_simulated(out: Path, data: Path, membrane: str = "linear", rest_height_ratios=(1.0,)) -> dict:
+    """Calibrate on the first press of each indenter (``membrane`` and ``rest_height_ratios``: the
+    `CalibrationConfig` choices), estimate the others, print the tables."""
     from calibration.bubble import CalibrationConfig, calibrate
     from calibration.bubble_estimates import (estimate_recording, model_only_errors, pooled_errors,
                                               simulated_split)
@@ -112,11 +115,16 @@ def run_simulated(out: Path, data: Path, membrane: str = "linear") -> dict:
     for directory in fitting:
         recording = open_recording(directory)
         sources.append((recording, parse_rows(CALIBRATION_ROWS, recording.n_frames)))
-    calibration = calibrate(sources, description, CalibrationConfig(membrane=membrane), front_end=front_end,
-                            progress=True, command="tars demo" + (f" --membrane {membrane}" if membrane != "linear"
-                                                                 else ""))
+    ratios = tuple(float(r) for r in rest_height_ratios)
+    command = "tars demo" + (f" --membrane {membrane}" if membrane != "linear" else "")
+    if ratios != (1.0,):
+        command += " --rest-height-ratios " + " ".join(f"{r:g}" for r in ratios)
+    calibration = calibrate(sources, description, CalibrationConfig(membrane=membrane, rest_height_ratios=ratios),
+                            front_end=front_end, progress=True, command=command)
     calibration.save(out / "sim-bubble-calibration.json")
     model = "" if calibration.membrane == "linear" else f" ({calibration.membrane} membrane)"
+    if calibration.rest_height_ratio is not None:
+        model += f", rest shape at {calibration.rest_height_ratio:g} of the reference's height"
     print(f"   calibrated{model}: E*t {calibration.stiffness:.0f} N/m, Poisson {calibration.poisson:.2f}, "
           f"sparsity {calibration.sparsity:.2e} m^2/N ({calibration.report['fit_seconds']:.0f} s)")
     tables = [estimate_recording(open_recording(directory), description, calibration, progress=True)
@@ -184,7 +192,7 @@ def run_sensing(args: argparse.Namespace) -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     run_model_check(out, np.random.default_rng(args.seed))
-    run_simulated(out, Path(args.data), getattr(args, "membrane", "linear"))
+    run_simulated(out, Path(args.data), getattr(args, "membrane", "linear"), getattr(args, "rest_height_ratios", (1.0,)))
     dataset = os.environ.get("TARS_PUNYO_PRESS")
     if dataset and Path(dataset, "frames.csv").exists():
         run_real(out, Path(args.data), Path(dataset))

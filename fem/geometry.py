@@ -76,3 +76,21 @@ def outward_sign(vertices: np.ndarray, triangles: np.ndarray, rim: np.ndarray) -
     p0, p1, p2 = (vertices[triangles[:, k]] - centre for k in range(3))
     signed_volume = np.einsum("ij,ij->", p0, np.cross(p1, p2)) / 6.0
     return 1.0 if signed_volume >= 0 else -1.0
+
+
+def lowered_dome(vertices: np.ndarray, rim: np.ndarray, height_ratio: float) -> np.ndarray:
+    """(M, 3) m: the dome ``vertices`` with every vertex's height above the rim's plane scaled by
+    ``height_ratio``, the rim and each vertex's foot on that plane kept.
+
+    A one-parameter family of stress-free shapes for an inflated membrane whose own rest shape
+    is not measured: the lower dome it was stretched from (1 gives the dome itself). The rim's
+    plane is its least-squares plane (through the rim centroid, normal to the rim's smallest
+    principal direction, oriented towards the dome's apex).
+    """
+    rim_points = vertices[rim]
+    centre = rim_points.mean(axis=0)
+    normal = np.linalg.svd(rim_points - centre, full_matrices=False)[2][-1]
+    height = (vertices - centre) @ normal
+    if np.sum(height) < 0:
+        normal, height = -normal, -height
+    return vertices - ((1.0 - height_ratio) * height)[:, None] * normal

@@ -47,6 +47,11 @@ class BubbleModel:
             whose follower load stiffens with the deformed shape.
         pretension: N/m, nonlinear only and without ``rest_vertices``: an isotropic membrane
             tension of the reference.
+        rest_height_ratio: nonlinear only, in (0, 1], instead of ``rest_vertices``: the rest
+            shape is the reference dome lowered to this share of its height above the rim
+            plane (`fem.geometry.lowered_dome`; the inflation's stretch then pre-stresses
+            the reference), for a bubble whose stress-free shape is not measured. None or 1:
+            the reference is unstressed.
 
     Raises:
         ValueError: naming the argument, on any malformed input (see `fem.validation`).
@@ -55,20 +60,32 @@ class BubbleModel:
     def __init__(self, vertices, triangles, boundary=None, stiffness: float = 800.0,
                  poisson: float = 0.5, contact_threshold: float = DEFAULT_CONTACT_THRESHOLD, *,
                  membrane: str = "linear", rest_vertices=None, reference_gauge: float = 0.0,
-                 pretension: float = 0.0):
+                 pretension: float = 0.0, rest_height_ratio: float | None = None):
         vertices, triangles, rim = validation.membrane_mesh(vertices, triangles, boundary)
         if membrane not in MEMBRANES:
             raise ValueError(f"membrane: expected one of {MEMBRANES}, got {membrane!r}")
         self.membrane = membrane
         self.reference_gauge = validation.finite_scalar("reference_gauge", reference_gauge, "Pa (gauge)")
         self.pretension = validation.finite_scalar("pretension", pretension, "N/m")
+        if rest_height_ratio is not None:
+            rest_height_ratio = validation.finite_scalar("rest_height_ratio", rest_height_ratio,
+                                                         "(share of the reference's height)", 0.0, 1.0,
+                                                         strict_minimum=True)
+            if rest_vertices is not None:
+                raise ValueError("rest_height_ratio: expected None with rest_vertices (each sets the rest shape), "
+                                 f"got {rest_height_ratio}")
+        self.rest_height_ratio = rest_height_ratio
         if rest_vertices is not None:
             rest_vertices = validation.finite_array("rest_vertices", rest_vertices, vertices.shape, "m")
+        elif rest_height_ratio is not None and rest_height_ratio < 1.0:
+            rest_vertices = geometry.lowered_dome(vertices, rim, rest_height_ratio)
+        if rest_vertices is not None:
             rest_vertices.flags.writeable = False
         self.rest_vertices = rest_vertices
-        if membrane == "linear" and (rest_vertices is not None or self.reference_gauge or self.pretension):
-            raise ValueError("membrane: rest_vertices, reference_gauge and pretension belong to the "
-                             "nonlinear membrane; pass membrane='nonlinear'")
+        if membrane == "linear" and (rest_vertices is not None or self.reference_gauge or self.pretension
+                                     or rest_height_ratio is not None):
+            raise ValueError("membrane: rest_vertices, rest_height_ratio, reference_gauge and pretension belong "
+                             "to the nonlinear membrane; pass membrane='nonlinear'")
         if rest_vertices is not None and self.pretension:
             raise ValueError("pretension: expected 0 with rest_vertices (the inflation from the rest "
                              f"shape is the pre-stress), got {self.pretension}")
@@ -97,11 +114,14 @@ class BubbleModel:
         return cls(np.asarray(mesh.vertices), np.asarray(mesh.faces), boundary=boundary, **parameters)
 
     def with_parameters(self, stiffness: float | None = None, poisson: float | None = None,
-                        membrane: str | None = None) -> "BubbleModel":
+                        membrane: str | None = None, rest_height_ratio: float | None = None) -> "BubbleModel":
         """A new model on the same mesh with other material parameters, or another membrane
         model (``membrane``, one of ``MEMBRANES``; a change of model drops the nonlinear
-        model's rest shape, gauge and pre-tension: the new one has an unstressed reference)."""
+        model's rest shape, gauge and pre-tension: the new one has an unstressed reference),
+        or another ``rest_height_ratio`` (which replaces the rest shape)."""
         options = self._membrane_options if membrane in (None, self.membrane) else {"membrane": membrane}
+        if rest_height_ratio is not None:
+            options = {**options, "rest_vertices": None, "rest_height_ratio": rest_height_ratio}
         return BubbleModel(self.vertices, self.triangles, self.rim,
                            stiffness=self.stiffness if stiffness is None else stiffness,
                            poisson=self.poisson if poisson is None else poisson,
@@ -109,8 +129,12 @@ class BubbleModel:
 
     @property
     def _membrane_options(self) -> dict:
-        return {"membrane": self.membrane, "rest_vertices": self.rest_vertices,
-                "reference_gauge": self.reference_gauge, "pretension": self.pretension}
+        if self.rest_height_ratio is not None:
+            shape = {"rest_vertices": None, "rest_height_ratio": self.rest_height_ratio}
+        else:
+            shape = {"rest_vertices": self.rest_vertices}
+        return {"membrane": self.membrane, "reference_gauge": self.reference_gauge, "pretension": self.pretension,
+                **shape}
 
     @cached_property
     def nonlinear(self) -> nonlinear.NonlinearMembrane:

@@ -247,7 +247,8 @@ class BubbleSensor:
     def from_reference(cls, description: SensorDescription, colors, depths, pressures_pa, ray_x, ray_y,
                        stiffness: float = 800.0, poisson: float = 0.5, sparsity: float = 0.0,
                        config: FrontEndConfig = FrontEndConfig(), reference: str = "the reference frames",
-                       membrane: str = "linear", reference_force_n: float | None = None) -> "BubbleSensor":
+                       membrane: str = "linear", reference_force_n: float | None = None,
+                       rest_height_ratio: float | None = None) -> "BubbleSensor":
         """Fit the reference mesh to contact-free frames and build the sensor.
 
         Args:
@@ -259,8 +260,9 @@ class BubbleSensor:
             stiffness: E * t, N/m. poisson: in [0, 0.5]. sparsity: m^2/N.
             config: the front end's settings.
             reference: what the reference frames are, for messages (e.g. "frames [0] of rec").
-            membrane: the membrane model, "linear" or "nonlinear" (`fem.BubbleModel`; the
-                nonlinear one with the reference taken as unstressed).
+            membrane: the membrane model, "linear" or "nonlinear" (`fem.BubbleModel`).
+            rest_height_ratio: the nonlinear model's rest shape, the reference dome lowered to
+                this share of its height (`fem.BubbleModel`); None: the reference unstressed.
             reference_force_n: N, force-scaled sparsity's reference force (module docstring), or None.
 
         Raises:
@@ -280,7 +282,8 @@ class BubbleSensor:
         reference_depth = median_depth(depths)
         vertices, triangles, rim, fit = fit_reference_mesh(description, reference_depth, ray_x, ray_y)
         model = BubbleModel(vertices, triangles, rim, stiffness=stiffness, poisson=poisson,
-                            contact_threshold=config.contact_threshold_pa, membrane=membrane)
+                            contact_threshold=config.contact_threshold_pa, membrane=membrane,
+                            rest_height_ratio=rest_height_ratio)
         tracker = VertexTracker(vertices, triangles, rim, reference_depth, ray_x, ray_y, description.pinhole,
                                 description.mesh_from_camera, config.lift)
         sensor = cls(description, model, tracker, colors[0], float(np.mean(pressures)), sparsity, fit, config,
@@ -354,7 +357,7 @@ class BubbleSensor:
         """`from_reference` on frames of a recording (rows of frames.csv, e.g. ``(0, 1, 2)``).
 
         Keyword parameters as `from_reference` (stiffness, poisson, sparsity, config, membrane,
-        reference_force_n).
+        rest_height_ratio, reference_force_n).
         """
         recording.check_fits(description)
         rows = [int(k) for k in reference_frames]

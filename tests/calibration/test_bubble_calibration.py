@@ -160,14 +160,54 @@ def test_auto_picks_the_membrane_model_that_made_the_frames(truth, fit_the_mount
     model = BubbleModel(vertices, triangles, rim, stiffness=TRUE_STIFFNESS, poisson=TRUE_POISSON, membrane=truth)
     measured = dented_frames(model)
     config = CalibrationConfig(sparsity_scales_m=(0.0,), refine_steps=12, membrane="auto")
-    chosen, fit, candidates = fit_membrane([measured], nominal_mount(fit_the_mount), config)
-    assert chosen == truth and set(candidates) == {"linear", "nonlinear"}
+    chosen, ratio, fit, candidates = fit_membrane([measured], nominal_mount(fit_the_mount), config)
+    assert chosen == truth and ratio == (1.0 if truth == "nonlinear" else None)
+    assert set(candidates) == {"linear", "nonlinear"}
     other = "linear" if truth == "nonlinear" else "nonlinear"
     # Measured: the true model's net-force RMSE 0.0005-0.12 N, the other's 0.32-0.53 N (peak 4 N).
     assert candidates[other]["vector_rmse_n"] > 2.5 * candidates[truth]["vector_rmse_n"], candidates
     assert fit[3] == candidates[truth]["huber_loss_n2"]
     single = fit_membrane([measured], nominal_mount(fit_the_mount), replace(config, membrane=other))
-    assert single[0] == other and set(single[2]) == {other}
+    assert single[0] == other and set(single[3]) == {other}
+
+
+def test_the_fit_finds_the_rest_height_that_made_the_frames():
+    vertices, triangles, rim = elliptic_dome(n_vertices=200, rim_z=0.054, centre=(0.04025, 0.0), height=0.03)
+    model = BubbleModel(vertices, triangles, rim, stiffness=TRUE_STIFFNESS, poisson=TRUE_POISSON, membrane="nonlinear",
+                        rest_height_ratio=0.96)
+    measured = dented_frames(model)
+    config = CalibrationConfig(sparsity_scales_m=(0.0,), refine_steps=12, membrane="nonlinear",
+                               rest_height_ratios=(1.0, 0.96, 0.92))
+    chosen, ratio, fit, candidates = fit_membrane([measured], nominal_mount(False), config)
+    assert (chosen, ratio) == ("nonlinear", 0.96)
+    # As with an unstressed truth (1455 N/m, |e| RMSE 0.055 N; not traced), the fitted E*t comes
+    # out a few % low: measured 1434 N/m.
+    assert abs(fit[0] / TRUE_STIFFNESS - 1) < 0.05 and fit[1] == TRUE_POISSON
+    errors = {c["rest_height_ratio"]: c["vector_rmse_n"] for c in candidates.values()}
+    # Measured: 0.27 N unstressed, 0.10 N at the true 0.96, 0.15 N at 0.92.
+    assert min(errors[1.0], errors[0.92]) > 1.3 * errors[0.96], errors
+
+
+def test_the_rest_height_survives_the_file_round_trip_and_is_checked(tmp_path):
+    config = CalibrationConfig(membrane="nonlinear", rest_height_ratios=(1.0, 0.97))
+    calibration = Calibration(sensor="s", stiffness=1200.0, poisson=0.4, sparsity=2e-6, mount=None,
+                              mount_fitted=False, config=config, front_end={}, data=[], membrane="nonlinear",
+                              rest_height_ratio=0.97)
+    loaded = Calibration.load(calibration.save(tmp_path / "c.json"))
+    assert loaded == calibration and loaded.sensor_parameters()["rest_height_ratio"] == 0.97
+    vertices, triangles, rim = elliptic_dome(n_vertices=200, rim_z=0.054, centre=(0.04025, 0.0), height=0.03)
+    rest = loaded.membrane_model(vertices, triangles, rim).rest_vertices
+    np.testing.assert_allclose(rest[:, 2] - 0.054, 0.97 * (vertices[:, 2] - 0.054), atol=1e-12)
+    data = json.loads((tmp_path / "c.json").read_text())
+    for bad in (0.0, 1.5, 0.98):  # out of range, or not a ratio the fit searched
+        (tmp_path / "c.json").write_text(json.dumps({**data, "parameters": {**data["parameters"],
+                                                                            "rest_height_ratio": bad}}))
+        with pytest.raises(ValueError, match="rest_height_ratio"):
+            Calibration.load(tmp_path / "c.json")
+    with pytest.raises(ValueError, match="rest_height_ratios"):
+        CalibrationConfig(rest_height_ratios=(1.0, 0.97))  # the linear membrane has no rest shape
+    with pytest.raises(ValueError, match="rest_height_ratios"):
+        CalibrationConfig(membrane="nonlinear", rest_height_ratios=(0.0,))
 
 
 def test_membrane_model_survives_the_file_round_trip(tmp_path):

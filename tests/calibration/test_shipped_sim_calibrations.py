@@ -3,7 +3,8 @@
 `sim-box_edge-1` is the held-out press ``tars demo`` plots: its light frames are where the
 linear membrane reads low. The files were fitted on 4 frames of the first press of each
 indenter (the commands are recorded in them); `sim-bubble-nonlinear-scaled.json` is the nonlinear
-fit with force-scaled sparsity (`tactile.bubble.sensor`).
+fit with force-scaled sparsity (`tactile.bubble.sensor`), `sim-bubble-prestressed.json` the nonlinear
+fit over rest shapes (`CalibrationConfig.rest_height_ratios`).
 """
 
 from functools import lru_cache
@@ -23,10 +24,12 @@ PEAK_FRAME = 9  # the frame of the largest true |F| in HELD_OUT
 # (true: -0.032, 0.307, -1.121 N).
 REFERENCE_PEAK_FORCE = {"sim-bubble.json": (0.0039, 0.1207, -0.7186),
                         "sim-bubble-nonlinear.json": (-0.0677, 0.2217, -1.0536),
-                        "sim-bubble-nonlinear-scaled.json": (-0.0679, 0.2218, -1.0534)}
+                        "sim-bubble-nonlinear-scaled.json": (-0.0679, 0.2218, -1.0534),
+                        "sim-bubble-prestressed.json": (-0.0565, 0.2468, -0.9602)}
 LIGHT_FRAME = 4  # a press-in frame, true |F| 0.60 N (0.235, -0.137, -0.539 N): where force-scaled sparsity acts
 REFERENCE_LIGHT_FORCE = {"sim-bubble-nonlinear.json": (0.1183, -0.0952, -0.4169),
-                         "sim-bubble-nonlinear-scaled.json": (0.1332, -0.0836, -0.6496)}
+                         "sim-bubble-nonlinear-scaled.json": (0.1332, -0.0836, -0.6496),
+                         "sim-bubble-prestressed.json": (0.1017, -0.1001, -0.4043)}
 
 
 def gain(table, rows=None) -> float:
@@ -48,7 +51,8 @@ def held_out_table(name: str):
 @pytest.mark.parametrize("name", sorted(REFERENCE_PEAK_FORCE))
 def test_a_shipped_calibration_reproduces_its_reference_estimate(name):
     calibration, table = held_out_table(name)
-    assert calibration.membrane == ("nonlinear" if "nonlinear" in name else "linear")
+    assert calibration.membrane == ("linear" if name == "sim-bubble.json" else "nonlinear")
+    assert calibration.rest_height_ratio == (0.97 if "prestressed" in name else None)
     assert f"--out data/calibrations/{name}" in calibration.command
     assert table.valid.all()
     assert int(np.argmax(np.linalg.norm(table.truth, axis=1))) == PEAK_FRAME

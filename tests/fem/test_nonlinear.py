@@ -7,7 +7,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 from scipy.spatial.transform import Rotation
 
-from fem import BubbleModel, elliptic_dome, icosphere, validation
+from fem import BubbleModel, elliptic_dome, geometry, icosphere, validation
 from fem.nonlinear import NonlinearMembrane, internal_forces, solve_equilibrium
 
 STIFFNESS = 800.0  # N/m, E * t
@@ -286,3 +286,61 @@ def test_each_of_the_two_sparse_solves_warm_starts_from_its_own_last_state(infla
     linear = BubbleModel(model.vertices, model.triangles, model.rim, STIFFNESS, 0.5).estimate(observed, 50.0,
                                                                                               sparsity=3e-5)
     assert linear.linearised is None
+
+
+def test_a_lowered_dome_keeps_the_rim_and_scales_heights_in_any_pose(dome):
+    rotation = Rotation.from_euler("xyz", [0.4, -0.3, 1.1]).as_matrix()
+    shift = np.array([0.1, -0.2, 0.3])
+    posed = dome.vertices @ rotation.T + shift
+    rim_z = dome.vertices[dome.rim, 2].mean()
+    lowered = geometry.lowered_dome(posed, dome.rim, 0.9)
+    expected = dome.vertices.copy()
+    expected[:, 2] = rim_z + 0.9 * (dome.vertices[:, 2] - rim_z)
+    np.testing.assert_allclose(lowered, expected @ rotation.T + shift, atol=1e-12)
+    np.testing.assert_array_equal(geometry.lowered_dome(posed, dome.rim, 1.0), posed)
+
+
+def test_the_rest_height_ratio_is_a_rest_shape(dome):
+    options = dict(stiffness=STIFFNESS, poisson=POISSON, membrane="nonlinear")
+    by_ratio = BubbleModel(dome.vertices, dome.triangles, dome.rim, rest_height_ratio=0.95, **options)
+    by_shape = BubbleModel(dome.vertices, dome.triangles, dome.rim, **options,
+                           rest_vertices=geometry.lowered_dome(dome.vertices, dome.rim, 0.95))
+    unstressed = BubbleModel(dome.vertices, dome.triangles, dome.rim, **options)
+    displacements = np.random.default_rng(3).normal(0.0, 1e-3, dome.vertices.shape)
+    displacements[dome.rim] = 0.0
+    np.testing.assert_array_equal(by_ratio.estimate(displacements, 50.0).forces,
+                                  by_shape.estimate(displacements, 50.0).forces)
+    np.testing.assert_array_equal(
+        BubbleModel(dome.vertices, dome.triangles, dome.rim, rest_height_ratio=1.0, **options)
+        .estimate(displacements, 50.0).forces, unstressed.estimate(displacements, 50.0).forces)
+    rebuilt = by_ratio.with_parameters(stiffness=2 * STIFFNESS)
+    assert rebuilt.rest_height_ratio == 0.95 and rebuilt.stiffness == 2 * STIFFNESS
+    assert by_ratio.with_parameters(rest_height_ratio=0.9).rest_height_ratio == 0.9
+    for bad, match in ((0.0, "rest_height_ratio"), (1.2, "rest_height_ratio"), (np.nan, "rest_height_ratio")):
+        with pytest.raises(ValueError, match=match):
+            BubbleModel(dome.vertices, dome.triangles, dome.rim, rest_height_ratio=bad, **options)
+    with pytest.raises(ValueError, match="rest_height_ratio"):
+        BubbleModel(dome.vertices, dome.triangles, dome.rim, rest_height_ratio=0.9, rest_vertices=dome.vertices,
+                    **options)
+    with pytest.raises(ValueError, match="membrane"):
+        BubbleModel(dome.vertices, dome.triangles, dome.rim, rest_height_ratio=0.9)
+
+
+def test_the_inflation_pre_stress_stiffens_the_membrane_against_a_dent_in_proportion_to_the_stretch(dome):
+    # A tensioned membrane resists a normal dent with its tension (T times the change of
+    # curvature, on top of the stretching that an unstressed one feels), and the tension that
+    # inflating a lowered dome leaves grows with the stretch, to first order as 1 - ratio.
+    top = dome.vertices[np.argmax(dome.vertices[:, 2])]
+    bump = np.exp(-(np.linalg.norm(dome.vertices - top, axis=1) / 0.015) ** 2)
+    displacements = bump[:, None] * np.array([0.0, 0.0, -2e-3])
+    displacements[dome.rim] = 0.0
+    ratios = (1.0, 0.99, 0.98, 0.95)
+    pushes = []
+    for ratio in ratios:
+        model = BubbleModel(dome.vertices, dome.triangles, dome.rim, stiffness=STIFFNESS, poisson=POISSON,
+                            membrane="nonlinear", rest_height_ratio=ratio)
+        pushes.append(abs(model.estimate(displacements, 0.0).net_force[2]))
+    added = np.array(pushes[1:]) - pushes[0]
+    assert np.all(added > 0.1 * pushes[0]), pushes  # measured: +0.0006 N of 0.0041 N at 0.99
+    per_stretch = added / (1.0 - np.array(ratios[1:]))
+    assert per_stretch.max() < 1.25 * per_stretch.min(), per_stretch  # measured: 0.062-0.068 N
