@@ -7,10 +7,12 @@ core; writes under ``out/bench/fresh-presses/``).
    bubble --presses 1 --seed SEED --width 160 --height 120 --frame-every 40``, the shipped
    recordings' settings; 5 presses x 20 frames), unless that folder already holds them.
 2. Runs each shipped simulated-bubble calibration, ``data/calibrations/sim-bubble.json``
-   (linear), ``sim-bubble-nonlinear.json`` (``tars calibrate ... --membrane nonlinear``) and
+   (linear), ``sim-bubble-nonlinear.json`` (``tars calibrate ... --membrane nonlinear``),
    ``sim-bubble-nonlinear-scaled.json`` (the same plus ``--force-scaled-sparsity``: each
-   frame's lambda follows the previous frame's force, `tactile.bubble.sensor`; all fitted on
-   4 frames of the first shipped press of each indenter, the commands are in the files),
+   frame's lambda follows the previous frame's force, `tactile.bubble.sensor`) and
+   ``sim-bubble-prestressed.json`` (the nonlinear command plus ``--rest-height-ratios``: the
+   rest shape the reference was inflated from, searched; all fitted on 4 frames of the first
+   shipped press of each indenter, the commands are in the files),
    through the RGB-D front end over the fresh presses, group-sparse alone and with the refit
    of `fem.debias` (``estimate(debias=True)``). It prints the force-vector RMSE as %
    of the largest true |F|, the normal / shear RMSE as % of their peaks (split along the
