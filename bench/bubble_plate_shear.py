@@ -1,11 +1,12 @@
 """Where the nonlinear calibration's fresh-press error sits: the plate's shear, and why.
 
-Run: ``.venv/bin/python bench/bubble_plate_shear.py [--seed 2027]`` (about 2 minutes on one
-core; uses the fresh presses of ``bench/bubble_fresh_presses.py``, simulating them if missing).
+Run: ``.venv/bin/python bench/bubble_plate_shear.py [--seed 2027] [--calibration FILE]`` (about
+2 minutes on one core; uses the fresh presses of ``bench/bubble_fresh_presses.py``, simulating
+them if missing).
 
 1. Each fresh press's share of the squared force-vector error, through the RGB-D front end with
-   the shipped ``data/calibrations/sim-bubble-nonlinear.json``, and the plate's in-plane (x-y)
-   force per phase, estimated against true.
+   the shipped ``data/calibrations/sim-bubble-nonlinear.json`` (or ``--calibration``), and the
+   plate's in-plane (x-y) force per phase, estimated against true.
 2. The front end's displacements in the plate's contact against the simulator's own vertex
    motion (nearest simulator vertex to each sensor vertex): the least-squares gain of the
    measured tangential and normal components on the true ones, per frame.
@@ -86,9 +87,11 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seed", type=int, default=2027, help="seed of the fresh presses")
     parser.add_argument("--out", default=str(ROOT / "out" / "bench" / "fresh-presses"), help="working folder")
+    parser.add_argument("--calibration", default=str(ROOT / "data" / "calibrations" / "sim-bubble-nonlinear.json"),
+                        help="the simulated bubble's calibration streamed in parts 1 and 2")
     args = parser.parse_args()
     directories = fresh_recordings(Path(args.out) / f"seed-{args.seed}", args.seed)
-    calibration = Calibration.load(ROOT / "data" / "calibrations" / "sim-bubble-nonlinear.json")
+    calibration = Calibration.load(args.calibration)
     print(common.machine_line())
 
     runs = {d.name: streamed(d, calibration) for d in directories}
