@@ -11,8 +11,9 @@ core; writes under ``out/bench/fresh-presses/``).
    ``sim-bubble-nonlinear-scaled.json`` (the same plus ``--force-scaled-sparsity``: each
    frame's lambda follows the previous frame's force, `tactile.bubble.sensor`) and
    ``sim-bubble-prestressed.json`` (the nonlinear command plus ``--rest-height-ratios``: the
-   rest shape the reference was inflated from, searched; all fitted on 4 frames of the first
-   shipped press of each indenter, the commands are in the files),
+   rest shape the reference was inflated from, searched) and ``sim-bubble-prestressed-scaled.json``
+   (that plus ``--force-scaled-sparsity``; all fitted on 4 frames of the first shipped press of
+   each indenter, the commands are in the files),
    through the RGB-D front end over the fresh presses, group-sparse alone and with the refit
    of `fem.debias` (``estimate(debias=True)``). It prints the force-vector RMSE as %
    of the largest true |F|, the normal / shear RMSE as % of their peaks (split along the
@@ -158,13 +159,15 @@ def main() -> int:
                     "nonlinear, force-scaled": Calibration.load(DATA / "calibrations"
                                                                 / "sim-bubble-nonlinear-scaled.json"),
                     "nonlinear, pre-stressed": Calibration.load(DATA / "calibrations"
-                                                                / "sim-bubble-prestressed.json")}
+                                                                / "sim-bubble-prestressed.json"),
+                    "pre-stressed, force-scaled": Calibration.load(DATA / "calibrations"
+                                                                   / "sim-bubble-prestressed-scaled.json")}
     import mujoco
 
     print(f"{common.machine_line()}, mujoco {mujoco.__version__} (the fresh presses are simulated on this machine)")
     print(f"fresh presses: seed {args.seed}, {len(directories)} presses; gains: slope of estimated on true |F| "
           f"(all frames / light frames, true |F| {LIGHT_FLOOR_N:g} N to {LIGHT_FRACTION:g} x the press's peak)")
-    print(f"{'calibration':>23s} {'estimate':>20s} | {'E*t':>5s} | vector % | normal % | shear % | gains")
+    print(f"{'calibration':>26s} {'estimate':>20s} | {'E*t':>5s} | vector % | normal % | shear % | gains")
     results = {}
     for label, calibration in calibrations.items():
         for debias in (False, True):
@@ -175,11 +178,11 @@ def main() -> int:
             gains = ", ".join(f"{figures['gains'][n]:.2f}/{figures['light_gains'][n]:.2f}" for n, *_ in presses)
             inside = all(GAIN_RANGE[0] <= g <= GAIN_RANGE[1] for g in figures["gains"].values())
             verdict = "met" if figures["vector_pct"] <= FORCE_TARGET and inside else "missed"
-            print(f"{label:>23s} {estimator:>20s} | {calibration.stiffness:5.0f} | {figures['vector_pct']:8.1f} | "
+            print(f"{label:>26s} {estimator:>20s} | {calibration.stiffness:5.0f} | {figures['vector_pct']:8.1f} | "
                   f"{figures['normal_pct']:8.1f} | {figures['shear_pct']:7.1f} | {gains} ({verdict})", flush=True)
     for label, calibration in calibrations.items():
         exact = model_only_errors(directories, calibration)
-        print(f"{label:>23s}, the simulator's own displacements (no camera), same calibration: vector "
+        print(f"{label:>26s}, the simulator's own displacements (no camera), same calibration: vector "
               f"{100 * exact['vector_rmse_n'] / exact['peak_n']:.1f}% of peak")
     path = Path(args.plot) if args.plot else out / "magnitudes.png"
     plot(results, path)

@@ -4,7 +4,8 @@
 linear membrane reads low. The files were fitted on 4 frames of the first press of each
 indenter (the commands are recorded in them); `sim-bubble-nonlinear-scaled.json` is the nonlinear
 fit with force-scaled sparsity (`tactile.bubble.sensor`), `sim-bubble-prestressed.json` the nonlinear
-fit over rest shapes (`CalibrationConfig.rest_height_ratios`).
+fit over rest shapes (`CalibrationConfig.rest_height_ratios`), `sim-bubble-prestressed-scaled.json` that
+fit with force-scaled sparsity.
 """
 
 from functools import lru_cache
@@ -25,11 +26,13 @@ PEAK_FRAME = 9  # the frame of the largest true |F| in HELD_OUT
 REFERENCE_PEAK_FORCE = {"sim-bubble.json": (0.0039, 0.1207, -0.7186),
                         "sim-bubble-nonlinear.json": (-0.0677, 0.2217, -1.0536),
                         "sim-bubble-nonlinear-scaled.json": (-0.0679, 0.2218, -1.0534),
-                        "sim-bubble-prestressed.json": (-0.0565, 0.2468, -0.9602)}
+                        "sim-bubble-prestressed.json": (-0.0565, 0.2468, -0.9602),
+                        "sim-bubble-prestressed-scaled.json": (-0.0566, 0.2460, -0.9603)}
 LIGHT_FRAME = 4  # a press-in frame, true |F| 0.60 N (0.235, -0.137, -0.539 N): where force-scaled sparsity acts
 REFERENCE_LIGHT_FORCE = {"sim-bubble-nonlinear.json": (0.1183, -0.0952, -0.4169),
                          "sim-bubble-nonlinear-scaled.json": (0.1332, -0.0836, -0.6496),
-                         "sim-bubble-prestressed.json": (0.1017, -0.1001, -0.4043)}
+                         "sim-bubble-prestressed.json": (0.1017, -0.1001, -0.4043),
+                         "sim-bubble-prestressed-scaled.json": (0.1404, -0.0899, -0.7128)}
 
 
 def gain(table, rows=None) -> float:
