@@ -59,9 +59,9 @@ def fresh_recordings(folder: Path, seed: int) -> list[Path]:
     return expected
 
 
-def press_estimates(directory: Path, calibration: Calibration, debias: bool):
-    """Net forces of one press streamed through the calibrated sensor (`BubbleSensor.process`):
-    (estimated (F, 3) N, true (F, 3) N, contact normals (F, 3)) over its valid frames."""
+def streamed(directory: Path, calibration: Calibration):
+    """One press streamed through the calibrated sensor (`BubbleSensor.process`): (sensor, {row:
+    (estimate, observation)} over its valid frames, true net forces (F, 3) N of every row)."""
     recording = open_recording(directory)
     description = calibration.sensor_description(load_sensor(directory / "sensor.json"))
     sensor = BubbleSensor.from_recording(recording, description, calibration.reference_rows(recording),
@@ -69,16 +69,24 @@ def press_estimates(directory: Path, calibration: Calibration, debias: bool):
     pressures = description.pressure_pa(recording.column(description.pressure_column))
     mount = description.force_torque
     truth = mount.forces_in_sensor(np.column_stack([recording.column(c) for c in mount.columns[:3]]))
-    estimated, kept, normals = [], [], []
+    frames = {}
     for row, frame in enumerate(recording.frames):
         result = sensor.process(recording.color(frame), recording.depth(frame, description.depth_unit_m),
                                 float(pressures[row]))
-        if result.estimate is None:
-            continue
-        estimate = result.estimate
+        if result.estimate is not None:
+            frames[row] = (result.estimate, result.observation)
+    return sensor, frames, truth
+
+
+def press_estimates(directory: Path, calibration: Calibration, debias: bool):
+    """Net forces of one press streamed through the calibrated sensor (`streamed`), or their
+    refits: (estimated (F, 3) N, true (F, 3) N, contact normals (F, 3)) over its valid frames."""
+    sensor, frames, truth = streamed(directory, calibration)
+    estimated, kept, normals = [], [], []
+    for row, (estimate, observation) in frames.items():
         if debias:  # the refit of this frame's sparse estimate, warm-started from it
             delta_p = estimate.delta_p
-            estimate = sensor.model.estimate(sensor.displacements(result.observation, delta_p), delta_p,
+            estimate = sensor.model.estimate(sensor.displacements(observation, delta_p), delta_p,
                                              sparsity=estimate.sparsity, initial=estimate, debias=True)
         estimated.append(estimate.net_force)
         kept.append(truth[row])

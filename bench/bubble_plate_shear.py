@@ -27,32 +27,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bubble_fresh_presses import fresh_recordings  # noqa: E402
+from bubble_fresh_presses import fresh_recordings, streamed  # noqa: E402
 from calibration.bubble import Calibration  # noqa: E402
 from fem import BubbleModel  # noqa: E402
-from tactile.bubble import load_sensor, open_recording  # noqa: E402
-from tactile.bubble.sensor import BubbleSensor  # noqa: E402
 from tactile.sim.bubble_recording import read_ground_truth  # noqa: E402
 
 PRETENSION_N_PER_M = 40.0  # Laplace's p0 R / 2 at the simulator's 1.5 kPa reference gauge, R ~ 5 cm
-
-
-def streamed(directory: Path, calibration: Calibration):
-    """The press streamed through the calibrated sensor: (sensor, {row: (estimate, observation)}, truth (F, 3) N)."""
-    recording = open_recording(directory)
-    description = calibration.sensor_description(load_sensor(directory / "sensor.json"))
-    sensor = BubbleSensor.from_recording(recording, description, calibration.reference_rows(recording),
-                                         **calibration.sensor_parameters())
-    pressures = description.pressure_pa(recording.column(description.pressure_column))
-    mount = description.force_torque
-    truth = mount.forces_in_sensor(np.column_stack([recording.column(c) for c in mount.columns[:3]]))
-    frames = {}
-    for row, frame in enumerate(recording.frames):
-        result = sensor.process(recording.color(frame), recording.depth(frame, description.depth_unit_m),
-                                float(pressures[row]))
-        if result.estimate is not None:
-            frames[row] = (result.estimate, result.observation)
-    return sensor, frames, truth
 
 
 def in_plane(forces: np.ndarray) -> np.ndarray:
