@@ -75,7 +75,9 @@ class StudentConfig:
         auxiliary_weight: weight of an auxiliary loss beside the mixture's: a head on the cloud
             code regresses the object's and the goal's positions relative to the TCP
             (`policy.student.inputs.auxiliary_targets`, privileged, read in training only; the
-            student never acts on it). 0: off, as in the TARS code.
+            student never acts on the targets). 0: off, as in the TARS code.
+        auxiliary_input: the student also acts on its auxiliary head's estimate (an input of the
+            MLP, computed from the cloud; needs auxiliary_weight > 0). Estimate, then act.
     """
 
     steps: int = 20_000
@@ -98,10 +100,11 @@ class StudentConfig:
     modality_flags: bool = True
     touch: bool = True
     auxiliary_weight: float = 0.0
+    auxiliary_input: bool = False
 
     # Fields added after the paper's tables were first run, with the value that leaves a run as
     # it was: `definition` leaves them out at that value, so cached table cells keep their keys.
-    ADDED_FIELDS = {"auxiliary_weight": 0.0}
+    ADDED_FIELDS = {"auxiliary_weight": 0.0, "auxiliary_input": False}
 
     def __post_init__(self):
         from policy.student.inputs import student_cloud
@@ -122,6 +125,9 @@ class StudentConfig:
         if isinstance(self.auxiliary_weight, bool) or not isinstance(self.auxiliary_weight, (int, float)) \
                 or not (np.isfinite(self.auxiliary_weight) and self.auxiliary_weight >= 0):
             raise ValueError(f"auxiliary_weight: expected a finite weight >= 0, got {self.auxiliary_weight!r}")
+        if self.auxiliary_input is not False and (self.auxiliary_input is not True or not self.auxiliary_weight):
+            raise ValueError(f"auxiliary_input: expected a bool, True only with auxiliary_weight > 0, got "
+                             f"{self.auxiliary_input!r} with auxiliary_weight {self.auxiliary_weight!r}")
         if self.learning_starts > self.buffer_size:
             raise ValueError(f"learning_starts: expected at most buffer_size={self.buffer_size}, got "
                              f"{self.learning_starts}")
@@ -132,7 +138,8 @@ class StudentConfig:
         from policy.student.inputs import AUXILIARY_DIM, PROPRIO_DIM
 
         return VTPConfig(proprio_dim=PROPRIO_DIM, hidden=tuple(self.hidden), components=self.components,
-                         scale_floor=self.scale_floor, auxiliary_outputs=AUXILIARY_DIM if self.auxiliary_weight else 0)
+                         scale_floor=self.scale_floor, auxiliary_outputs=AUXILIARY_DIM if self.auxiliary_weight else 0,
+                         auxiliary_input=self.auxiliary_input)
 
     def definition(self) -> dict:
         """The settings as a table cell's hash covers them (`ADDED_FIELDS` at their neutral value

@@ -6,7 +6,10 @@ features ``[affordance, tactile, visual]``. Shared layers 6 -> 64 -> 128 -> 256 
 ``Linear -> LayerNorm -> ReLU`` but the last) are max-pooled over the *real* points only
 (``mask``): an empty tactile slot cannot change the output, whatever numbers it holds, and the
 encoder is invariant to the order of the points. The pooled 256 go through 256 -> ``latent``,
-are concatenated with the normalised proprioception and pass an MLP to the head.
+are concatenated with the normalised proprioception and pass an MLP to the head. With
+``auxiliary_input`` the auxiliary head's estimate (trained on privileged targets, see
+`policy.learn.dagger`) joins that concatenation: the student acts on its own reading of where the
+object and the goal are, as the teacher acts on the true ones.
 
 The head is a mixture of ``components`` diagonal Gaussians over the 5-D action. The paper's
 scale is ``exp(.)``, unbounded below, so the negative log-likelihood of a component that
@@ -45,7 +48,9 @@ class VTPConfig:
         components: Gaussians in the action mixture.
         scale_floor: smallest standard deviation of a component (action units).
         auxiliary_outputs: width of an auxiliary head on the cloud code (0: none), trained on
-            privileged targets and never used to act (`policy.learn.dagger`).
+            privileged targets (`policy.learn.dagger`).
+        auxiliary_input: the auxiliary head's output (computed from the cloud alone) is an input
+            of the MLP too; False: the head only shapes the cloud code.
     """
 
     proprio_dim: int = 23
@@ -56,8 +61,13 @@ class VTPConfig:
     components: int = 8
     scale_floor: float = 0.02
     auxiliary_outputs: int = 0
+    auxiliary_input: bool = False
 
     def __post_init__(self):
+        if self.auxiliary_input is not False and (self.auxiliary_input is not True or not self.auxiliary_outputs):
+            raise ValueError(f"auxiliary_input: expected a bool, True only with an auxiliary head "
+                             f"(auxiliary_outputs > 0), got {self.auxiliary_input!r} with auxiliary_outputs "
+                             f"{self.auxiliary_outputs!r}")
         if isinstance(self.auxiliary_outputs, bool) or not isinstance(self.auxiliary_outputs, int) \
                 or self.auxiliary_outputs < 0:
             raise ValueError(f"auxiliary_outputs: expected a non-negative integer, got {self.auxiliary_outputs!r}")
@@ -143,14 +153,16 @@ class VTPNetwork(nn.Module):
     mask (B, N) bool (True on real points), proprio (B, proprio_dim) float32 raw
     proprioception (normalised inside with the stored ``proprio_mean`` / ``proprio_std``).
     ``forward`` is `mixture` of the encoder's code; `auxiliary` reads the same code (B,
-    auxiliary_outputs) when the config asks for the head.
+    auxiliary_outputs) when the config asks for the head (and `mixture` reads its output too with
+    ``auxiliary_input``).
     """
 
     def __init__(self, config: VTPConfig):
         super().__init__()
         self.config = config
         self.encoder = PointNetEncoder(config)
-        self.trunk = _layers(config.hidden, config.latent + config.proprio_dim, last_plain=False)
+        estimate = config.auxiliary_outputs if config.auxiliary_input else 0
+        self.trunk = _layers(config.hidden, config.latent + config.proprio_dim + estimate, last_plain=False)
         k, a = config.components, config.action_dim
         self.head = nn.Linear(config.hidden[-1], k * (1 + 2 * a))
         if config.auxiliary_outputs:
@@ -175,7 +187,8 @@ class VTPNetwork(nn.Module):
     def mixture(self, code: torch.Tensor, proprio: torch.Tensor) -> Mixture:
         """The action mixture from the cloud code (B, latent) and raw proprioception."""
         proprio = (proprio - self.proprio_mean) / self.proprio_std
-        out = self.head(self.trunk(torch.cat([code, proprio], dim=-1)))
+        inputs = [code, proprio] + ([self.auxiliary_head(code)] if self.config.auxiliary_input else [])
+        out = self.head(self.trunk(torch.cat(inputs, dim=-1)))
         k, a = self.config.components, self.config.action_dim
         logits, means, scales = out.split([k, k * a, k * a], dim=-1)
         shape = (len(out), k, a)

@@ -206,3 +206,7 @@ def test_the_auxiliary_head_learns_where_the_object_and_goal_are(tmp_path):
         VTPNetwork(StudentConfig(**TINY).network_config()).auxiliary(torch.zeros(1, 256))
     with pytest.raises(ValueError, match="auxiliary_weight"):
         StudentConfig(auxiliary_weight=-1.0)
+    with pytest.raises(ValueError, match="auxiliary_input"):
+        StudentConfig(auxiliary_input=True)  # an estimate needs the head's loss
+    assert StudentConfig(auxiliary_weight=1.0, auxiliary_input=True).network_config().auxiliary_input
+    assert "auxiliary_input" not in StudentConfig(**TINY).definition()

@@ -125,8 +125,21 @@ def test_it_learns_an_action_that_depends_on_the_cloud():
     assert error < 0.5 * baseline
 
 
+def test_the_estimate_reaches_the_action_only_when_asked():
+    """With ``auxiliary_input`` the auxiliary head's output is an input of the MLP: changing the
+    head changes the mixture; without it the head cannot, whatever its weights."""
+    inputs = batch()
+    for feeds in (False, True):
+        net = network(auxiliary_outputs=6, auxiliary_input=feeds)
+        before = outputs(net, inputs)
+        with torch.no_grad():
+            net.auxiliary_head.bias.add_(1.0)
+        changed = (outputs(net, inputs) - before).abs().max()
+        assert (changed > 1e-3) if feeds else (changed == 0)
+
+
 @pytest.mark.parametrize("field, value", [("components", 0), ("hidden", ()), ("scale_floor", 0.0),
-                                          ("point_widths", (64, -1))])
+                                          ("point_widths", (64, -1)), ("auxiliary_input", True)])
 def test_bad_settings_are_refused(field, value):
     with pytest.raises(ValueError, match=field):
         VTPConfig(**{field: value})
