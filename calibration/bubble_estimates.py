@@ -146,17 +146,20 @@ def pooled_errors(tables) -> dict:
                        normals=np.concatenate([t.contact_normal[v] for t, v in zip(tables, valid)]))
 
 
-def model_only_errors(recording_dirs, calibration: Calibration) -> dict:
+def model_only_errors(recording_dirs, calibration: Calibration, model_for=None) -> dict:
     """Errors of the calibrated FEM (its membrane model and sparsity, force-scaled where the
     calibration says) fed the simulator's own displacements and pressure (no camera) on the
-    simulator's mesh, over simulated recordings; as `pooled_errors`."""
+    simulator's mesh, over simulated recordings; as `pooled_errors`. ``model_for(ground truth)``
+    builds the `fem.BubbleModel` of a recording instead of the calibration's (a bench's model
+    with the simulator's own rest shape, say)."""
     from tactile.bubble.sensor import force_scaled_sparsity
     from tactile.sim.bubble_recording import read_ground_truth
 
     estimated, truth, normals = [], [], []
     for directory in recording_dirs:
         ground = read_ground_truth(directory)
-        model = calibration.membrane_model(ground.reference_vertices, ground.triangles, ground.rim)
+        model = (calibration.membrane_model(ground.reference_vertices, ground.triangles, ground.rim)
+                 if model_for is None else model_for(ground))
         previous, estimates = None, []
         for k in range(len(ground.t_s)):
             delta_p = float(ground.pressure_pa[k] - ground.reference_pressure_pa)

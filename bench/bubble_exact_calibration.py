@@ -1,0 +1,156 @@
+"""The membrane models' own floor: calibrated on the simulator's exact displacements, tested on
+other presses' exact displacements.
+
+Run: ``.venv/bin/python bench/bubble_exact_calibration.py [--fresh-seed 2029]`` (the shipped
+``data/recordings/sim-*``; about 15 minutes on one core with the default grids).
+
+The demo's calibration is fitted to what the RGB-D front end measures, so its E*t and sparsity
+absorb the front end's errors; fed exact displacements it is not at its best (the README's
+"simulator's own displacements" rows). Here the same search (`calibration.bubble.fit_membrane`:
+E*t, Poisson ratio, sparsity, and the nonlinear model's rest shape) runs on the same 20 frames
+of the five calibration presses (`calibration.demo.CALIBRATION_ROWS`), but with the simulator's
+own vertex displacements and pressure as the observation and its net contact force as the
+truth, on its own mesh. The fitted models then estimate every frame of the ten held-out presses
+from their exact displacements (`calibration.bubble_estimates.model_only_errors`, warm-started
+frame to frame). What is left is the model's error (the membrane law, the lumped pressure,
+MuJoCo's flex discretisation, the dynamics of the presses), with no camera in it: the
+issue's "from the simulator's exact displacements" target (normal <= 3% of peak).
+
+Rows: the linear model; the nonlinear one with the reference unstressed; with the calibrated
+rest shape (`fem.geometry.lowered_dome`, searched); and, as the bound of what a rest shape can
+do, with the simulator's own stress-free shape (``rest_vertices``) and its reference gauge
+pressure, E*t, Poisson ratio and sparsity fitted the same way. A real bubble's stress-free
+shape is not known; the last row says how much the lowered dome leaves on the table.
+
+The grids are finer than the camera calibration's (Poisson ratio in steps of 0.05, rest height
+in steps of 0.005): exact data can resolve them. ``--fresh-seed`` also tests every fitted model on
+one fresh press per indenter of that seed (`bubble_fresh_presses.fresh_recordings`, simulated
+under ``out/bench/fresh-presses-SEED`` when missing), presses no choice here has seen. The fitted
+calibrations are written to ``out/bench/exact-calibration/``.
+"""
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import common  # noqa: F401  (sets single-threaded BLAS before numpy loads)
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from bubble_fresh_presses import fresh_recordings  # noqa: E402
+
+from calibration.bubble import Calibration, CalibrationConfig, MeasuredFrames, fit_membrane, fit_parameters  # noqa: E402
+from calibration.bubble_estimates import model_only_errors, simulated_split  # noqa: E402
+from calibration.commands import parse_rows  # noqa: E402
+from calibration.demo import CALIBRATION_ROWS  # noqa: E402
+from fem import BubbleModel  # noqa: E402
+from tactile.bubble import load_sensor  # noqa: E402
+from tactile.bubble.description import ForceTorqueMount  # noqa: E402
+from tactile.bubble.lifting import Observation  # noqa: E402
+from tactile.sim.bubble_recording import read_ground_truth  # noqa: E402
+
+REST_HEIGHT_RATIOS = tuple(np.round(np.arange(1.0, 0.9499, -0.005), 3))  # the rest shapes searched
+POISSON_GRID = (0.3, 0.35, 0.4, 0.45, 0.5)
+MODELS = ("linear", "nonlinear", "nonlinear-prestressed", "nonlinear-simulator-rest")
+
+
+def exact_frames(directory: Path, rows, own_rest_shape: bool = False) -> MeasuredFrames:
+    """The calibration rows of one simulated press, observed exactly: every non-rim vertex's true
+    displacement, the true pressure change, the true net contact force (mesh frame); the model
+    is the linear one, or with ``own_rest_shape`` `simulator_rest_model`."""
+    ground = read_ground_truth(directory)
+    model = simulator_rest_model(ground) if own_rest_shape else BubbleModel(ground.reference_vertices,
+                                                                            ground.triangles, ground.rim)
+    observed = np.ones(len(ground.reference_vertices), dtype=bool)
+    observed[ground.rim] = False
+    observations = [Observation(displacements=np.where(observed[:, None], ground.displacements[k], 0.0),
+                                observed=observed) for k in rows]
+    delta_p = ground.pressure_pa[rows] - ground.reference_pressure_pa
+    return MeasuredFrames(model, observations, np.asarray(delta_p, dtype=np.float64), ground.net_wrench[rows, :3])
+
+
+def simulator_rest_model(ground, stiffness: float = 800.0, poisson: float = 0.3) -> BubbleModel:
+    """The nonlinear model of a recording measured from the simulator's stress-free shape, its
+    reference pre-stressed by the inflation at the reference gauge pressure."""
+    gauge = ground.reference_pressure_pa - ground.parameters["config"]["atmospheric"]
+    return BubbleModel(ground.reference_vertices, ground.triangles, ground.rim, stiffness=stiffness, poisson=poisson,
+                       membrane="nonlinear", rest_vertices=ground.rest_vertices, reference_gauge=gauge)
+
+
+def percent_of_peak(errors: dict) -> tuple[float, float]:
+    """Normal and shear RMSE of an `error_table` as % of their peaks."""
+    return (100 * errors["normal_rmse_n"] / errors["peak_normal_n"], 100 * errors["shear_rmse_n"] / errors["peak_shear_n"])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--data", type=Path, default=ROOT / "data", help="the shipped data folder")
+    parser.add_argument("--rest-height-ratios", type=float, nargs="+", default=REST_HEIGHT_RATIOS,
+                        help="the nonlinear model's rest shapes searched (default: 1 to 0.95 in steps of 0.005)")
+    parser.add_argument("--poisson-grid", type=float, nargs="+", default=POISSON_GRID, help="Poisson ratios searched")
+    parser.add_argument("--fresh-seed", type=int, default=None,
+                        help="also test on one fresh press per indenter of this seed (the shipped presses: 0)")
+    parser.add_argument("--stiffness-steps", type=int, default=CalibrationConfig.stiffness_steps,
+                        help="points of the log-spaced E*t grid (default: the calibration's)")
+    parser.add_argument("--models", nargs="+", choices=MODELS, default=MODELS, help="rows to fit (default: all)")
+    args = parser.parse_args()
+    fresh = None
+    if args.fresh_seed is not None:
+        fresh = fresh_recordings(ROOT / "out" / "bench" / f"fresh-presses-{args.fresh_seed}", args.fresh_seed)
+    saved = ROOT / "out" / "bench" / "exact-calibration"
+
+    fitting, held_out = simulated_split(args.data / "recordings")
+    rows = [parse_rows(CALIBRATION_ROWS, len(read_ground_truth(d).t_s)) for d in fitting]
+    columns = load_sensor(args.data / "sensors" / "sim-bubble.json").force_torque.columns
+    truth_frame = ForceTorqueMount(columns=columns, rotation=np.eye(3), force_bias=np.zeros(3),
+                                   torque_bias=np.zeros(3), calibrate=False)  # the truth is in the mesh frame
+    print(common.machine_line())
+    print(f"calibrating on the exact displacements of {sum(len(r) for r in rows)} frames of {len(fitting)} presses, "
+          f"testing on {len(held_out)} held-out presses" + (f" and {len(fresh)} fresh ones (seed {args.fresh_seed})"
+                                                             if fresh else ""))
+    print(f"{'membrane':<40} {'E*t N/m':>8} {'Poisson':>7} {'lambda*E mm':>11} {'loss N^2':>9} "
+          f"{'normal %':>8} {'shear %':>7} {'vector N':>8} {'fit s':>6}" + (f" {'fresh normal / shear %':>22}"
+                                                                           if fresh else ""))
+    ratios = tuple(args.rest_height_ratios)
+    searches = [("linear", "linear", (1.0,)), ("nonlinear", "nonlinear", (1.0,)),
+                ("nonlinear-prestressed", "nonlinear", ratios), ("nonlinear-simulator-rest", "nonlinear", None)]
+    for name, membrane, searched in (search for search in searches if search[0] in args.models):
+        config = CalibrationConfig(membrane=membrane, rest_height_ratios=searched or (1.0,),
+                                   poisson_grid=tuple(args.poisson_grid), stiffness_steps=args.stiffness_steps)
+        start = time.perf_counter()
+        if searched is None:
+            measured = [exact_frames(d, r, own_rest_shape=True) for d, r in zip(fitting, rows)]
+            ratio, fit = None, fit_parameters(measured, truth_frame, config, membrane=membrane)
+        else:
+            measured = [exact_frames(d, r) for d, r in zip(fitting, rows)]
+            _, ratio, fit, _ = fit_membrane(measured, truth_frame, config)
+        seconds = time.perf_counter() - start
+        stiffness, poisson, scale, loss = fit[:4]
+        calibration = Calibration(sensor="sim-bubble", stiffness=float(stiffness), poisson=float(poisson),
+                                  sparsity=float(scale / stiffness), mount=truth_frame, mount_fitted=False,
+                                  config=config, front_end={}, data=[], membrane=membrane,
+                                  rest_height_ratio=ratio if searched and searched != (1.0,) else None)
+        calibration.save(saved / f"{name}.json")
+        model_for = None
+        if searched is None:
+            def model_for(ground):
+                return simulator_rest_model(ground, stiffness, poisson)
+        label = name
+        if name == "nonlinear-prestressed":
+            label = f"nonlinear, rest height {ratio:g} (of {len(ratios)})"
+        elif name == "nonlinear-simulator-rest":
+            label = "nonlinear, the simulator's rest shape"
+        normal, shear = percent_of_peak(errors := model_only_errors(held_out, calibration, model_for))
+        line = (f"{label:<40} {stiffness:8.0f} {poisson:7.2f} {scale * 1e3:11.1f} {loss:9.4f} {normal:8.1f} "
+                f"{shear:7.1f} {errors['vector_rmse_n']:8.3f} {seconds:6.0f}")
+        if fresh:
+            fresh_normal, fresh_shear = percent_of_peak(model_only_errors(fresh, calibration, model_for))
+            line += f" {fresh_normal:14.1f} / {fresh_shear:5.1f}"
+        print(line, flush=True)
+
+
+if __name__ == "__main__":
+    main()
