@@ -1,8 +1,9 @@
 """The membrane models' own floor: calibrated on the simulator's exact displacements, tested on
 other presses' exact displacements.
 
-Run: ``.venv/bin/python bench/bubble_exact_calibration.py [--fresh-seed 2029]`` (the shipped
-``data/recordings/sim-*``; about 15 minutes on one core with the default grids).
+Run: ``.venv/bin/python bench/bubble_exact_calibration.py [--fresh-seed 2029] [--models ...]`` (the
+shipped ``data/recordings/sim-*``; about 30 minutes on one core with the default grids, 25 of them
+the rest-shape search; ``--models`` picks the rows).
 
 The demo's calibration is fitted to what the RGB-D front end measures, so its E*t and sparsity
 absorb the front end's errors; fed exact displacements it is not at its best (the README's
@@ -22,10 +23,13 @@ do, with the simulator's own stress-free shape (``rest_vertices``) and its refer
 pressure, E*t, Poisson ratio and sparsity fitted the same way. A real bubble's stress-free
 shape is not known; the last row says how much the lowered dome leaves on the table.
 
-The grids are finer than the camera calibration's (Poisson ratio in steps of 0.05, rest height
-in steps of 0.005): exact data can resolve them. ``--fresh-seed`` also tests every fitted model on
+The grids are finer than the camera calibration's (E*t on 21 log-spaced points instead of 6,
+Poisson ratio in steps of 0.05, rest height in steps of 0.005): exact data can resolve them, and
+the calibration's greedy search (Poisson ratio chosen on the direct estimate at the grid's E*t,
+then the sparsity, then E*t refined) lands far from the best parameters on the coarse grid
+(``--stiffness-steps 6`` shows it). ``--fresh-seed`` also tests every fitted model on
 one fresh press per indenter of that seed (`bubble_fresh_presses.fresh_recordings`, simulated
-under ``out/bench/fresh-presses-SEED`` when missing), presses no choice here has seen. The fitted
+under ``out/bench/fresh-presses-SEED`` when missing), presses the fit never sees. The fitted
 calibrations are written to ``out/bench/exact-calibration/``.
 """
 
@@ -54,6 +58,7 @@ from tactile.sim.bubble_recording import read_ground_truth  # noqa: E402
 
 REST_HEIGHT_RATIOS = tuple(np.round(np.arange(1.0, 0.9499, -0.005), 3))  # the rest shapes searched
 POISSON_GRID = (0.3, 0.35, 0.4, 0.45, 0.5)
+STIFFNESS_STEPS = 21  # E*t from 200 to 20,000 N/m in steps of 26% (the calibration's default 6: 2.5x)
 MODELS = ("linear", "nonlinear", "nonlinear-prestressed", "nonlinear-simulator-rest")
 
 
@@ -93,8 +98,9 @@ def main() -> None:
     parser.add_argument("--poisson-grid", type=float, nargs="+", default=POISSON_GRID, help="Poisson ratios searched")
     parser.add_argument("--fresh-seed", type=int, default=None,
                         help="also test on one fresh press per indenter of this seed (the shipped presses: 0)")
-    parser.add_argument("--stiffness-steps", type=int, default=CalibrationConfig.stiffness_steps,
-                        help="points of the log-spaced E*t grid (default: the calibration's)")
+    parser.add_argument("--stiffness-steps", type=int, default=STIFFNESS_STEPS,
+                        help=f"points of the log-spaced E*t grid (default {STIFFNESS_STEPS}; the calibration's: "
+                             f"{CalibrationConfig.stiffness_steps})")
     parser.add_argument("--models", nargs="+", choices=MODELS, default=MODELS, help="rows to fit (default: all)")
     args = parser.parse_args()
     fresh = None

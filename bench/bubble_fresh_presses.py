@@ -1,7 +1,8 @@
 """The simulated bubble's calibrations on freshly simulated presses: force-vector error and gain.
 
-Run: ``.venv/bin/python bench/bubble_fresh_presses.py [--seed 2027]`` (about 2 minutes on one
-core; writes under ``out/bench/fresh-presses/``).
+Run: ``.venv/bin/python bench/bubble_fresh_presses.py [--seed 2027] [--calibration FILE ...]``
+(about 2 minutes on one core; writes under ``out/bench/fresh-presses/``; ``--calibration`` runs
+the given files instead of the shipped ones).
 
 1. Simulates one press of each indenter with a seed no shipped file used (``tars simulate
    bubble --presses 1 --seed SEED --width 160 --height 120 --frame-every 40``, the shipped
@@ -153,23 +154,29 @@ def plot(results: dict, path: Path) -> None:
     temporary.replace(path)
 
 
+def shipped_calibrations() -> dict:
+    """The shipped simulated-bubble calibrations, by label."""
+    folder = DATA / "calibrations"
+    return {"linear": Calibration.load(folder / "sim-bubble.json"),
+            "nonlinear": Calibration.load(folder / "sim-bubble-nonlinear.json"),
+            "nonlinear, force-scaled": Calibration.load(folder / "sim-bubble-nonlinear-scaled.json"),
+            "nonlinear, pre-stressed": Calibration.load(folder / "sim-bubble-prestressed.json"),
+            "pre-stressed, force-scaled": Calibration.load(folder / "sim-bubble-prestressed-scaled.json")}
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seed", type=int, default=2027, help="seed of the fresh presses (the shipped ones: 0)")
     parser.add_argument("--out", default=str(ROOT / "out" / "bench" / "fresh-presses"), help="working folder")
     parser.add_argument("--plot", default=None, help="where to write the plot (default: OUT/magnitudes.png)")
+    parser.add_argument("--calibration", nargs="+", type=Path, default=None, metavar="FILE",
+                        help="run these calibration files (labelled by name) instead of the shipped ones")
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     directories = fresh_recordings(out / f"seed-{args.seed}", args.seed)
-    calibrations = {"linear": Calibration.load(DATA / "calibrations" / "sim-bubble.json"),
-                    "nonlinear": Calibration.load(DATA / "calibrations" / "sim-bubble-nonlinear.json"),
-                    "nonlinear, force-scaled": Calibration.load(DATA / "calibrations"
-                                                                / "sim-bubble-nonlinear-scaled.json"),
-                    "nonlinear, pre-stressed": Calibration.load(DATA / "calibrations"
-                                                                / "sim-bubble-prestressed.json"),
-                    "pre-stressed, force-scaled": Calibration.load(DATA / "calibrations"
-                                                                   / "sim-bubble-prestressed-scaled.json")}
+    calibrations = shipped_calibrations() if args.calibration is None else {
+        path.stem: Calibration.load(path) for path in args.calibration}
     import mujoco
 
     print(f"{common.machine_line()}, mujoco {mujoco.__version__} (the fresh presses are simulated on this machine)")
