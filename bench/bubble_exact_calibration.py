@@ -21,7 +21,9 @@ Rows: the linear model; the nonlinear one with the reference unstressed; with th
 rest shape (`fem.geometry.lowered_dome`, searched); and, as the bound of what a rest shape can
 do, with the simulator's own stress-free shape (``rest_vertices``) and its reference gauge
 pressure, E*t, Poisson ratio and sparsity fitted the same way. A real bubble's stress-free
-shape is not known; the last row says how much the lowered dome leaves on the table.
+shape is not known; that row says how much the lowered dome leaves on the table. The last
+row fits nothing: the simulator's rest shape at its own E*t and Poisson ratio, the direct estimate
+(sparsity 0).
 
 The grids are finer than the camera calibration's (E*t on 21 log-spaced points instead of 6,
 Poisson ratio in steps of 0.05, rest height in steps of 0.005): exact data can resolve them, and
@@ -59,7 +61,7 @@ from tactile.sim.bubble_recording import read_ground_truth  # noqa: E402
 REST_HEIGHT_RATIOS = tuple(np.round(np.arange(1.0, 0.9499, -0.005), 3))  # the rest shapes searched
 POISSON_GRID = (0.3, 0.35, 0.4, 0.45, 0.5)
 STIFFNESS_STEPS = 21  # E*t from 200 to 20,000 N/m in steps of 26% (the calibration's default 6: 2.5x)
-MODELS = ("linear", "nonlinear", "nonlinear-prestressed", "nonlinear-simulator-rest")
+MODELS = ("linear", "nonlinear", "nonlinear-prestressed", "nonlinear-simulator-rest", "simulator-own")
 
 
 def exact_frames(directory: Path, rows, own_rest_shape: bool = False) -> MeasuredFrames:
@@ -122,17 +124,21 @@ def main() -> None:
                                                                            if fresh else ""))
     ratios = tuple(args.rest_height_ratios)
     searches = [("linear", "linear", (1.0,)), ("nonlinear", "nonlinear", (1.0,)),
-                ("nonlinear-prestressed", "nonlinear", ratios), ("nonlinear-simulator-rest", "nonlinear", None)]
+                ("nonlinear-prestressed", "nonlinear", ratios), ("nonlinear-simulator-rest", "nonlinear", None),
+                ("simulator-own", "nonlinear", None)]
+    plain = [exact_frames(d, r) for d, r in zip(fitting, rows)]
     for name, membrane, searched in (search for search in searches if search[0] in args.models):
         config = CalibrationConfig(membrane=membrane, rest_height_ratios=searched or (1.0,),
                                    poisson_grid=tuple(args.poisson_grid), stiffness_steps=args.stiffness_steps)
         start = time.perf_counter()
-        if searched is None:
+        if name == "simulator-own":
+            simulator = read_ground_truth(fitting[0]).parameters["config"]
+            ratio, fit = None, (simulator["young"] * simulator["thickness"], simulator["poisson"], 0.0, float("nan"))
+        elif searched is None:
             measured = [exact_frames(d, r, own_rest_shape=True) for d, r in zip(fitting, rows)]
             ratio, fit = None, fit_parameters(measured, truth_frame, config, membrane=membrane)
         else:
-            measured = [exact_frames(d, r) for d, r in zip(fitting, rows)]
-            _, ratio, fit, _ = fit_membrane(measured, truth_frame, config)
+            _, ratio, fit, _ = fit_membrane(plain, truth_frame, config)
         seconds = time.perf_counter() - start
         stiffness, poisson, scale, loss = fit[:4]
         calibration = Calibration(sensor="sim-bubble", stiffness=float(stiffness), poisson=float(poisson),
@@ -141,7 +147,7 @@ def main() -> None:
                                   rest_height_ratio=ratio if searched and searched != (1.0,) else None)
         calibration.save(saved / f"{name}.json")
         model_for = None
-        if searched is None:
+        if searched is None:  # the simulator's rest shape, fitted or at its own parameters
             def model_for(ground):
                 return simulator_rest_model(ground, stiffness, poisson)
         label = name
@@ -149,6 +155,8 @@ def main() -> None:
             label = f"nonlinear, rest height {ratio:g} (of {len(ratios)})"
         elif name == "nonlinear-simulator-rest":
             label = "nonlinear, the simulator's rest shape"
+        elif name == "simulator-own":
+            label = "the simulator's rest shape and parameters"
         normal, shear = percent_of_peak(errors := model_only_errors(held_out, calibration, model_for))
         line = (f"{label:<40} {stiffness:8.0f} {poisson:7.2f} {scale * 1e3:11.1f} {loss:9.4f} {normal:8.1f} "
                 f"{shear:7.1f} {errors['vector_rmse_n']:8.3f} {seconds:6.0f}")
