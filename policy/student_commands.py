@@ -60,12 +60,14 @@ def run_train_vta(args: argparse.Namespace) -> int:
 
 
 def add_train_student_arguments(parser: argparse.ArgumentParser) -> None:
-    """``tars train student --task T [--teacher PATH] [--vta PATH] [--points N] [--out DIR] [--resume] ...``."""
+    """``tars train student --task T [--teacher PATH] [--vta PATH] [--init DIR] [--points N] [--out DIR] [--resume] ...``."""
     from policy.learn.dagger import StudentConfig
 
     _add_common(parser, "students")
     parser.add_argument("--vta", default=None, help="affordance network folder (`tars train vta`); default: none "
                                                     "(affordance 1 on every point)")
+    parser.add_argument("--init", default=None, help="student folder whose weights start the network (same network, "
+                                                     "points, ablations and --vta); default: from scratch")
     add_config_arguments(parser.add_argument_group("training (StudentConfig)"), StudentConfig)
 
 
@@ -76,7 +78,9 @@ def run_train_student(args: argparse.Namespace) -> int:
     config = config_from_arguments(StudentConfig, args)
     out = args.out or Path("out/students") / args.task
     vta = None if args.vta is None else str(Path(args.vta))
-    state = train_student(args.task, config, out, _teacher(args), vta, resume=args.resume, command=command_line())
+    init = None if args.init is None else str(Path(args.init))
+    state = train_student(args.task, config, out, _teacher(args), vta, resume=args.resume, command=command_line(),
+                          init=init)
     best = state["best"]
     print(f"{args.task} student: {state['steps']} DAgger steps, {state['updates']} updates, "
           f"{state['wall_s'] / 60:.1f} min of training; best evaluation {100 * best['eval_success']:.0f}% success "

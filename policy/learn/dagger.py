@@ -18,7 +18,10 @@ Two schedules for ``beta``:
   stays 0: the run ends with the student in control, visiting the states it will meet alone.
 
 A run resumes from its checkpoint (network, optimiser, buffer, generators, counters, log); the
-episode that was running when it stopped is not resumed: the next one starts.
+episode that was running when it stopped is not resumed: the next one starts. A run may also
+start from a trained student's weights (``init``, a student folder with this run's network,
+cloud, ablations and VTA): a fresh optimiser and an empty buffer, the network where that student
+left it.
 
 Output folder::
 
@@ -216,14 +219,16 @@ def evaluate_student(policy, task: str, episodes: int, points: int) -> dict:
 
 
 def train_student(task: str, config: StudentConfig, out, teacher: str, vta: str | None = None,
-                  resume: bool = False, command: str = "", progress: bool = True) -> dict:
+                  resume: bool = False, command: str = "", progress: bool = True, init: str | None = None) -> dict:
     """Distil ``teacher`` (a teacher path, or ``"scripted"``) into a student for ``task`` in
-    ``out`` with DAgger, with the affordance network in folder ``vta`` (None: without);
-    returns the run state.
+    ``out`` with DAgger, with the affordance network in folder ``vta`` (None: without), the
+    network starting from the student in folder ``init`` (None: from scratch); returns the run
+    state.
 
     Raises:
         ValueError: ``out`` holds a run and ``resume`` is False; ``resume`` finds no checkpoint
-            or one of another task, teacher, VTA or settings (``steps`` may grow).
+            or one of another task, teacher, VTA, initial student or settings (``steps`` may
+            grow); ``init`` is not a student this run's network can start from.
     """
     import torch
 
@@ -251,12 +256,17 @@ def train_student(task: str, config: StudentConfig, out, teacher: str, vta: str 
     identity = {"task": task, "teacher": teacher, "vta": vta}
     if resume:
         state = _load_checkpoint(checkpoint, identity, config, network, optimiser, rng, buffer, student)
+        if not same_source(state.get("init"), init):
+            raise ValueError(f"resume: the checkpoint in {str(checkpoint)!r} started from {state.get('init')!r}, "
+                             f"not from init {init!r}")
         state["resumed_with"].append(command)
     else:
         if (checkpoint / "state.pt").exists() or (out / "student.pt").exists():
             raise ValueError(f"out: {str(out)!r} already holds a student run; pass --resume or choose another folder")
-        state = {**identity, "steps": 0, "episodes": 0, "updates": 0, "wall_s": 0.0, "log": [], "best": None,
-                 "command": command, "normalised": False}
+        if init is not None:
+            _start_from(init, network, config, vta)
+        state = {**identity, "init": init, "steps": 0, "episodes": 0, "updates": 0, "wall_s": 0.0, "log": [],
+                 "best": None, "command": command, "normalised": init is not None}
     env = make_env(task, "full", cloud=student_cloud(config.points))
     expert = load_policy(teacher, env.unwrapped)
     bar = progress_bar(total=config.steps, initial=state["steps"], desc=f"{task} student (DAgger)", unit="step",
@@ -312,6 +322,42 @@ def train_student(task: str, config: StudentConfig, out, teacher: str, vta: str 
     return state
 
 
+def _start_from(init: str, network, config: StudentConfig, vta: str | None) -> None:
+    """Load the weights (and proprioception normalisation) of the student in folder ``init``
+    into ``network``; ValueError when that student's network, cloud, ablations or affordance
+    network are not this run's."""
+    import json
+
+    import torch
+
+    from policy.student.student import read_student_config
+
+    try:
+        info = read_student_config(init)
+    except ValueError as error:
+        raise ValueError(f"init: expected a student folder, got {str(init)!r} ({error})") from error
+    settings = info.get("config", {})
+    ours = {"network": config.network_config().to_dict(), "points": config.points,
+            "modality_flags": config.modality_flags, "touch": config.touch}
+    theirs = {"network": info.get("network"), "points": info.get("points"),
+              "modality_flags": settings.get("modality_flags", True), "touch": settings.get("touch", True)}
+    differ = [key for key in ours if json.loads(json.dumps(ours[key])) != theirs[key]]
+    if differ:
+        raise ValueError(f"init: the student in {str(init)!r} differs from this run in {differ}: "
+                         f"{ {key: theirs[key] for key in differ} } against { {key: ours[key] for key in differ} }")
+    their_vta = Path(init) / "vta" / "vta.pt" if info.get("vta") else None
+    our_vta = Path(vta) / "vta.pt" if vta else None
+    if (their_vta is None) != (our_vta is None) or (
+            their_vta is not None and their_vta.read_bytes() != our_vta.read_bytes()):
+        raise ValueError(f"init: the student in {str(init)!r} reads {'no' if their_vta is None else 'another'} "
+                         f"affordance network than vta {vta!r}")
+    try:
+        network.load_state_dict(torch.load(Path(init) / "student.pt", map_location="cpu", weights_only=True))
+    except (OSError, RuntimeError) as error:
+        raise ValueError(f"init: {str(Path(init) / 'student.pt')!r} does not hold this network's weights "
+                         f"({error})") from error
+
+
 def _update(network, optimiser, batch: dict, auxiliary_weight: float = 0.0) -> float:
     """One Adam step on the mixture's negative log-likelihood of the teacher's actions, plus
     ``auxiliary_weight`` times the auxiliary head's mean squared error when above 0; returns the
@@ -341,7 +387,8 @@ def _save_student(out: Path, network, config: StudentConfig, state: dict, afford
                 shutil.copyfile(Path(vta) / name, temporary)
     write_json_atomic(out / "config.json", {
         "format_version": 1, "kind": "vtp_student", "task": state["task"], "teacher": portable_path(state["teacher"]),
-        "vta": "vta" if affordance is not None else None, "vta_source": state["vta"], "points": config.points,
+        "vta": "vta" if affordance is not None else None, "vta_source": state["vta"],
+        "init": portable_path(state["init"]) if state.get("init") else None, "points": config.points,
         "network": config.network_config().to_dict(), "config": asdict(config), "command": state["command"],
         "resumed_with": state.get("resumed_with", []), "best": state["best"],
         "observation": "full mode: cloud, cloud_features, cloud_mask, proprio, tactile_wrench (policy.student.inputs)"})

@@ -88,6 +88,26 @@ def test_resume_continues_and_checks_its_settings(run, tmp_path):
     assert resumed["resumed_with"] == ["again"] and len(resumed["log"]) == 3
 
 
+def test_a_run_can_start_from_a_trained_student(run, tmp_path):
+    out, config, state = run
+    # no gradient step within 30 steps: the new run's network is the old student's, unchanged
+    frozen = StudentConfig(**{**config.__dict__, "steps": 30, "eval_every": 30, "learning_starts": 200})
+    started = train_student("Lift", frozen, tmp_path / "a", "scripted", init=str(out), progress=False)
+    assert started["updates"] == 0 and started["init"] == str(out)
+    for key, value in torch.load(out / "student.pt", weights_only=True).items():
+        torch.testing.assert_close(torch.load(tmp_path / "a" / "student.pt", weights_only=True)[key], value)
+    reference = json.loads((out / "reference.json").read_text())
+    assert json.loads((tmp_path / "a" / "reference.json").read_text())["action"] == reference["action"]
+    with pytest.raises(ValueError, match="started from"):
+        train_student("Lift", frozen, tmp_path / "a", "scripted", resume=True, progress=False)
+    wider = StudentConfig(**{**config.__dict__, "hidden": (32,)})
+    with pytest.raises(ValueError, match=r"init: .* differs from this run in \['network'\]"):
+        train_student("Lift", wider, tmp_path / "b", "scripted", init=str(out), progress=False)
+    with pytest.raises(ValueError, match="init: expected a student folder"):
+        train_student("Lift", config, tmp_path / "c", "scripted", init=str(tmp_path), progress=False)
+    assert not (tmp_path / "b").exists() or not any((tmp_path / "b").iterdir())
+
+
 def test_resume_knows_a_teacher_or_vta_folder_however_it_is_spelt(tmp_path, monkeypatch):
     (tmp_path / "teacher").mkdir()
     (tmp_path / "other").mkdir()
@@ -136,6 +156,9 @@ def test_a_vta_run_and_a_student_that_carries_it(tmp_path):
     student = StudentPolicy(student_dir)
     assert student.vta is not None and student.info["vta"] == "vta"
     np.testing.assert_allclose(student.vta.predict(observation), affordance, atol=1e-6)
+    with pytest.raises(ValueError, match="init: .* reads another affordance network than vta None"):
+        train_student("Lift", StudentConfig(steps=30, eval_every=30, **TINY), tmp_path / "no-vta", "scripted",
+                      init=str(student_dir), progress=False)
 
 
 def test_the_paper_configuration_runs_at_tiny_scale():
