@@ -81,6 +81,9 @@ class StudentConfig:
             student never acts on the targets). 0: off, as in the TARS code.
         auxiliary_input: the student also acts on its auxiliary head's estimate (an input of the
             MLP, computed from the cloud; needs auxiliary_weight > 0). Estimate, then act.
+        downsample_share: share of each batch's samples that the student trains on as the DS
+            test's 4x sparser cloud shows them (`policy.student.inputs.downsampled_mask`: the
+            other rows emptied), so that the same weights serve both clouds. 0: off.
     """
 
     steps: int = 20_000
@@ -104,10 +107,11 @@ class StudentConfig:
     touch: bool = True
     auxiliary_weight: float = 0.0
     auxiliary_input: bool = False
+    downsample_share: float = 0.0
 
     # Fields added after the paper's tables were first run, with the value that leaves a run as
     # it was: `definition` leaves them out at that value, so cached table cells keep their keys.
-    ADDED_FIELDS = {"auxiliary_weight": 0.0, "auxiliary_input": False}
+    ADDED_FIELDS = {"auxiliary_weight": 0.0, "auxiliary_input": False, "downsample_share": 0.0}
 
     def __post_init__(self):
         from policy.student.inputs import student_cloud
@@ -131,6 +135,9 @@ class StudentConfig:
         if self.auxiliary_input is not False and (self.auxiliary_input is not True or not self.auxiliary_weight):
             raise ValueError(f"auxiliary_input: expected a bool, True only with auxiliary_weight > 0, got "
                              f"{self.auxiliary_input!r} with auxiliary_weight {self.auxiliary_weight!r}")
+        if isinstance(self.downsample_share, bool) or not isinstance(self.downsample_share, (int, float)) \
+                or not 0 <= self.downsample_share <= 1:
+            raise ValueError(f"downsample_share: expected a share in [0, 1], got {self.downsample_share!r}")
         if self.learning_starts > self.buffer_size:
             raise ValueError(f"learning_starts: expected at most buffer_size={self.buffer_size}, got "
                              f"{self.learning_starts}")
@@ -295,7 +302,10 @@ def train_student(task: str, config: StudentConfig, out, teacher: str, vta: str 
             if not state["normalised"]:
                 network.set_normalisation(torch.as_tensor(buffer.arrays["proprio"][:buffer.size]))
                 state["normalised"] = True
-            losses.append(_update(network, optimiser, buffer.sample(rng, config.batch_size), config.auxiliary_weight))
+            batch = buffer.sample(rng, config.batch_size)
+            if config.downsample_share:
+                batch = _downsampled(batch, rng, config.downsample_share)
+            losses.append(_update(network, optimiser, batch, config.auxiliary_weight))
             state["updates"] += 1
         bar.update(1)
         if state["steps"] % config.eval_every == 0 or state["steps"] == config.steps:
@@ -356,6 +366,20 @@ def _start_from(init: str, network, config: StudentConfig, vta: str | None) -> N
     except (OSError, RuntimeError) as error:
         raise ValueError(f"init: {str(Path(init) / 'student.pt')!r} does not hold this network's weights "
                          f"({error})") from error
+
+
+def _downsampled(batch: dict, rng: np.random.Generator, share: float) -> dict:
+    """``batch`` with a random ``share`` of its samples' clouds thinned to the DS test's 4x fewer
+    rows (`policy.student.inputs.downsampled_mask`); emptied rows read as empty slots do."""
+    import torch
+
+    from policy.student.inputs import DS_FACTOR, downsampled_mask
+
+    mask = batch["mask"].numpy()
+    chosen = rng.random(len(mask)) < share
+    mask = torch.as_tensor(np.where(chosen[:, None], downsampled_mask(mask, DS_FACTOR, rng), mask))
+    return {**batch, "mask": mask, "points": batch["points"] * mask[..., None],
+            "features": batch["features"] * mask[..., None]}
 
 
 def _update(network, optimiser, batch: dict, auxiliary_weight: float = 0.0) -> float:

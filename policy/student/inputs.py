@@ -37,6 +37,7 @@ PROPRIO_DIM = 21 + 2  # the env's ``proprio`` and the two pads' normal forces
 CPU_POINTS = 640
 PAPER_POINTS = 8192
 TACTILE_SLOTS = 128
+DS_FACTOR = 4  # the DS test's cloud: 4x fewer camera rows and tactile slots
 DENSE_CAMERA_FROM = 2048  # points
 
 
@@ -51,6 +52,30 @@ def student_cloud(points: int = CPU_POINTS, downsample: int = 1) -> CloudConfig:
     tactile = 2 * max(1, TACTILE_SLOTS // (2 * downsample))
     return CloudConfig(num_points=max(points // downsample, tactile + 1), num_tactile=tactile,
                        crop_low=(0.15, -0.5, TABLE_CLEARANCE), **camera)
+
+
+def downsampled_mask(mask: np.ndarray, downsample: int, rng: np.random.Generator) -> np.ndarray:
+    """(..., N) bool: the rows of student clouds (``mask`` (..., N) bool, `student_cloud`'s layout:
+    camera rows, then ``TACTILE_SLOTS / 2`` slots per pad) that a cloud of ``downsample`` times
+    fewer rows would hold: a random ``1 / downsample`` share of the camera rows and, per pad, at
+    most its ``TACTILE_SLOTS / (2 downsample)`` slots' worth of its real contact points, drawn
+    without replacement as the environment draws them. Training on such rows prepares a policy
+    for the DS test's sparser cloud."""
+    mask = np.asarray(mask, dtype=bool)
+    rows = mask.shape[-1]
+    if mask.ndim < 1 or rows <= TACTILE_SLOTS:
+        raise ValueError(f"mask: expected (..., N) bool with N above the {TACTILE_SLOTS} tactile slots, "
+                         f"got shape {mask.shape}")
+    sparse = student_cloud(rows, downsample)
+    camera, per_pad = rows - TACTILE_SLOTS, TACTILE_SLOTS // 2
+    segments = [(0, camera, sparse.num_points - sparse.num_tactile)]
+    segments += [(camera + k * per_pad, camera + (k + 1) * per_pad, sparse.num_tactile // 2) for k in range(2)]
+    scores = np.where(mask, rng.random(mask.shape), np.inf)  # an empty row is never drawn
+    kept = np.zeros_like(mask)
+    for start, stop, keep in segments:
+        ranks = np.argsort(np.argsort(scores[..., start:stop], axis=-1), axis=-1)
+        kept[..., start:stop] = (ranks < keep) & mask[..., start:stop]
+    return kept
 
 
 def pad_normal_forces(observation: dict) -> np.ndarray:

@@ -42,7 +42,7 @@ def test_buffer_overwrites_the_oldest_and_returns_what_was_stored():
 
 
 @pytest.mark.parametrize("field, value", [("beta", "always"), ("learning_starts", 50_000), ("points", 64),
-                                          ("seed", 7), ("update_every", 0)])
+                                          ("seed", 7), ("update_every", 0), ("downsample_share", 1.5)])
 def test_bad_settings_are_refused(field, value):
     with pytest.raises(ValueError, match=field):
         StudentConfig(**{field: value})
@@ -106,6 +106,23 @@ def test_a_run_can_start_from_a_trained_student(run, tmp_path):
     with pytest.raises(ValueError, match="init: expected a student folder"):
         train_student("Lift", config, tmp_path / "c", "scripted", init=str(tmp_path), progress=False)
     assert not (tmp_path / "b").exists() or not any((tmp_path / "b").iterdir())
+
+
+def test_a_share_of_each_batch_trains_on_the_ds_cloud():
+    from policy.learn.dagger import _downsampled
+
+    buffer = StudentBuffer(capacity=50, points=640, proprio_dim=2, action_dim=1)
+    for k in range(50):
+        buffer.add({"points": np.full((640, 3), 0.5), "features": np.full((640, 3), 1.0),
+                    "mask": np.ones(640, bool), "proprio": np.zeros(2)}, np.array([k]))
+    batch = buffer.sample(np.random.default_rng(0), 400)
+    thinned = _downsampled(batch, np.random.default_rng(1), share=0.5)
+    rows = thinned["mask"].sum(1).numpy()
+    assert set(rows) == {640, 160} and abs(np.mean(rows == 160) - 0.5) < 0.1  # 128 camera + 2 x 16 tactile
+    empty = ~thinned["mask"]
+    assert torch.all(thinned["points"][empty] == 0) and torch.all(thinned["features"][empty] == 0)
+    assert torch.all(thinned["points"][~empty] == 0.5) and torch.equal(thinned["actions"], batch["actions"])
+    assert "downsample_share" not in StudentConfig().definition()  # old cells keep their keys
 
 
 def test_resume_knows_a_teacher_or_vta_folder_however_it_is_spelt(tmp_path, monkeypatch):

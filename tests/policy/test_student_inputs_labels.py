@@ -8,8 +8,8 @@ from scipy.spatial.transform import Rotation
 
 from policy.envs.base import STATE, STATE_DIM
 from policy.learn.vta import auroc, point_metrics
-from policy.student.inputs import (FORCE_SCALE, POINT_SCALE, TABLE_CLEARANCE, point_features, proprioception,
-                                   student_cloud, student_inputs, without_touch)
+from policy.student.inputs import (FORCE_SCALE, POINT_SCALE, TABLE_CLEARANCE, downsampled_mask, point_features,
+                                   proprioception, student_cloud, student_inputs, without_touch)
 from policy.student.labels import contact_labels, hindsight_labels, quaternion_matrices
 
 
@@ -74,6 +74,24 @@ def test_student_clouds_drop_the_table_and_downsample():
             student_cloud(bad)
     with pytest.raises(ValueError, match="downsample"):
         student_cloud(640, downsample=0)
+
+
+def test_a_downsampled_mask_holds_what_the_sparse_cloud_holds():
+    """640 rows (512 camera, 64 slots per pad) thinned 4x: 128 camera rows as the DS cloud draws
+    them (uniformly, each row a quarter of the time), and per pad at most its 16 slots' worth of
+    real contacts, only ever real ones."""
+    mask = np.ones((2000, 640), bool)
+    mask[:, 512 + 40:576] = False  # pad 0 touches at 40 points
+    mask[:, 576 + 10:] = False  # pad 1 at 10
+    kept = downsampled_mask(mask, 4, np.random.default_rng(0))
+    sparse = student_cloud(640, 4)
+    assert np.all(kept[:, :512].sum(1) == sparse.num_points - sparse.num_tactile)
+    assert np.all(kept[:, 512:576].sum(1) == sparse.num_tactile // 2) and np.all(kept[:, 576:].sum(1) == 10)
+    assert not np.any(kept & ~mask)
+    np.testing.assert_allclose(kept[:, :512].mean(0), 0.25, atol=0.05)  # 2000 draws: 5 sigma
+    assert np.array_equal(downsampled_mask(mask, 1, np.random.default_rng(1)), mask)
+    with pytest.raises(ValueError, match="mask"):
+        downsampled_mask(np.ones(100, bool), 4, np.random.default_rng(0))
 
 
 def test_quaternion_matrices_match_scipy():
