@@ -8,7 +8,9 @@ the frozen VTA's affordance when there is one) and the teacher's label go into a
 once ``learning_starts`` samples are in, the student (`policy.networks.vtp`) takes one Adam step
 on a uniform batch of the mixture's negative log-likelihood every ``update_every`` environment
 steps. Every ``eval_every`` steps the student alone runs ``eval_episodes`` episodes on the
-student-evaluation seeds; the best evaluation is kept.
+student-evaluation seeds; the best evaluation is kept. With ``ema_decay`` above 0 the student
+evaluated and kept is an exponential moving average of the trained weights (the collecting
+student stays the trained one), which smooths the policy's swings from one update to the next.
 
 Two schedules for ``beta``:
 
@@ -34,6 +36,7 @@ Output folder::
 
 from __future__ import annotations
 
+import copy
 import shutil
 import time
 from dataclasses import asdict, dataclass, field
@@ -84,6 +87,9 @@ class StudentConfig:
         downsample_share: share of each batch's samples that the student trains on as the DS
             test's 4x sparser cloud shows them (`policy.student.inputs.downsampled_mask`: the
             other rows emptied), so that the same weights serve both clouds. 0: off.
+        ema_decay: the evaluated and kept student is an exponential moving average of the
+            trained weights, each update moving it ``1 - ema_decay`` of the way (after update u,
+            at most ``u / (u + 9)``, so the start fades). 0: off (the trained weights themselves).
     """
 
     steps: int = 20_000
@@ -108,10 +114,12 @@ class StudentConfig:
     auxiliary_weight: float = 0.0
     auxiliary_input: bool = False
     downsample_share: float = 0.0
+    ema_decay: float = 0.0
 
     # Fields added after the paper's tables were first run, with the value that leaves a run as
     # it was: `definition` leaves them out at that value, so cached table cells keep their keys.
-    ADDED_FIELDS = {"auxiliary_weight": 0.0, "auxiliary_input": False, "downsample_share": 0.0}
+    ADDED_FIELDS = {"auxiliary_weight": 0.0, "auxiliary_input": False, "downsample_share": 0.0,
+                    "ema_decay": 0.0}
 
     def __post_init__(self):
         from policy.student.inputs import student_cloud
@@ -138,6 +146,9 @@ class StudentConfig:
         if isinstance(self.downsample_share, bool) or not isinstance(self.downsample_share, (int, float)) \
                 or not 0 <= self.downsample_share <= 1:
             raise ValueError(f"downsample_share: expected a share in [0, 1], got {self.downsample_share!r}")
+        if isinstance(self.ema_decay, bool) or not isinstance(self.ema_decay, (int, float)) \
+                or not 0 <= self.ema_decay < 1:
+            raise ValueError(f"ema_decay: expected a decay in [0, 1), got {self.ema_decay!r}")
         if self.learning_starts > self.buffer_size:
             raise ValueError(f"learning_starts: expected at most buffer_size={self.buffer_size}, got "
                              f"{self.learning_starts}")
@@ -257,12 +268,13 @@ def train_student(task: str, config: StudentConfig, out, teacher: str, vta: str 
     affordance = AffordanceModel.load(vta) if vta else None
     student = StudentNetworkPolicy(network, affordance, deterministic=not config.sample, seed=config.seed,
                                    modality_flags=config.modality_flags, touch=config.touch)
+    kept = copy.deepcopy(network) if config.ema_decay else network  # the network evaluated and saved
     buffer = StudentBuffer(config.buffer_size, student_cloud(config.points).num_points, network_config.proprio_dim,
                            network_config.action_dim, network_config.auxiliary_outputs)
     rng = np.random.default_rng(config.seed)
     identity = {"task": task, "teacher": teacher, "vta": vta}
     if resume:
-        state = _load_checkpoint(checkpoint, identity, config, network, optimiser, rng, buffer, student)
+        state = _load_checkpoint(checkpoint, identity, config, network, optimiser, rng, buffer, student, kept)
         if not same_source(state.get("init"), init):
             raise ValueError(f"resume: the checkpoint in {str(checkpoint)!r} started from {state.get('init')!r}, "
                              f"not from init {init!r}")
@@ -272,6 +284,7 @@ def train_student(task: str, config: StudentConfig, out, teacher: str, vta: str 
             raise ValueError(f"out: {str(out)!r} already holds a student run; pass --resume or choose another folder")
         if init is not None:
             _start_from(init, network, config, vta)
+            kept.load_state_dict(network.state_dict())
         state = {**identity, "init": init, "steps": 0, "episodes": 0, "updates": 0, "wall_s": 0.0, "log": [],
                  "best": None, "command": command, "normalised": init is not None}
     env = make_env(task, "full", cloud=student_cloud(config.points))
@@ -306,10 +319,14 @@ def train_student(task: str, config: StudentConfig, out, teacher: str, vta: str 
             if config.downsample_share:
                 batch = _downsampled(batch, rng, config.downsample_share)
             losses.append(_update(network, optimiser, batch, config.auxiliary_weight))
+            if config.ema_decay:  # a shorter memory over the first updates (the random start fades)
+                _follow(kept, network, min(config.ema_decay, state["updates"] / (state["updates"] + 9)))
             state["updates"] += 1
         bar.update(1)
         if state["steps"] % config.eval_every == 0 or state["steps"] == config.steps:
-            evaluation = evaluate_student(student, task, config.eval_episodes, config.points)
+            evaluated = StudentNetworkPolicy(kept, affordance, deterministic=not config.sample, seed=config.seed,
+                                             modality_flags=config.modality_flags, touch=config.touch)
+            evaluation = evaluate_student(evaluated, task, config.eval_episodes, config.points)
             state["wall_s"] += time.perf_counter() - chunk_start
             chunk_start = time.perf_counter()
             row = {"steps": state["steps"], "episodes": state["episodes"], "updates": state["updates"],
@@ -323,8 +340,8 @@ def train_student(task: str, config: StudentConfig, out, teacher: str, vta: str 
             best = state["best"]
             if best is None or (row["eval_success"], row["eval_return"]) > (best["eval_success"], best["eval_return"]):
                 state["best"] = row
-                _save_student(out, network, config, state, affordance, vta)
-            _save_checkpoint(checkpoint, config, network, optimiser, rng, buffer, student, state)
+                _save_student(out, kept, config, state, affordance, vta)
+            _save_checkpoint(checkpoint, config, network, optimiser, rng, buffer, student, state, kept)
             _write_log(out, state["log"], task)
             bar.set_postfix(beta=f"{beta:.2f}", loss=f"{row['loss']:.2f}", eval=f"{row['eval_success']:.2f}")
     bar.close()
@@ -366,6 +383,18 @@ def _start_from(init: str, network, config: StudentConfig, vta: str | None) -> N
     except (OSError, RuntimeError) as error:
         raise ValueError(f"init: {str(Path(init) / 'student.pt')!r} does not hold this network's weights "
                          f"({error})") from error
+
+
+def _follow(average, network, decay: float) -> None:
+    """Move ``average``'s weights ``1 - decay`` of the way to ``network``'s; copy its buffers
+    (the proprioception normalisation)."""
+    import torch
+
+    with torch.no_grad():
+        for mean, weight in zip(average.parameters(), network.parameters()):
+            mean.lerp_(weight, 1.0 - decay)
+        for mean, value in zip(average.buffers(), network.buffers()):
+            mean.copy_(value)
 
 
 def _downsampled(batch: dict, rng: np.random.Generator, share: float) -> dict:
@@ -435,15 +464,16 @@ def _write_reference(out: Path, task: str, config: StudentConfig, network, affor
         "action": policy.act(inputs).tolist()})
 
 
-def _save_checkpoint(checkpoint: Path, config, network, optimiser, rng, buffer, student, state) -> None:
+def _save_checkpoint(checkpoint: Path, config, network, optimiser, rng, buffer, student, state, kept) -> None:
     """Buffer first, then state.pt: a checkpoint without state.pt is partial."""
     buffer.save(checkpoint / "buffer.npz")
     write_torch_atomic(checkpoint / "state.pt", {
         "config": asdict(config), "network": network.state_dict(), "optimiser": optimiser.state_dict(),
-        "rng": rng.bit_generator.state, "sampling": student.generator.get_state(), "state": state})
+        "rng": rng.bit_generator.state, "sampling": student.generator.get_state(), "state": state,
+        **({"average": kept.state_dict()} if kept is not network else {})})
 
 
-def _load_checkpoint(checkpoint: Path, identity: dict, config, network, optimiser, rng, buffer, student) -> dict:
+def _load_checkpoint(checkpoint: Path, identity: dict, config, network, optimiser, rng, buffer, student, kept) -> dict:
     import torch
 
     try:
@@ -457,6 +487,8 @@ def _load_checkpoint(checkpoint: Path, identity: dict, config, network, optimise
                          f"not {list(identity.values())} (task, teacher, vta)")
     check_only_steps_changed(asdict(StudentConfig.from_dict(stored["config"])), asdict(config))
     network.load_state_dict(stored["network"])
+    if kept is not network:
+        kept.load_state_dict(stored["average"])
     optimiser.load_state_dict(stored["optimiser"])
     rng.bit_generator.state = stored["rng"]
     student.generator.set_state(stored["sampling"])

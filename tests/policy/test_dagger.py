@@ -125,6 +125,35 @@ def test_a_share_of_each_batch_trains_on_the_ds_cloud():
     assert "downsample_share" not in StudentConfig().definition()  # old cells keep their keys
 
 
+def test_the_kept_student_can_be_a_moving_average_of_the_trained_one(tmp_path):
+    from policy.learn.dagger import _follow
+    from policy.networks.vtp import VTPNetwork
+
+    trained, average = (VTPNetwork(StudentConfig(**TINY).network_config()) for _ in range(2))
+    before = [p.clone() for p in average.parameters()]
+    trained.proprio_mean.fill_(3.0)
+    _follow(average, trained, 0.75)
+    for mean, old, new in zip(average.parameters(), before, trained.parameters()):
+        torch.testing.assert_close(mean, 0.75 * old + 0.25 * new)
+    assert torch.all(average.proprio_mean == 3.0)
+
+    config = StudentConfig(steps=60, eval_every=30, ema_decay=0.9, **TINY)
+    state = train_student("Lift", config, tmp_path, "scripted", progress=False)
+    stored = torch.load(tmp_path / "checkpoint" / "state.pt", weights_only=False)
+    kept = torch.load(tmp_path / "student.pt", weights_only=True)
+    assert state["updates"] == 41 and state["best"]["steps"] in (30, 60)
+    if state["best"]["steps"] == 60:  # the last evaluation kept: its weights are the checkpoint's average
+        for key in kept:
+            torch.testing.assert_close(kept[key], stored["average"][key])
+    assert any(not torch.equal(stored["average"][key], stored["network"][key]) for key in kept)
+    longer = StudentConfig(**{**config.__dict__, "steps": 80})
+    resumed = train_student("Lift", longer, tmp_path, "scripted", resume=True, progress=False)
+    assert resumed["updates"] == 61
+    with pytest.raises(ValueError, match="ema_decay"):
+        StudentConfig(ema_decay=1.0)
+    assert "ema_decay" not in StudentConfig().definition()
+
+
 def test_resume_knows_a_teacher_or_vta_folder_however_it_is_spelt(tmp_path, monkeypatch):
     (tmp_path / "teacher").mkdir()
     (tmp_path / "other").mkdir()
