@@ -8,8 +8,10 @@ The student acts alone (its most likely component's mean) on evaluation seeds 0,
 step its auxiliary head's output, computed from the cloud, is compared with the privileged
 positions it was trained on (`policy.student.inputs.auxiliary_targets`: object - TCP and goal -
 TCP). Prints the x-y error's median and 90th percentile in cm, over all steps and over the
-successful and failed episodes apart. `bench/cloud_goal_probe.py` is the reference: what the same
-encoder reaches when trained for the goal alone.
+successful and failed episodes apart. The goal does not move within an episode, so the bench
+also scores the running median of the goal estimates seen so far in the episode (in the world
+frame): what a student that remembered its estimate would know. `bench/cloud_goal_probe.py` is
+the reference: what the same encoder reaches when trained for the goal alone.
 """
 
 import argparse
@@ -27,6 +29,7 @@ def main() -> None:
     import torch
 
     from policy.rollout.episodes import make_env
+    from policy.envs.base import STATE
     from policy.student.inputs import POINT_SCALE, auxiliary_targets
     from policy.student.student import StudentPolicy, read_student_config, student_environment
 
@@ -43,19 +46,23 @@ def main() -> None:
     task = read_student_config(args.policy)["task"]
     mode, env_options = student_environment(args.policy)
     env = make_env(task, mode, **env_options)
-    errors = {"object": [], "goal": []}
+    errors = {"object": [], "goal": [], "goal, running median": []}
     succeeded = []
     for seed in range(args.episodes):
         observation, _ = env.reset(seed=seed)
-        steps, over = [], False
+        steps, goals_seen, over = [], [], False
         while not over:
             inputs = policy.inputs(observation)
             batch = {key: torch.as_tensor(np.asarray(value)[None]) for key, value in inputs.items()}
             with torch.no_grad():
                 code = network.encoder(batch["points"].float(), batch["features"].float(), batch["mask"].bool())
                 estimate = network.auxiliary(code)[0].numpy()
-            error_cm = (estimate - auxiliary_targets(observation)) * POINT_SCALE * 100
-            steps.append((np.linalg.norm(error_cm[:2]), np.linalg.norm(error_cm[3:5])))
+            target = auxiliary_targets(observation)
+            error_cm = (estimate - target) * POINT_SCALE * 100
+            tcp = np.asarray(observation["proprio"])[STATE["tcp_pos"]]
+            goals_seen.append(estimate[3:6] * POINT_SCALE + tcp)
+            remembered_cm = (np.median(goals_seen, axis=0) - (target[3:6] * POINT_SCALE + tcp)) * 100
+            steps.append((np.linalg.norm(error_cm[:2]), np.linalg.norm(error_cm[3:5]), np.linalg.norm(remembered_cm[:2])))
             observation, _, terminated, truncated, info = env.step(policy.act(inputs))
             over = terminated or truncated
         succeeded.append(bool(info["is_success"]))
@@ -65,7 +72,7 @@ def main() -> None:
     print(common.machine_line())
     print(f"{task}, {args.policy}: x-y error of the auxiliary head's estimate, cm (median / 90th percentile)")
     for name, per_episode in errors.items():
-        line = f"  {name:<6}"
+        line = f"  {name:<20}"
         for label, keep in (("all", [True] * len(succeeded)), ("successes", succeeded),
                             ("failures", [not s for s in succeeded])):
             chosen = [e for e, k in zip(per_episode, keep) if k]
