@@ -324,8 +324,9 @@ def train_student(task: str, config: StudentConfig, out, teacher: str, vta: str 
             state["updates"] += 1
         bar.update(1)
         if state["steps"] % config.eval_every == 0 or state["steps"] == config.steps:
-            evaluated = StudentNetworkPolicy(kept, affordance, deterministic=not config.sample, seed=config.seed,
-                                             modality_flags=config.modality_flags, touch=config.touch)
+            evaluated = student if kept is network else StudentNetworkPolicy(
+                kept, affordance, deterministic=not config.sample, seed=config.seed,
+                modality_flags=config.modality_flags, touch=config.touch)
             evaluation = evaluate_student(evaluated, task, config.eval_episodes, config.points)
             state["wall_s"] += time.perf_counter() - chunk_start
             chunk_start = time.perf_counter()

@@ -62,8 +62,8 @@ def downsampled_mask(mask: np.ndarray, downsample: int, rng: np.random.Generator
     without replacement as the environment draws them. Training on such rows prepares a policy
     for the DS test's sparser cloud."""
     mask = np.asarray(mask, dtype=bool)
-    rows = mask.shape[-1]
-    if mask.ndim < 1 or rows <= TACTILE_SLOTS:
+    rows = mask.shape[-1] if mask.ndim else 0
+    if rows <= TACTILE_SLOTS:
         raise ValueError(f"mask: expected (..., N) bool with N above the {TACTILE_SLOTS} tactile slots, "
                          f"got shape {mask.shape}")
     sparse = student_cloud(rows, downsample)
