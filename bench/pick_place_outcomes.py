@@ -77,8 +77,9 @@ def main() -> None:
         objects, goals = episode.states[:, STATE["object_pos"]], episode.states[:, STATE["goal"]]
         closest = np.linalg.norm(objects - goals, axis=1).min()
         final = np.linalg.norm(objects[-1, :2] - goals[-1, :2])
-        counts[outcome(episode, PLACE_TOLERANCE)] += 1
-        print(f"seed {seed}: {outcome(episode, PLACE_TOLERANCE):<28} {episode.length:>3} steps, closest "
+        ending = outcome(episode, PLACE_TOLERANCE)
+        counts[ending] += 1
+        print(f"seed {seed}: {ending:<28} {episode.length:>3} steps, closest "
               f"{100 * closest:5.1f} cm, final x-y {100 * final:5.1f} cm", flush=True)
     env.close()
     print(common.machine_line())

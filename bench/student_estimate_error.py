@@ -28,8 +28,8 @@ sys.path.insert(0, str(ROOT))
 def main() -> None:
     import torch
 
-    from policy.rollout.episodes import make_env
     from policy.envs.base import STATE
+    from policy.rollout.episodes import make_env
     from policy.student.inputs import POINT_SCALE, auxiliary_targets
     from policy.student.student import StudentPolicy, read_student_config, student_environment
 

@@ -94,8 +94,9 @@ def test_a_run_can_start_from_a_trained_student(run, tmp_path):
     frozen = StudentConfig(**{**config.__dict__, "steps": 30, "eval_every": 30, "learning_starts": 200})
     started = train_student("Lift", frozen, tmp_path / "a", "scripted", init=str(out), progress=False)
     assert started["updates"] == 0 and started["init"] == str(out)
+    started_weights = torch.load(tmp_path / "a" / "student.pt", weights_only=True)
     for key, value in torch.load(out / "student.pt", weights_only=True).items():
-        torch.testing.assert_close(torch.load(tmp_path / "a" / "student.pt", weights_only=True)[key], value)
+        assert torch.equal(started_weights[key], value), key
     reference = json.loads((out / "reference.json").read_text())
     assert json.loads((tmp_path / "a" / "reference.json").read_text())["action"] == reference["action"]
     with pytest.raises(ValueError, match="started from"):
@@ -137,14 +138,13 @@ def test_the_kept_student_can_be_a_moving_average_of_the_trained_one(tmp_path):
         torch.testing.assert_close(mean, 0.75 * old + 0.25 * new)
     assert torch.all(average.proprio_mean == 3.0)
 
-    config = StudentConfig(steps=60, eval_every=30, ema_decay=0.9, **TINY)
+    config = StudentConfig(steps=60, eval_every=60, ema_decay=0.9, **TINY)
     state = train_student("Lift", config, tmp_path, "scripted", progress=False)
     stored = torch.load(tmp_path / "checkpoint" / "state.pt", weights_only=False)
     kept = torch.load(tmp_path / "student.pt", weights_only=True)
-    assert state["updates"] == 41 and state["best"]["steps"] in (30, 60)
-    if state["best"]["steps"] == 60:  # the last evaluation kept: its weights are the checkpoint's average
-        for key in kept:
-            torch.testing.assert_close(kept[key], stored["average"][key])
+    assert state["updates"] == 41 and state["best"]["steps"] == 60  # one evaluation, at the end
+    for key in kept:  # the kept student is the checkpoint's average, not its trained network
+        assert torch.equal(kept[key], stored["average"][key]), key
     assert any(not torch.equal(stored["average"][key], stored["network"][key]) for key in kept)
     longer = StudentConfig(**{**config.__dict__, "steps": 80})
     resumed = train_student("Lift", longer, tmp_path, "scripted", resume=True, progress=False)
