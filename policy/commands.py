@@ -25,6 +25,12 @@ def add_train_teacher_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--task", choices=_task_choices(), required=True, help="which TARS task")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default: out/teachers/TASK)")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    parser.add_argument("--init", default=None, help="teacher folder whose networks, entropy coefficient and "
+                        "optimisers start the run (same features and networks; the replay starts empty)")
+    parser.add_argument("--starts-from", default=None, metavar="POLICY",
+                        help="a student folder, teacher or 'scripted' that acts first in a share (--starts-share) "
+                             "of the training episodes, 1..--starts-steps steps, so the teacher learns to recover "
+                             "from where that policy takes it (policy.learn.starts)")
     add_config_arguments(parser.add_argument_group("training (TeacherConfig)"), TeacherConfig)
 
 
@@ -34,7 +40,8 @@ def run_train_teacher(args: argparse.Namespace) -> int:
 
     config = config_from_arguments(TeacherConfig, args)
     out = args.out or Path("out/teachers") / args.task
-    state = train_teacher(args.task, config, out, resume=args.resume, command=command_line())
+    state = train_teacher(args.task, config, out, resume=args.resume, command=command_line(), init=args.init,
+                          starts_from=args.starts_from)
     best = state["best"]
     print(f"{args.task} teacher: {state['steps']} environment steps, {state['wall_s'] / 60:.1f} min of training; "
           f"best evaluation {100 * best['eval_success']:.0f}% success ({config.eval_episodes} episodes) at "

@@ -41,10 +41,11 @@ import numpy as np
 from policy import seeds as seed_ranges
 from policy.learn.features import FEATURES, feature_dim, teacher_features
 from policy.learn.resume import check_only_steps_changed
+from policy.learn.starts import PrefixStarts
 from tactile.files import atomic_path, save_figure_atomic, write_bytes_atomic, write_csv_atomic, write_json_atomic
 
 LOG_COLUMNS = ("steps", "episodes", "wall_s", "updates_per_s", "train_success", "eval_success",
-               "eval_return", "eval_length")
+               "eval_return", "eval_length", "eval_prefix_success")
 
 
 @dataclass(frozen=True)
@@ -76,6 +77,9 @@ class TeacherConfig:
         initial_entropy: the entropy coefficient's starting value (SB3 tunes it from there).
         features: what the networks read (`policy.learn.features`): ``state`` or ``relative``
             (the state with goal - object and object - TCP written out).
+        starts_share: with a prefix policy (`train_teacher`'s ``starts_from``), the share of
+            training episodes that start after it has acted (`policy.learn.starts`).
+        starts_steps: the longest prefix, environment steps (each is drawn from 1..starts_steps).
     """
 
     steps: int = 150_000
@@ -99,10 +103,12 @@ class TeacherConfig:
     bc_steps: int = 0
     initial_entropy: float = 1.0
     features: str = field(default="state", metadata={"choices": FEATURES})
+    starts_share: float = 0.5
+    starts_steps: int = 120
 
     def __post_init__(self):
         for name in ("steps", "batch_size", "learning_starts", "buffer_size", "eval_every", "eval_episodes",
-                     "threads"):
+                     "threads", "starts_steps"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ValueError(f"{name}: expected a positive integer, got {value!r}")
@@ -126,6 +132,8 @@ class TeacherConfig:
         feature_dim(self.features)
         if not (np.isfinite(self.initial_entropy) and self.initial_entropy > 0):
             raise ValueError(f"initial_entropy: expected a coefficient > 0, got {self.initial_entropy!r}")
+        if not 0.0 <= self.starts_share <= 1.0:
+            raise ValueError(f"starts_share: expected a share in [0, 1], got {self.starts_share!r}")
         if not self.hidden or any(int(h) != h or h < 1 for h in self.hidden):
             raise ValueError(f"hidden: expected positive layer widths, got {self.hidden!r}")
 
@@ -179,27 +187,52 @@ class SuccessReward(gym.RewardWrapper):
         return observation, self.value if info["is_success"] else reward, terminated, truncated, info
 
 
-def learner_env(task: str, config: TeacherConfig, episodes_started: int = 0):
-    """The training environment: state mode, seeded resets, the learner's success reward,
-    flattened state, SB3's Monitor (whose episode returns are therefore the learner's)."""
+def learner_env(task: str, config: TeacherConfig, episodes_started: int = 0, starts_from: str | None = None,
+                prefixes_started: int = 0):
+    """The training environment: state mode (or the prefix policy's mode), seeded resets, a
+    share of episodes started by ``starts_from`` (`policy.learn.starts`; ``prefixes_started``
+    resets done by it before), the learner's success reward, flattened state, SB3's Monitor
+    (whose episode returns are therefore the learner's)."""
     from stable_baselines3.common.monitor import Monitor
 
-    from policy.rollout.episodes import make_env
-
-    env = SeededResets(make_env(task, "state"), config.seed, episodes_started)
+    env = SeededResets(_environment(task, starts_from), config.seed, episodes_started)
+    if starts_from is not None:
+        env = _with_prefix(env, starts_from, config.starts_share, config.starts_steps, config.seed, prefixes_started)
     return Monitor(StateObservation(SuccessReward(env, config.learner_success_reward), config.features))
 
 
-def evaluate_model(model, task: str, episodes: int, features: str = "state") -> dict:
+def _environment(task: str, starts_from: str | None):
+    """The task in state mode, or in the mode a prefix policy ``starts_from`` reads."""
+    from policy.rollout.episodes import make_env
+    from policy.student.student import is_student_folder, student_environment
+
+    mode, options = ("state", {})
+    if starts_from is not None and is_student_folder(starts_from):
+        mode, options = student_environment(starts_from)
+    return make_env(task, mode, **options)
+
+
+def _with_prefix(env, starts_from: str, share: float, steps: int, seed: int, prefixes_started: int = 0):
+    from policy.learn.starts import PrefixStarts
+    from policy.policies import load_policy
+
+    return PrefixStarts(env, load_policy(starts_from, env.unwrapped), share, steps, seed, prefixes_started)
+
+
+def evaluate_model(model, task: str, episodes: int, features: str = "state", starts_from: str | None = None,
+                   starts_steps: int = 1) -> dict:
     """Deterministic episodes of ``model`` (reading ``features``) on the teacher-evaluation
     seeds: success rate, mean return and mean length (`policy.rollout.run_episode`, the
-    environment's own reward)."""
-    from policy.rollout.episodes import make_env, run_episode
+    environment's own reward). With ``starts_from``, every episode is handed to the model after
+    that policy's first 1..``starts_steps`` steps (drawn per episode, the same for every model)."""
+    from policy.rollout.episodes import run_episode
 
     def act(observation):
         return model.predict(teacher_features(observation["state"], features), deterministic=True)[0]
 
-    env = make_env(task, "state")
+    env = _environment(task, starts_from)
+    if starts_from is not None:
+        env = _with_prefix(env, starts_from, 1.0, starts_steps, seed=0)
     runs = [run_episode(env, act, seed_ranges.TEACHER_EVALUATION + k, task, "training") for k in range(episodes)]
     env.close()
     return {"success": float(np.mean([e.success for e in runs])),
@@ -270,12 +303,22 @@ def _save_checkpoint(model, directory: Path, state: dict) -> None:
 
 
 def train_teacher(task: str, config: TeacherConfig, out, resume: bool = False, command: str = "",
-                  progress: bool = True) -> dict:
+                  progress: bool = True, init: str | None = None, starts_from: str | None = None) -> dict:
     """Train (or resume) a teacher for ``task`` into ``out``; returns the final state.
+
+    Args:
+        init: a teacher folder (or zip) whose actor, critics, entropy coefficient and optimisers
+            start the run (same features and networks); the replay starts empty.
+        starts_from: a policy (student folder, teacher, ``"scripted"``) that starts a share
+            ``config.starts_share`` of the training episodes (`policy.learn.starts`); each
+            evaluation then also scores the model handed every episode after that policy's
+            first 1..``config.starts_steps`` steps, and the best policy is the one with the
+            highest mean of the two success rates.
 
     Raises:
         ValueError: ``out`` holds a run and ``resume`` is False, or ``resume`` is True and there
-            is no checkpoint, or the checkpoint's task or settings differ (``steps`` may grow).
+            is no checkpoint, or the checkpoint's task, init, prefix policy or settings differ
+            (``steps`` may grow); ``init`` is not a teacher of these features and networks.
     """
     import torch
     from stable_baselines3 import SAC
@@ -287,8 +330,12 @@ def train_teacher(task: str, config: TeacherConfig, out, resume: bool = False, c
     torch.set_num_threads(config.threads)
     if resume:
         state = _resumable_state(checkpoint, task, config)
+        for key, given in (("init", init), ("starts_from", starts_from)):
+            if state.get(key) != given:
+                raise ValueError(f"resume: the checkpoint in {str(checkpoint)!r} was started with {key} "
+                                 f"{state.get(key)!r}, not {given!r}")
         state.setdefault("resumed_with", []).append(command)
-        env = learner_env(task, config, state["episodes"])
+        env = learner_env(task, config, state["episodes"], starts_from, state.get("prefixes_started", 0))
         model = SAC.load(checkpoint / "model.zip", env=env, device="cpu")
         model.load_replay_buffer(checkpoint / "replay.pkl")
     else:
@@ -298,12 +345,14 @@ def train_teacher(task: str, config: TeacherConfig, out, resume: bool = False, c
         demonstrations = None
         if config.demonstrations:
             demonstrations = _demonstrations(task, config, progress)
-        env = learner_env(task, config)
+        env = learner_env(task, config, starts_from=starts_from)
         model = build_model(task, config, env, demonstrations)
+        if init is not None:
+            _start_from(model, init, config)
         bc_start = time.perf_counter()
         pretrain_actor(model, demonstrations, config.bc_steps, config.batch_size, config.seed)
         state = {"task": task, "config": asdict(config), "steps": 0, "episodes": 0, "wall_s": 0.0, "log": [],
-                 "best": None, "command": command,
+                 "best": None, "command": command, "init": init, "starts_from": starts_from,
                  "demonstrations_success": None if demonstrations is None
                  else float(np.mean(demonstrations["successes"]))}
         state["wall_s"] = time.perf_counter() - bc_start
@@ -315,19 +364,24 @@ def train_teacher(task: str, config: TeacherConfig, out, resume: bool = False, c
         model.learn(total_timesteps=chunk, reset_num_timesteps=False, progress_bar=False)
         seconds = time.perf_counter() - start
         evaluation = evaluate_model(model, task, config.eval_episodes, config.features)
+        if starts_from is not None:
+            handed = evaluate_model(model, task, config.eval_episodes, config.features, starts_from,
+                                    config.starts_steps)
+            evaluation["prefix_success"] = handed["success"]
         state["wall_s"] += time.perf_counter() - start
         state["steps"] = int(model.num_timesteps)
         state["episodes"] = _episodes(env)
+        state["prefixes_started"] = _wrapper(env, PrefixStarts).episodes_started if starts_from is not None else 0
         recent = [float(s) for s in model.ep_success_buffer]
         row = {"steps": state["steps"], "episodes": state["episodes"], "wall_s": round(state["wall_s"], 1),
                "updates_per_s": round((model._n_updates - updates_before) / max(seconds, 1e-9), 1),
                "train_success": round(float(np.mean(recent)), 3) if recent else 0.0,
                "eval_success": evaluation["success"], "eval_return": round(evaluation["return"], 3),
                "eval_length": evaluation["length"]}
+        if "prefix_success" in evaluation:
+            row["eval_prefix_success"] = evaluation["prefix_success"]
         state["log"].append(row)
-        if state["best"] is None or evaluation["success"] > state["best"]["eval_success"] or (
-                evaluation["success"] == state["best"]["eval_success"]
-                and evaluation["return"] > state["best"]["eval_return"]):
+        if state["best"] is None or (_score(row), row["eval_return"]) > (_score(state["best"]), state["best"]["eval_return"]):
             state["best"] = row
             _save_model(model, out / "teacher.zip")
             _write_config(out, task, config, state)
@@ -344,12 +398,50 @@ def train_teacher(task: str, config: TeacherConfig, out, resume: bool = False, c
     return state
 
 
+def _score(row: dict) -> float:
+    """What picks the best policy: the evaluation's success rate, averaged with the success
+    after a prefix when the run has a prefix policy."""
+    if "eval_prefix_success" in row:
+        return 0.5 * (row["eval_success"] + row["eval_prefix_success"])
+    return row["eval_success"]
+
+
+def _wrapper(env, kind):
+    """The ``kind`` wrapper under SB3's wrappers of the learner's environment."""
+    inner = env
+    while not isinstance(inner, kind):
+        inner = inner.env
+    return inner
+
+
 def _episodes(env) -> int:
     """Episodes started by the learner's `SeededResets` under SB3's wrappers."""
-    inner = env
-    while not isinstance(inner, SeededResets):
-        inner = inner.env
-    return inner.episodes_started
+    return _wrapper(env, SeededResets).episodes_started
+
+
+def _start_from(model, init: str, config: TeacherConfig) -> None:
+    """Load a trained teacher's networks, entropy coefficient and optimisers into ``model``."""
+    path = Path(init)
+    folder = path if path.is_dir() else path.parent
+    zipped = path / "teacher.zip" if path.is_dir() else path
+    try:
+        trained = json.loads((folder / "config.json").read_text())["config"]
+    except (OSError, json.JSONDecodeError, KeyError) as error:
+        raise ValueError(f"init: {str(path)!r} is not a teacher folder with a config.json ({error})") from error
+    for key in ("features", "hidden", "layer_norm"):
+        mine = list(getattr(config, key)) if key == "hidden" else getattr(config, key)
+        if trained.get(key, asdict(TeacherConfig())[key]) != mine:
+            raise ValueError(f"init: the teacher in {str(path)!r} has {key} {trained.get(key)!r}, this run "
+                             f"{mine!r}; they must match")
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    try:
+        _, parameters, variables = load_from_zip_file(zipped, device="cpu")
+        model.set_parameters(parameters, exact_match=True, device="cpu")
+        for name, value in (variables or {}).items():  # the entropy coefficient's log
+            getattr(model, name).data.copy_(value.data)
+    except (OSError, RuntimeError, ValueError, KeyError, AttributeError) as error:
+        raise ValueError(f"init: {str(zipped)!r} does not load into this run's networks ({error})") from error
 
 
 def _demonstrations(task: str, config: TeacherConfig, progress: bool) -> dict:
