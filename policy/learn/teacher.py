@@ -317,8 +317,9 @@ def train_teacher(task: str, config: TeacherConfig, out, resume: bool = False, c
 
     Raises:
         ValueError: ``out`` holds a run and ``resume`` is False, or ``resume`` is True and there
-            is no checkpoint, or the checkpoint's task, init, prefix policy or settings differ
-            (``steps`` may grow); ``init`` is not a teacher of these features and networks.
+            is no checkpoint, or the checkpoint's task or settings differ (``steps`` may grow), or
+            an ``init`` or ``starts_from`` given to a resume is not the run's (left out, a resume
+            keeps them); ``init`` is not a teacher of these features and networks.
     """
     import torch
     from stable_baselines3 import SAC
@@ -331,9 +332,10 @@ def train_teacher(task: str, config: TeacherConfig, out, resume: bool = False, c
     if resume:
         state = _resumable_state(checkpoint, task, config)
         for key, given in (("init", init), ("starts_from", starts_from)):
-            if state.get(key) != given:
+            if given is not None and state.get(key) != given:
                 raise ValueError(f"resume: the checkpoint in {str(checkpoint)!r} was started with {key} "
                                  f"{state.get(key)!r}, not {given!r}")
+        starts_from = state.get("starts_from")  # a resume keeps the prefix policy it began with
         state.setdefault("resumed_with", []).append(command)
         env = learner_env(task, config, state["episodes"], starts_from, state.get("prefixes_started", 0))
         model = SAC.load(checkpoint / "model.zip", env=env, device="cpu")
@@ -476,7 +478,8 @@ def _write_config(out: Path, task: str, config: TeacherConfig, state: dict) -> N
         "command": state["command"], "resumed_with": state.get("resumed_with", []),
         "observation": f"privileged state (policy.envs.base.STATE_LAYOUT) as policy.learn.features "
                        f"{config.features!r}, float32",
-        "best": state["best"], "demonstrations_success": state["demonstrations_success"]})
+        "best": state["best"], "demonstrations_success": state["demonstrations_success"],
+        **{key: state[key] for key in ("init", "starts_from") if state.get(key) is not None}})
 
 
 def _write_reference(out: Path, task: str, model, features: str) -> None:

@@ -112,7 +112,9 @@ def test_a_run_with_a_prefix_policy_scores_both_starts_and_resumes_only_with_it(
     assert 0.0 <= row["eval_prefix_success"] <= 1.0 and 0 < state["prefixes_started"] <= state["episodes"]
     assert (out / "training.csv").read_text().splitlines()[0].endswith("eval_prefix_success")
     assert json.loads((out / "checkpoint" / "state.json").read_text())["starts_from"] == "scripted"
+    assert json.loads((out / "config.json").read_text())["starts_from"] == "scripted"
     with pytest.raises(ValueError, match="starts_from"):
-        train_teacher("Lift", tiny(steps=400), out, resume=True, progress=False)
-    state = train_teacher("Lift", tiny(steps=400), out, resume=True, starts_from="scripted", progress=False)
-    assert state["steps"] == 400 and len(state["log"]) == 2
+        train_teacher("Lift", tiny(steps=400), out, resume=True, starts_from="data/policies/Lift/teacher",
+                      progress=False)
+    state = train_teacher("Lift", tiny(steps=400), out, resume=True, progress=False)  # keeps its prefix policy
+    assert state["steps"] == 400 and len(state["log"]) == 2 and "eval_prefix_success" in state["log"][-1]
