@@ -213,7 +213,7 @@ def _environment(task: str, starts_from: str | None):
 
 
 def _with_prefix(env, starts_from: str, share: float, steps: int, seed: int, prefixes_started: int = 0):
-    from policy.learn.starts import PrefixStarts
+    """``env`` wrapped in `PrefixStarts` with the policy ``starts_from`` loaded for it."""
     from policy.policies import load_policy
 
     return PrefixStarts(env, load_policy(starts_from, env.unwrapped), share, steps, seed, prefixes_started)
