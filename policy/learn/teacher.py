@@ -204,12 +204,14 @@ def learner_env(task: str, config: TeacherConfig, episodes_started: int = 0, sta
 def _environment(task: str, starts_from: str | None):
     """The task in state mode, or in the mode a prefix policy ``starts_from`` reads."""
     from policy.rollout.episodes import make_env
-    from policy.student.student import is_student_folder, student_environment
 
-    mode, options = ("state", {})
-    if starts_from is not None and is_student_folder(starts_from):
-        mode, options = student_environment(starts_from)
-    return make_env(task, mode, **options)
+    if starts_from is not None:
+        from policy.student.student import is_student_folder, student_environment
+
+        if is_student_folder(starts_from):
+            mode, options = student_environment(starts_from)
+            return make_env(task, mode, **options)
+    return make_env(task, "state")
 
 
 def _with_prefix(env, starts_from: str, share: float, steps: int, seed: int, prefixes_started: int = 0):
