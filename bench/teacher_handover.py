@@ -22,26 +22,30 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
-def handed_over(env, student, teacher, seed: int, after: int) -> bool:
-    """Whether the episode of ``seed`` succeeds with the student acting for ``after`` steps and the
-    teacher for the rest (``after`` None: the student throughout)."""
-    for policy in (student, teacher):
-        if hasattr(policy, "reset"):
-            policy.reset()
-    observation, _ = env.reset(seed=seed)
-    step, over = 0, False
-    while not over:
-        acting = student if after is None or step < after else teacher
-        observation, _, terminated, truncated, info = env.step(np.asarray(acting(observation), dtype=np.float64))
-        over, step = terminated or truncated, step + 1
-    return bool(info["is_success"])
+class HandOver:
+    """The student for the first ``after`` steps of an episode, the teacher after (``after``
+    None: the student throughout); a policy for `policy.rollout.episodes.run_episode`."""
+
+    def __init__(self, student, teacher, after: int | None):
+        self.student, self.teacher, self.after, self.step = student, teacher, after, 0
+
+    def reset(self) -> None:
+        self.step = 0
+        for policy in (self.student, self.teacher):
+            if hasattr(policy, "reset"):
+                policy.reset()
+
+    def __call__(self, observation: dict) -> np.ndarray:
+        acting = self.student if self.after is None or self.step < self.after else self.teacher
+        self.step += 1
+        return acting(observation)
 
 
 def main() -> None:
     import torch
 
     from policy.policies import load_policy
-    from policy.rollout.episodes import make_env
+    from policy.rollout.episodes import make_env, run_episode
     from policy.student.student import student_environment
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -63,7 +67,8 @@ def main() -> None:
     print(common.machine_line())
     print(f"{args.task}: teacher {teacher_path}, student {student_path}, seeds {seeds[0]}-{seeds[-1]}")
     for after in list(args.after) + [None]:
-        wins = sum(handed_over(env, student, teacher, seed, after) for seed in seeds)
+        policy = HandOver(student, teacher, after)
+        wins = sum(run_episode(env, policy, seed, args.task, "hand-over").success for seed in seeds)
         label = "the student alone" if after is None else f"teacher after {after} student steps"
         print(f"  {label:<36} {wins:>3} / {args.episodes}", flush=True)
     env.close()
