@@ -28,6 +28,7 @@ import hashlib
 import json
 import shutil
 import time
+import zipfile
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -156,13 +157,26 @@ def missing_teacher(cell: Cell) -> str | None:
 
 
 def teacher_identity(path: str) -> dict:
-    """The teacher by its portable path and the SHA-256 of its weights (a retrained teacher is a
-    different teacher; None while there is none), or ``{"path": "scripted"}``."""
+    """The teacher by its portable path and the SHA-256 of its network weights (`weights_digest`:
+    a retrained teacher is a different teacher, the same weights saved again are not; None while
+    there is none), or ``{"path": "scripted"}``."""
     weights = teacher_weights(path)
     if weights is None:
         return {"path": "scripted"}
-    digest = hashlib.sha256(weights.read_bytes()).hexdigest()[:16] if weights.is_file() else None
-    return {"path": _source_relative(path), "sha256": digest}
+    return {"path": _source_relative(path), "weights_sha256": weights_digest(weights) if weights.is_file() else None}
+
+
+def weights_digest(archive: Path) -> str:
+    """16 hex digits of the SHA-256 of the networks' parameters in a stable-baselines3 archive
+    (its ``policy.pth`` member), so that what else the archive holds (settings, optimisers,
+    a replay's settings) does not change a teacher's identity."""
+    try:
+        with zipfile.ZipFile(archive) as contents:
+            weights = contents.read("policy.pth")
+    except (zipfile.BadZipFile, KeyError) as error:
+        raise ValueError(f"teacher: expected a stable-baselines3 archive with policy.pth at "
+                         f"{portable_path(archive)}, got one that is not ({error})") from error
+    return hashlib.sha256(weights).hexdigest()[:16]
 
 
 def _source_relative(path) -> str:

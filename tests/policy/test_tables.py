@@ -3,6 +3,7 @@ runs and snapshots, the cache, and the shipped table JSON checked against today'
 and the README."""
 
 import json
+import zipfile
 from dataclasses import replace
 from pathlib import Path
 
@@ -72,13 +73,22 @@ def test_a_cell_key_covers_its_whole_definition(tmp_path):
                replace(cell, student=tuple(sorted({**dict(TINY_STUDENT), "learning_rate": 1e-3}.items()))),
                replace(cell, vta=tuple(sorted({**dict(TINY_VTA), "radius": 0.02}.items())))]
     assert len({cell.key()} | {c.key() for c in changed}) == len(changed) + 1
-    # the teacher counts by its weights, not only its path
+    # the teacher counts by its weights, not only its path, and not by the rest of its archive
     teacher = tmp_path / "teacher"
     teacher.mkdir()
-    (teacher / "teacher.zip").write_bytes(b"one")
-    first = replace(cell, teacher=str(teacher)).key()
-    (teacher / "teacher.zip").write_bytes(b"two")
-    assert replace(cell, teacher=str(teacher)).key() != first
+
+    def save_teacher(weights: bytes, settings: bytes) -> str:
+        with zipfile.ZipFile(teacher / "teacher.zip", "w") as archive:
+            archive.writestr("data", settings)
+            archive.writestr("policy.pth", weights)
+        return replace(cell, teacher=str(teacher)).key()
+
+    first = save_teacher(b"one", b"{}")
+    assert save_teacher(b"two", b"{}") != first
+    assert save_teacher(b"one", b'{"replay_buffer_kwargs": "demonstrations"}') == first
+    (teacher / "teacher.zip").write_bytes(b"not an archive")
+    with pytest.raises(ValueError, match="policy.pth"):
+        replace(cell, teacher=str(teacher)).key()
     # training shares a run across evaluations and step counts, not across methods
     assert definition_hash(replace(cell, downsample=4, steps=7).training_definition()) == definition_hash(
         cell.training_definition())
