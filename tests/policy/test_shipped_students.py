@@ -49,7 +49,7 @@ def test_shipped_student_gives_its_reference_action(relative):
 
 
 # Fewest successes of 10 fixed-seed episodes (seeds 100-109). PickPlace's student is below its
-# target (51/100 on seeds 0-99; 5 of these 10): at a 50% rate, 2 or more come up 99% of the time,
+# target (66/100 on seeds 0-99; 6 of these 10): at a 50% rate, 2 or more come up 99% of the time,
 # and a broken student gets none.
 MIN_SUCCESSES = {"PickPlace": 2}
 
