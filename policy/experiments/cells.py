@@ -174,8 +174,8 @@ def weights_digest(archive: Path) -> str:
         with zipfile.ZipFile(archive) as contents:
             weights = contents.read("policy.pth")
     except (zipfile.BadZipFile, KeyError) as error:
-        raise ValueError(f"teacher: expected a stable-baselines3 archive with policy.pth at "
-                         f"{portable_path(archive)}, got one that is not ({error})") from error
+        raise ValueError(f"teacher: expected a stable-baselines3 archive holding policy.pth at "
+                         f"{portable_path(archive)}, got {error}") from error
     return hashlib.sha256(weights).hexdigest()[:16]
 
 
