@@ -60,7 +60,8 @@ def run_train_vta(args: argparse.Namespace) -> int:
 
 
 def add_train_student_arguments(parser: argparse.ArgumentParser) -> None:
-    """``tars train student --task T [--teacher PATH] [--vta PATH] [--init DIR] [--points N] [--out DIR] [--resume] ...``."""
+    """``tars train student --task T [--teacher PATH] [--vta PATH] [--init DIR] [--aggregate RUN ...] [--points N]
+    [--out DIR] [--resume] ...``."""
     from policy.learn.dagger import StudentConfig
 
     _add_common(parser, "students")
@@ -68,6 +69,9 @@ def add_train_student_arguments(parser: argparse.ArgumentParser) -> None:
                                                     "(affordance 1 on every point)")
     parser.add_argument("--init", default=None, help="student folder whose weights start the network (same network, "
                                                      "points, ablations and --vta); default: from scratch")
+    parser.add_argument("--aggregate", nargs="+", default=(), metavar="RUN",
+                        help="earlier DAgger run folders (same task, teacher weights, --vta and cloud) whose "
+                             "checkpointed samples start the buffer: DAgger's aggregated dataset")
     add_config_arguments(parser.add_argument_group("training (StudentConfig)"), StudentConfig)
 
 
@@ -79,8 +83,9 @@ def run_train_student(args: argparse.Namespace) -> int:
     out = args.out or Path("out/students") / args.task
     vta = None if args.vta is None else str(Path(args.vta))
     init = None if args.init is None else str(Path(args.init))
+    aggregate = tuple(str(Path(run)) for run in args.aggregate)
     state = train_student(args.task, config, out, _teacher(args), vta, resume=args.resume, command=command_line(),
-                          init=init)
+                          init=init, aggregate=aggregate)
     best = state["best"]
     print(f"{args.task} student: {state['steps']} DAgger steps, {state['updates']} updates, "
           f"{state['wall_s'] / 60:.1f} min of training; best evaluation {100 * best['eval_success']:.0f}% success "

@@ -23,7 +23,11 @@ A run resumes from its checkpoint (network, optimiser, buffer, generators, count
 episode that was running when it stopped is not resumed: the next one starts. A run may also
 start from a trained student's weights (``init``, a student folder with this run's network,
 cloud, ablations and VTA): a fresh optimiser and an empty buffer, the network where that student
-left it.
+left it. And it may start with the samples of earlier runs (``aggregate``: run folders whose
+checkpoints hold their buffers, labelled by the same teacher and VTA on the same cloud): DAgger's
+aggregated dataset, the states that every earlier student visited, each labelled by the teacher.
+Their samples come first in the buffer, which holds ``buffer_size`` samples more than they
+number, so this run's own samples overwrite none of them within ``buffer_size`` steps.
 
 Output folder::
 
@@ -222,6 +226,19 @@ class StudentBuffer:
                 self.arrays[key][...] = archive[key]
             self.size, self.next = int(archive["size"]), int(archive["next"])
 
+    def extend(self, path: Path) -> None:
+        """Append the samples of the buffer saved at ``path`` (`save`; the same arrays and row
+        shapes), oldest first."""
+        with np.load(path) as archive:
+            stored = int(archive["size"])
+            start = (int(archive["next"]) - stored) % len(archive["actions"])  # the oldest sample
+            rows = (start + np.arange(stored)) % len(archive["actions"])
+            target = (self.next + np.arange(stored)) % self.capacity
+            for key in self.arrays:
+                self.arrays[key][target] = archive[key][rows]
+        self.next = (self.next + stored) % self.capacity
+        self.size = min(self.size + stored, self.capacity)
+
 
 def evaluate_student(policy, task: str, episodes: int, points: int) -> dict:
     """``policy`` (a `StudentNetworkPolicy`) alone on the student-evaluation seeds."""
@@ -237,16 +254,19 @@ def evaluate_student(policy, task: str, episodes: int, points: int) -> dict:
 
 
 def train_student(task: str, config: StudentConfig, out, teacher: str, vta: str | None = None,
-                  resume: bool = False, command: str = "", progress: bool = True, init: str | None = None) -> dict:
+                  resume: bool = False, command: str = "", progress: bool = True, init: str | None = None,
+                  aggregate: tuple = ()) -> dict:
     """Distil ``teacher`` (a teacher path, or ``"scripted"``) into a student for ``task`` in
     ``out`` with DAgger, with the affordance network in folder ``vta`` (None: without), the
-    network starting from the student in folder ``init`` (None: from scratch); returns the run
-    state.
+    network starting from the student in folder ``init`` (None: from scratch), the buffer
+    starting with the samples of the runs in folders ``aggregate``; returns the run state.
 
     Raises:
         ValueError: ``out`` holds a run and ``resume`` is False; ``resume`` finds no checkpoint
-            or one of another task, teacher, VTA, initial student or settings (``steps`` may
-            grow); ``init`` is not a student this run's network can start from.
+            or one of another task, teacher, VTA, initial student, aggregated runs or settings
+            (``steps`` may grow); ``init`` is not a student this run's network can start from;
+            an ``aggregate`` folder holds no checkpointed buffer of this task, teacher, VTA and
+            cloud.
     """
     import torch
 
@@ -269,12 +289,14 @@ def train_student(task: str, config: StudentConfig, out, teacher: str, vta: str 
     student = StudentNetworkPolicy(network, affordance, deterministic=not config.sample, seed=config.seed,
                                    modality_flags=config.modality_flags, touch=config.touch)
     kept = copy.deepcopy(network) if config.ema_decay else network  # the network evaluated and saved
-    buffer = StudentBuffer(config.buffer_size, student_cloud(config.points).num_points, network_config.proprio_dim,
-                           network_config.action_dim, network_config.auxiliary_outputs)
+    aggregated = _aggregated_sizes(aggregate, task, teacher, vta, config)
+    buffer = StudentBuffer(config.buffer_size + sum(aggregated), student_cloud(config.points).num_points,
+                           network_config.proprio_dim, network_config.action_dim, network_config.auxiliary_outputs)
     rng = np.random.default_rng(config.seed)
     identity = {"task": task, "teacher": teacher, "vta": vta}
     if resume:
-        state = _load_checkpoint(checkpoint, identity, config, network, optimiser, rng, buffer, student, kept)
+        state = _load_checkpoint(checkpoint, identity, config, network, optimiser, rng, buffer, student, kept,
+                                 aggregate)
         if not same_source(state.get("init"), init):
             raise ValueError(f"resume: the checkpoint in {str(checkpoint)!r} started from {state.get('init')!r}, "
                              f"not from init {init!r}")
@@ -285,8 +307,10 @@ def train_student(task: str, config: StudentConfig, out, teacher: str, vta: str 
         if init is not None:
             _start_from(init, network, config, vta)
             kept.load_state_dict(network.state_dict())
-        state = {**identity, "init": init, "steps": 0, "episodes": 0, "updates": 0, "wall_s": 0.0, "log": [],
-                 "best": None, "command": command, "normalised": init is not None}
+        for run in aggregate:
+            buffer.extend(Path(run) / "checkpoint" / "buffer.npz")
+        state = {**identity, "init": init, "aggregate": list(aggregate), "steps": 0, "episodes": 0, "updates": 0,
+                 "wall_s": 0.0, "log": [], "best": None, "command": command, "normalised": init is not None}
     env = make_env(task, "full", cloud=student_cloud(config.points))
     expert = load_policy(teacher, env.unwrapped)
     bar = progress_bar(total=config.steps, initial=state["steps"], desc=f"{task} student (DAgger)", unit="step",
@@ -386,6 +410,48 @@ def _start_from(init: str, network, config: StudentConfig, vta: str | None) -> N
                          f"({error})") from error
 
 
+def _aggregated_sizes(runs, task: str, teacher: str, vta: str | None, config: StudentConfig) -> list:
+    """The samples in each of the DAgger runs in folders ``runs``, checked to be of ``task``,
+    labelled by ``teacher`` (the same folder or the same weights) through ``vta`` (the same
+    weights) on this run's cloud, ablations and auxiliary targets; ValueError naming the first
+    that is not."""
+    from policy.experiments.cells import teacher_identity
+    from policy.student.student import read_student_config
+
+    ours = teacher_identity(teacher).get("weights_sha256")
+    our_vta = (Path(vta) / "vta.pt").read_bytes() if vta else None
+    sizes = []
+    for run in runs:
+        archive = Path(run) / "checkpoint" / "buffer.npz"
+        try:
+            info = read_student_config(run)
+            with np.load(archive) as stored:
+                sizes.append(int(stored["size"]))
+                holds_auxiliary = "auxiliary" in stored.files
+        except (OSError, ValueError, KeyError) as error:
+            raise ValueError(f"aggregate: expected a DAgger run folder with checkpoint/buffer.npz, got "
+                             f"{str(run)!r} ({error})") from error
+        their_vta = Path(run) / "vta" / "vta.pt" if info.get("vta") else None
+        differ = []
+        if info.get("task") != task:
+            differ.append(f"task {info.get('task')!r}")
+        if not (same_source(info.get("teacher"), teacher)
+                or (ours is not None and teacher_identity(info.get("teacher")).get("weights_sha256") == ours)):
+            differ.append(f"teacher {info.get('teacher')!r}")
+        if (their_vta is None) != (our_vta is None) or (their_vta is not None and their_vta.read_bytes() != our_vta):
+            differ.append(f"VTA {info.get('vta_source')!r}")
+        if info.get("points") != config.points:
+            differ.append(f"points {info.get('points')!r}")
+        settings = info.get("config", {})
+        if (settings.get("modality_flags", True), settings.get("touch", True)) != (config.modality_flags, config.touch):
+            differ.append("modality flags or touch")
+        if config.auxiliary_weight and not holds_auxiliary:
+            differ.append("auxiliary targets (none stored)")
+        if differ:
+            raise ValueError(f"aggregate: the run in {str(run)!r} differs from this one in {', '.join(differ)}")
+    return sizes
+
+
 def _follow(average, network, decay: float) -> None:
     """Move ``average``'s weights ``1 - decay`` of the way to ``network``'s; copy its buffers
     (the proprioception normalisation)."""
@@ -442,7 +508,8 @@ def _save_student(out: Path, network, config: StudentConfig, state: dict, afford
     write_json_atomic(out / "config.json", {
         "format_version": 1, "kind": "vtp_student", "task": state["task"], "teacher": portable_path(state["teacher"]),
         "vta": "vta" if affordance is not None else None, "vta_source": state["vta"],
-        "init": portable_path(state["init"]) if state.get("init") else None, "points": config.points,
+        "init": portable_path(state["init"]) if state.get("init") else None,
+        "aggregate": [portable_path(run) for run in state.get("aggregate", [])], "points": config.points,
         "network": config.network_config().to_dict(), "config": asdict(config), "command": state["command"],
         "resumed_with": state.get("resumed_with", []), "best": state["best"],
         "observation": "full mode: cloud, cloud_features, cloud_mask, proprio, tactile_wrench (policy.student.inputs)"})
@@ -474,7 +541,8 @@ def _save_checkpoint(checkpoint: Path, config, network, optimiser, rng, buffer, 
         **({"average": kept.state_dict()} if kept is not network else {})})
 
 
-def _load_checkpoint(checkpoint: Path, identity: dict, config, network, optimiser, rng, buffer, student, kept) -> dict:
+def _load_checkpoint(checkpoint: Path, identity: dict, config, network, optimiser, rng, buffer, student, kept,
+                     aggregate: tuple) -> dict:
     import torch
 
     try:
@@ -486,6 +554,10 @@ def _load_checkpoint(checkpoint: Path, identity: dict, config, network, optimise
     if not same:
         raise ValueError(f"resume: the checkpoint in {str(checkpoint)!r} is of {[state[k] for k in identity]}, "
                          f"not {list(identity.values())} (task, teacher, vta)")
+    aggregated = state.get("aggregate", [])
+    if len(aggregated) != len(aggregate) or not all(map(same_source, aggregated, aggregate)):
+        raise ValueError(f"resume: the checkpoint in {str(checkpoint)!r} aggregated {aggregated}, not "
+                         f"{list(aggregate)}")
     check_only_steps_changed(asdict(StudentConfig.from_dict(stored["config"])), asdict(config))
     network.load_state_dict(stored["network"])
     if kept is not network:

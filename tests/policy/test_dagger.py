@@ -41,6 +41,24 @@ def test_buffer_overwrites_the_oldest_and_returns_what_was_stored():
     torch.testing.assert_close(batch["points"][:, 0, 0], batch["actions"][:, 0])  # rows stay together
 
 
+def test_a_buffer_extends_with_a_saved_one_oldest_first(tmp_path):
+    def filled(capacity, values):
+        buffer = StudentBuffer(capacity=capacity, points=4, proprio_dim=2, action_dim=1, auxiliary_dim=1)
+        for k in values:
+            buffer.add({"points": np.full((4, 3), k), "features": np.zeros((4, 3)), "mask": np.ones(4, bool),
+                        "proprio": np.full(2, k)}, np.array([k]), np.array([-k]))
+        return buffer
+
+    filled(3, range(5)).save(tmp_path / "wrapped.npz")  # holds 2, 3, 4 with 2 in the middle row
+    grown = filled(6, [10])
+    grown.extend(tmp_path / "wrapped.npz")
+    grown.extend(tmp_path / "wrapped.npz")  # one past capacity: 10, the oldest, goes
+    assert grown.size == 6 and grown.next == 1
+    assert list(grown.arrays["actions"][:, 0]) == [4, 2, 3, 4, 2, 3]
+    assert list(grown.arrays["auxiliary"][:, 0]) == [-4, -2, -3, -4, -2, -3]
+    assert list(grown.arrays["points"][:, 0, 0]) == [4, 2, 3, 4, 2, 3]
+
+
 @pytest.mark.parametrize("field, value", [("beta", "always"), ("learning_starts", 50_000), ("points", 64),
                                           ("seed", 7), ("update_every", 0), ("downsample_share", 1.5)])
 def test_bad_settings_are_refused(field, value):
@@ -107,6 +125,31 @@ def test_a_run_can_start_from_a_trained_student(run, tmp_path):
     with pytest.raises(ValueError, match="init: expected a student folder"):
         train_student("Lift", config, tmp_path / "c", "scripted", init=str(tmp_path), progress=False)
     assert not (tmp_path / "b").exists() or not any((tmp_path / "b").iterdir())
+
+
+def test_a_run_can_start_with_the_samples_of_earlier_runs(run, tmp_path):
+    out, config, state = run
+    with np.load(out / "checkpoint" / "buffer.npz") as stored:  # the fixture's run, maybe resumed
+        size = int(stored["size"])
+        oldest_first = np.roll(stored["actions"], size - int(stored["next"]), axis=0)[:size]
+    # no gradient step, no wrap: the buffer is the earlier run's samples, oldest first, then this run's
+    frozen = StudentConfig(**{**config.__dict__, "steps": 30, "eval_every": 30, "learning_starts": 200})
+    started = train_student("Lift", frozen, tmp_path / "a", "scripted", aggregate=(str(out), str(out)),
+                            progress=False)
+    assert started["aggregate"] == [str(out), str(out)]
+    with np.load(tmp_path / "a" / "checkpoint" / "buffer.npz") as grown:
+        assert len(grown["actions"]) == 2 * size + frozen.buffer_size and int(grown["size"]) == 2 * size + 30
+        np.testing.assert_array_equal(grown["actions"][:size], oldest_first)
+        np.testing.assert_array_equal(grown["actions"][size:2 * size], oldest_first)
+    assert json.loads((tmp_path / "a" / "config.json").read_text())["aggregate"] == [out.name, out.name]  # portable
+    with pytest.raises(ValueError, match=r"aggregated \["):
+        train_student("Lift", frozen, tmp_path / "a", "scripted", resume=True, progress=False)
+    with pytest.raises(ValueError, match=r"aggregate: the run in .* differs from this one in points 160"):
+        train_student("Lift", StudentConfig(**{**frozen.__dict__, "points": 320}), tmp_path / "b", "scripted",
+                      aggregate=(str(out),), progress=False)
+    with pytest.raises(ValueError, match="aggregate: expected a DAgger run folder"):
+        train_student("Lift", frozen, tmp_path / "c", "scripted", aggregate=(str(tmp_path),), progress=False)
+    assert not (tmp_path / "b").exists() and not (tmp_path / "c").exists()
 
 
 def test_a_share_of_each_batch_trains_on_the_ds_cloud():
