@@ -221,7 +221,12 @@ class StudentBuffer:
             np.savez(temporary, size=self.size, next=self.next, **self.arrays)
 
     def load(self, path: Path) -> None:
+        """Restore the buffer saved at ``path``; ValueError when it was saved with another
+        capacity (e.g. an aggregated run has grown since)."""
         with np.load(path) as archive:
+            if len(archive["actions"]) != self.capacity:
+                raise ValueError(f"resume: the buffer in {str(path)!r} holds {len(archive['actions'])} slots, this "
+                                 f"run {self.capacity} (buffer_size plus the aggregated runs' samples now)")
             for key in self.arrays:
                 self.arrays[key][...] = archive[key]
             self.size, self.next = int(archive["size"]), int(archive["next"])

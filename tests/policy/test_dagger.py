@@ -57,6 +57,8 @@ def test_a_buffer_extends_with_a_saved_one_oldest_first(tmp_path):
     assert list(grown.arrays["actions"][:, 0]) == [4, 2, 3, 4, 2, 3]
     assert list(grown.arrays["auxiliary"][:, 0]) == [-4, -2, -3, -4, -2, -3]
     assert list(grown.arrays["points"][:, 0, 0]) == [4, 2, 3, 4, 2, 3]
+    with pytest.raises(ValueError, match="holds 3 slots, this run 6"):
+        grown.load(tmp_path / "wrapped.npz")
 
 
 @pytest.mark.parametrize("field, value", [("beta", "always"), ("learning_starts", 50_000), ("points", 64),
