@@ -28,11 +28,11 @@ import hashlib
 import json
 import shutil
 import time
-import zipfile
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from policy.experiments.methods import get_method
+from policy.learn.resume import teacher_weights, weights_digest
 from tactile.files import atomic_directory, portable_path, write_json_atomic
 
 CELL_FORMAT = 1
@@ -141,13 +141,6 @@ def definition_hash(definition: dict) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def teacher_weights(path: str) -> Path | None:
-    """The teacher's weights file (None for the scripted controller)."""
-    if path == "scripted":
-        return None
-    return Path(path) / "teacher.zip" if Path(path).is_dir() or not Path(path).suffix else Path(path)
-
-
 def missing_teacher(cell: Cell) -> str | None:
     """Why ``cell`` cannot run for want of a teacher, or None."""
     weights = teacher_weights(cell.teacher_path)
@@ -157,26 +150,13 @@ def missing_teacher(cell: Cell) -> str | None:
 
 
 def teacher_identity(path: str) -> dict:
-    """The teacher by its portable path and the SHA-256 of its network weights (`weights_digest`:
-    a retrained teacher is a different teacher, the same weights saved again are not; None while
-    there is none), or ``{"path": "scripted"}``."""
+    """The teacher by its portable path and the SHA-256 of its network weights
+    (`policy.learn.resume.weights_digest`: a retrained teacher is a different teacher, the same
+    weights saved again are not; None while there is none), or ``{"path": "scripted"}``."""
     weights = teacher_weights(path)
     if weights is None:
         return {"path": "scripted"}
     return {"path": _source_relative(path), "weights_sha256": weights_digest(weights) if weights.is_file() else None}
-
-
-def weights_digest(archive: Path) -> str:
-    """16 hex digits of the SHA-256 of the networks' parameters in a stable-baselines3 archive
-    (its ``policy.pth`` member), so that what else the archive holds (settings, optimisers,
-    a replay's settings) does not change a teacher's identity."""
-    try:
-        with zipfile.ZipFile(archive) as contents:
-            weights = contents.read("policy.pth")
-    except (zipfile.BadZipFile, KeyError) as error:
-        raise ValueError(f"teacher: expected a stable-baselines3 archive holding policy.pth at "
-                         f"{portable_path(archive)}, got {error}") from error
-    return hashlib.sha256(weights).hexdigest()[:16]
 
 
 def _source_relative(path) -> str:

@@ -49,7 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from policy import seeds as seed_ranges
-from policy.learn.resume import check_only_steps_changed, same_source
+from policy.learn.resume import check_only_steps_changed, same_source, same_teacher
 from tactile.files import atomic_path, portable_path, write_csv_atomic, write_json_atomic, write_torch_atomic
 
 LOG_COLUMNS = ("steps", "episodes", "updates", "wall_s", "beta", "loss", "train_success", "eval_success",
@@ -420,10 +420,8 @@ def _aggregated_sizes(runs, task: str, teacher: str, vta: str | None, config: St
     labelled by ``teacher`` (the same folder or the same weights) through ``vta`` (the same
     weights) on this run's cloud, ablations and auxiliary targets; ValueError naming the first
     that is not."""
-    from policy.experiments.cells import teacher_identity
     from policy.student.student import read_student_config
 
-    ours = teacher_identity(teacher).get("weights_sha256")
     our_vta = (Path(vta) / "vta.pt").read_bytes() if vta else None
     sizes = []
     for run in runs:
@@ -440,8 +438,7 @@ def _aggregated_sizes(runs, task: str, teacher: str, vta: str | None, config: St
         differ = []
         if info.get("task") != task:
             differ.append(f"task {info.get('task')!r}")
-        if not (same_source(info.get("teacher"), teacher)
-                or (ours is not None and teacher_identity(info.get("teacher")).get("weights_sha256") == ours)):
+        if not same_teacher(info.get("teacher"), teacher):
             differ.append(f"teacher {info.get('teacher')!r}")
         if (their_vta is None) != (our_vta is None) or (their_vta is not None and their_vta.read_bytes() != our_vta):
             differ.append(f"VTA {info.get('vta_source')!r}")

@@ -3,6 +3,7 @@ beta schedules, the ring buffer, a run that writes a loadable student and resume
 whose network the student carries, and the collector running a student in its own cloud."""
 
 import json
+import zipfile
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ pytest.importorskip("mujoco")
 import torch  # noqa: E402
 
 from policy.learn.dagger import StudentBuffer, StudentConfig, beta_at, train_student  # noqa: E402
-from policy.learn.resume import same_source  # noqa: E402
+from policy.learn.resume import same_source, same_teacher  # noqa: E402
 from policy.learn.vta import VTAConfig, train_vta  # noqa: E402
 from policy.rollout.episodes import PolicySpec, collect  # noqa: E402
 from policy.student.affordance import AffordanceModel  # noqa: E402
@@ -207,6 +208,22 @@ def test_resume_knows_a_teacher_or_vta_folder_however_it_is_spelt(tmp_path, monk
     assert not same_source("teacher", "other") and not same_source("teacher", "missing")
     assert same_source("scripted", "scripted") and same_source(None, None)
     assert not same_source(None, "teacher") and not same_source("scripted", None)
+
+
+def test_a_teacher_copied_elsewhere_or_saved_again_is_the_same_teacher(tmp_path):
+    def archive(folder, weights, settings):
+        (tmp_path / folder).mkdir()
+        with zipfile.ZipFile(tmp_path / folder / "teacher.zip", "w") as contents:
+            contents.writestr("policy.pth", weights)
+            contents.writestr("data", settings)
+        return str(tmp_path / folder)
+
+    first = archive("first", b"weights", b"replay settings")
+    copied = archive("copied", b"weights", b"no replay settings")
+    retrained = archive("retrained", b"other weights", b"replay settings")
+    assert same_teacher(first, copied) and same_teacher(first, first)
+    assert not same_teacher(first, retrained) and not same_teacher(first, "scripted")
+    assert not same_teacher(first, str(tmp_path / "missing")) and same_teacher("scripted", "scripted")
 
 
 def test_the_collector_runs_a_student_in_its_cloud(run):
