@@ -13,7 +13,8 @@ def add_tables_arguments(parser: argparse.ArgumentParser) -> None:
     from policy.experiments.tables import TABLES
 
     parser.add_argument("--table", type=int, choices=TABLES, required=True, help="which of the paper's tables")
-    parser.add_argument("--seeds", type=int, default=1, help="training seeds per cell, pooled (default: 1)")
+    parser.add_argument("--seeds", type=int, default=1,
+                        help="training seeds to run per cell (default: 1); the table pools every seed finished")
     parser.add_argument("--task", action="append", default=None, metavar="T",
                         help="run only this task's cells (repeatable); the table lists the others as missing")
     parser.add_argument("--out", type=Path, default=Path("out/tables"),
@@ -35,8 +36,8 @@ def add_tables_arguments(parser: argparse.ArgumentParser) -> None:
 def run_tables(args: argparse.Namespace) -> int:
     from policy.envs import TASKS
     from policy.experiments.cells import estimate_seconds
-    from policy.experiments.tables import (all_cells, layout, missing_teachers, render_markdown, restore_cells, run_table,
-                                          update_readme, write_table)
+    from policy.experiments.tables import (all_cells, layout, missing_teachers, render_markdown, report_layout,
+                                          restore_cells, run_table, update_readme, write_table)
 
     for task in args.task or ():
         if task not in TASKS:
@@ -44,7 +45,7 @@ def run_tables(args: argparse.Namespace) -> int:
     results = args.results or shipped_data_dir() / "results"
     readme = args.readme or shipped_data_dir().parent / "README.md"
     if args.estimate or args.report:
-        restore_cells(args.table, args.out, results, args.seeds)
+        restore_cells(args.table, args.out, results)
     if args.estimate:
         cells = all_cells(layout(args.table, args.seeds))
         blocked = missing_teachers(cells)
@@ -58,8 +59,7 @@ def run_tables(args: argparse.Namespace) -> int:
         print(f"total: {sum(estimates) / 3600:.1f} h, one cell at a time (work that cells share counted once)")
         return 0
     if args.report:
-        payload = write_table(args.table, layout(args.table, args.seeds), args.out, results, args.seeds,
-                              command_line())
+        payload = write_table(args.table, report_layout(args.table), args.out, results, command_line())
     else:
         payload = run_table(args.table, args.out, results, args.seeds, tasks=set(args.task) if args.task else None,
                             ray_address=args.ray, command=command_line())

@@ -7,10 +7,13 @@
 - Table III: Pick and Place success at 25, 50, 75 and 100% of the training budget: vision
   only, vision + affordance, vision + tactile (RS) and TARS.
 
-An entry pools its cells over the training seeds (``seeds``): successes over all their
-episodes, with a 95% Wilson interval, and each seed's rate beside it. `run_table` finishes the
-missing cells (`policy.experiments.cells`), writing ``table<N>.json`` after each group of cells
-that share a student, so an interrupted run keeps what it finished. `render_markdown` turns the
+An entry pools every training seed of its cell that has finished (seeds 0 to
+``MAX_SEEDS - 1``): successes over all their episodes, with a 95% Wilson interval, and each
+seed's rate beside it. ``--seeds K`` says how many seeds a run trains (the first K); a later run
+with fewer keeps the seeds already finished, so tasks may carry different seed counts, and the
+Markdown names the count wherever it is above one. `run_table` finishes the missing cells
+(`policy.experiments.cells`), writing ``table<N>.json`` after each group of cells that share a
+student, so an interrupted run keeps what it finished. `render_markdown` turns the
 JSON into the README's table; `update_readme` replaces the text between the table's markers.
 """
 
@@ -31,6 +34,7 @@ TABLES = (1, 2, 3)
 TASK_ORDER = ("Lift", "PickPlace", "PullDrawer", "OpenDoor")
 TABLE_2_OBJECTS = ("light_bulb", "apple", "can", "bottle", "pear", "duck", "egg")  # the first is the training object
 TABLE_3_FRACTIONS = (0.25, 0.5, 0.75, 1.0)
+MAX_SEEDS = 5  # training seeds a cell may have (the students' ``--seed`` range)
 TITLES = {1: "Table I: success rate per task", 2: "Table II: Lift, trained on the light bulb, tested on other objects",
           3: "Table III: Pick and Place success at points of training"}
 
@@ -40,8 +44,8 @@ def layout(table: int, seeds: int = 1, **cell_settings) -> list[dict]:
     training seed. ``cell_settings`` override `Cell` fields (tests use a tiny recipe)."""
     if table not in TABLES:
         raise ValueError(f"table: expected one of {TABLES}, got {table!r}")
-    if isinstance(seeds, bool) or not isinstance(seeds, int) or not 1 <= seeds <= 5:
-        raise ValueError(f"seeds: expected 1 to 5 training seeds, got {seeds!r}")
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or not 1 <= seeds <= MAX_SEEDS:
+        raise ValueError(f"seeds: expected 1 to {MAX_SEEDS} training seeds, got {seeds!r}")
 
     def entry(row, column, method, **fields):
         merged = {**cell_settings, **fields}
@@ -65,6 +69,11 @@ def layout(table: int, seeds: int = 1, **cell_settings) -> list[dict]:
             entries += [entry(label, f"{round(100 * f)}%", method, task="PickPlace", steps=round(f * budget))
                         for f in TABLE_3_FRACTIONS]
     return entries
+
+
+def report_layout(table: int, **cell_settings) -> list[dict]:
+    """`layout` with every seed a cell may have: what the table's JSON pools from."""
+    return layout(table, MAX_SEEDS, **cell_settings)
 
 
 def all_cells(entries: list[dict]) -> list[Cell]:
@@ -99,10 +108,11 @@ def missing_teachers(cells: list[Cell]) -> dict[str, str]:
 
 def run_table(table: int, root, results, seeds: int = 1, tasks=None, ray_address: str | None = None,
               progress: bool = True, command: str = "", log=print, **cell_settings) -> dict:
-    """Finish ``table``'s missing cells in ``root`` (only those of ``tasks`` when given) and
-    write ``results/table<N>.json`` (and its PNG); returns the table's JSON payload, which lists
-    every entry, finished or not. Cells of a task without a teacher are skipped."""
-    restore_cells(table, root, results, seeds, log, **cell_settings)
+    """Finish the first ``seeds`` training seeds of ``table``'s missing cells in ``root`` (only
+    those of ``tasks`` when given) and write ``results/table<N>.json`` (and its PNG) from every
+    seed finished; returns the table's JSON payload, which lists every entry, finished or not.
+    Cells of a task without a teacher are skipped."""
+    restore_cells(table, root, results, log, **cell_settings)
     entries = layout(table, seeds, **cell_settings)
     cells = all_cells(entries)
     blocked = missing_teachers(cells)
@@ -115,7 +125,8 @@ def run_table(table: int, root, results, seeds: int = 1, tasks=None, ray_address
     selected = "" if tasks is None else f" ({len(runnable)} of them on {', '.join(sorted(tasks))})"
     log(f"table {table}: {len(cells)} cells{selected}, {done} finished, {len(todo)} to run now; estimated "
         f"{estimate / 3600:.1f} h on this machine's measured rates (one cell at a time)")
-    write = lambda: write_table(table, entries, root, results, seeds, command)  # noqa: E731
+    reported = report_layout(table, **cell_settings)
+    write = lambda: write_table(table, reported, root, results, command)  # noqa: E731
     # A student run keeps a snapshot for every cell of any table that shares it (Table III's
     # points of training), whichever table trains it first.
     sharing = [cell for number in TABLES for cell in all_cells(layout(number, seeds, **cell_settings))]
@@ -159,7 +170,8 @@ def _run_on_ray(todo: list[Cell], cells: list[Cell], root, address: str, write) 
 
 
 def entry_result(entry: dict, root) -> dict:
-    """An entry's pooled result from its finished cells (``finished`` False while any is missing)."""
+    """An entry's result pooled over its finished cells (``keys``, one per seed; ``finished``
+    False while none is)."""
     rows = []
     for cell in entry["cells"]:
         path = Path(root) / "cells" / f"{cell.key()}.json"
@@ -168,7 +180,7 @@ def entry_result(entry: dict, root) -> dict:
     from policy.evaluation import wilson_interval
 
     result = {"row": entry["row"], "column": entry["column"], "method": entry["method"],
-              "keys": [cell.key() for cell in entry["cells"]], "finished": len(rows) == len(entry["cells"])}
+              "keys": [row["key"] for row in rows], "finished": bool(rows)}
     if rows:
         successes, episodes = sum(r["successes"] for r in rows), sum(r["episodes"] for r in rows)
         result.update(successes=successes, episodes=episodes, success_rate=successes / episodes,
@@ -204,14 +216,14 @@ def recorded_cells(path: Path) -> list[dict]:
     return records
 
 
-def restore_cells(table: int, root, results, seeds: int = 1, log=print, **cell_settings) -> int:
+def restore_cells(table: int, root, results, log=print, **cell_settings) -> int:
     """Write back into ``root/cells`` the finished cells of ``table`` that any
     ``results/table<N>.json`` records (tables share cells) and ``root`` lacks (a fresh clone, a
     cache lost or made elsewhere), so that the table resumes from what is recorded instead of
     rerunning those cells or dropping them from its JSON. Only a record whose key is one of the
-    table's current cells comes back (its definition is hashed again, so a changed method or
-    recipe makes it stale). Returns how many came back."""
-    current = {cell.key() for cell in all_cells(layout(table, seeds, **cell_settings))}
+    table's current cells, of any seed, comes back (its definition is hashed again, so a changed
+    method or recipe makes it stale). Returns how many came back."""
+    current = {cell.key() for cell in all_cells(report_layout(table, **cell_settings))}
     restored = 0
     for path in (Path(results) / f"table{number}.json" for number in TABLES):
         if not path.is_file():
@@ -229,10 +241,10 @@ def restore_cells(table: int, root, results, seeds: int = 1, log=print, **cell_s
     return restored
 
 
-def write_table(table: int, entries: list[dict], root, results, seeds: int, command: str = "") -> dict:
-    """``results/table<N>.json`` and ``.png`` from the finished cells in ``root``."""
-    payload = {"format_version": TABLE_FORMAT, "table": table, "title": TITLES[table], "seeds": seeds,
-               "command": command, "rows": list(dict.fromkeys(e["row"] for e in entries)),
+def write_table(table: int, entries: list[dict], root, results, command: str = "") -> dict:
+    """``results/table<N>.json`` and ``.png`` from the finished cells in ``root`` (``entries``:
+    `report_layout`, or a `layout` of fewer seeds to pool only those)."""
+    payload = {"format_version": TABLE_FORMAT, "table": table, "title": TITLES[table], "command": command, "rows": list(dict.fromkeys(e["row"] for e in entries)),
                "columns": list(dict.fromkeys(e["column"] for e in entries)),
                "entries": [entry_result(entry, root) for entry in entries]}
     write_json_atomic(Path(results) / f"table{table}.json", payload)
@@ -241,8 +253,8 @@ def write_table(table: int, entries: list[dict], root, results, seeds: int, comm
 
 
 def render_markdown(payload: dict) -> str:
-    """The table as Markdown: success % with its 95% interval and episode count; '-' where a cell
-    is not finished."""
+    """The table as Markdown: success % with its 95% interval and episode count, and the number
+    of training seeds pooled where above one; '-' where no seed of a cell is finished."""
     cells = {(e["row"], e["column"]): e for e in payload["entries"]}
     lines = [f"| | {' | '.join(payload['columns'])} |", "|---" * (len(payload["columns"]) + 1) + "|"]
     for row in payload["rows"]:
@@ -253,8 +265,9 @@ def render_markdown(payload: dict) -> str:
                 values.append("-")
             else:
                 low, high = entry["success_interval_95"]
+                seeds = len(entry["keys"])
                 values.append(f"{100 * entry['success_rate']:.0f}% ({100 * low:.0f}-{100 * high:.0f}, "
-                              f"n={entry['episodes']})")
+                              f"n={entry['episodes']}{f', {seeds} seeds' if seeds > 1 else ''})")
         lines.append(f"| {row} | {' | '.join(values)} |")
     return "\n".join(lines) + "\n"
 

@@ -17,7 +17,8 @@ import torch  # noqa: E402
 from policy.experiments import methods  # noqa: E402
 from policy.experiments.cells import Cell, definition_hash, estimate_seconds, run_cell, snapshot_steps  # noqa: E402
 from policy.experiments.tables import (TABLE_3_FRACTIONS, TABLES, all_cells, cheapest_first, groups,  # noqa: E402
-                                       layout, readme_markers, render_markdown, restore_cells, update_readme, write_table)
+                                       layout, readme_markers, render_markdown, report_layout, restore_cells,
+                                       update_readme, write_table)
 from policy.networks.vtp import VTPConfig, VTPNetwork  # noqa: E402
 from policy.student.inputs import PROPRIO_DIM  # noqa: E402
 from policy.student.student import StudentNetworkPolicy  # noqa: E402
@@ -156,11 +157,11 @@ def test_a_fresh_cache_resumes_from_the_cells_the_json_records(tmp_path):
     entries = layout(3, steps=8, **TINY)
     cell = entries[0]["cells"][0]  # vision only at 25%: 2 steps, no VTA
     first = run_cell(cell, tmp_path / "old", all_cells(entries), progress=False)
-    write_table(3, entries, tmp_path / "old", tmp_path / "results", seeds=1)
+    write_table(3, entries, tmp_path / "old", tmp_path / "results")
     fresh = tmp_path / "fresh"
     assert restore_cells(3, fresh, tmp_path / "results", steps=8, log=lambda _: None, **TINY) == 1
     assert json.loads((fresh / "cells" / f"{cell.key()}.json").read_text()) == first
-    again = write_table(3, entries, fresh, tmp_path / "results", seeds=1)  # the JSON keeps the cell
+    again = write_table(3, entries, fresh, tmp_path / "results")  # the JSON keeps the cell
     assert again["entries"][0]["finished"] and again["entries"][0]["successes"] == first["successes"]
     assert restore_cells(3, fresh, tmp_path / "results", steps=8, log=lambda _: None, **TINY) == 0  # nothing twice
     # Tables share cells: RS at 100% of Table III is Table I's RS on PickPlace, so Table I takes
@@ -168,7 +169,7 @@ def test_a_fresh_cache_resumes_from_the_cells_the_json_records(tmp_path):
     rs = next(e for e in entries if e["method"] == "rs" and e["column"] == "100%")["cells"][0]
     assert rs.key() in {c.key() for c in all_cells(layout(1, steps=8, **TINY))}
     run_cell(rs, tmp_path / "old", all_cells(entries), progress=False)
-    write_table(3, entries, tmp_path / "old", tmp_path / "results", seeds=1)
+    write_table(3, entries, tmp_path / "old", tmp_path / "results")
     assert restore_cells(1, tmp_path / "first", tmp_path / "results", steps=8, log=lambda _: None, **TINY) == 1
     assert (tmp_path / "first" / "cells" / f"{rs.key()}.json").is_file()
     # A record of another recipe (here: other step counts) is stale and stays out.
@@ -190,9 +191,29 @@ def test_a_fresh_cache_resumes_from_the_cells_the_json_records(tmp_path):
         restore_cells(3, tmp_path / "broken", tmp_path / "results", steps=8, log=lambda _: None, **TINY)
 
 
+def test_an_entry_pools_every_finished_seed_whatever_seeds_a_run_asks(tmp_path):
+    two = layout(3, seeds=2, steps=8, **TINY)
+    vision = two[0]["cells"]  # vision only at 25%: 2 steps, no VTA, seeds 0 and 1
+    rows = [run_cell(cell, tmp_path / "runs", all_cells(two), progress=False) for cell in vision]
+    assert [row["cell"]["seed"] for row in rows] == [0, 1]
+    payload = write_table(3, report_layout(3, steps=8, **TINY), tmp_path / "runs", tmp_path / "results")
+    entry = payload["entries"][0]
+    assert entry["finished"] and entry["keys"] == [cell.key() for cell in vision] and entry["seeds"] == [0, 1]
+    assert entry["episodes"] == 4 and entry["successes"] == sum(row["successes"] for row in rows)
+    assert not payload["entries"][1]["finished"] and payload["entries"][1]["keys"] == []
+    assert ", n=4, 2 seeds) |" in render_markdown(payload).splitlines()[2]
+    # A fresh cache takes both seeds back from the JSON, though a plain run trains one.
+    assert restore_cells(3, tmp_path / "fresh", tmp_path / "results", steps=8, log=lambda _: None, **TINY) == 2
+    again = write_table(3, report_layout(3, steps=8, **TINY), tmp_path / "fresh", tmp_path / "results")
+    assert again["entries"][0]["successes"] == entry["successes"] and again["entries"][0]["episodes"] == 4
+    # One seed alone reads as before, without a seed count.
+    one = write_table(3, layout(3, steps=8, **TINY), tmp_path / "fresh", tmp_path / "other")
+    assert one["entries"][0]["episodes"] == 2 and ", n=2) |" in render_markdown(one).splitlines()[2]
+
+
 def test_markdown_comes_from_the_json_and_replaces_only_its_section(tmp_path):
     entries = layout(3, **TINY)
-    payload = write_table(3, entries, tmp_path / "runs", tmp_path / "results", seeds=1)
+    payload = write_table(3, entries, tmp_path / "runs", tmp_path / "results")
     assert (tmp_path / "results" / "table3.png").is_file()
     assert not any(e["finished"] for e in payload["entries"])
     payload["entries"][0].update(finished=True, success_rate=0.5, success_interval_95=[0.3, 0.7], episodes=20)
@@ -212,9 +233,10 @@ def test_shipped_tables_match_todays_definitions_and_the_readme(table):
     if not path.is_file():
         pytest.skip(f"table {table} has no results yet")
     payload = json.loads(path.read_text())
-    current = {(e["row"], e["column"]): [c.key() for c in e["cells"]] for e in layout(table, payload["seeds"])}
+    current = {(e["row"], e["column"]): [c.key() for c in e["cells"]] for e in report_layout(table)}
     for entry in payload["entries"]:
-        assert entry["keys"] == current[(entry["row"], entry["column"])], (entry["row"], entry["column"])
+        assert set(entry["keys"]) <= set(current[(entry["row"], entry["column"])]), (entry["row"], entry["column"])
+        assert entry["keys"] == [cell["key"] for cell in entry.get("cells", [])]
         for cell in entry.get("cells", []):
             assert definition_hash(cell["definition"]) == cell["key"]  # nothing edited by hand
     start, end = readme_markers(table)
