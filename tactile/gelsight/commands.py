@@ -14,11 +14,13 @@ from tactile.files import portable_path, write_json_atomic
 
 
 def add_simulate_arguments(parser) -> None:
-    """``tars simulate gelsight --samples N --seed S [--indenters held-out] [--gel box] --out DIR``; the
-    dataset's options are `tactile.gelsight.dataset.DatasetConfig`'s fields."""
-    from tactile.gelsight.dataset import DatasetConfig
+    """``tars simulate gelsight --samples N --seed S [--indenters held-out] [--load-normal MIN MAX]
+    [--gel box] --out DIR``; the dataset's options are `tactile.gelsight.dataset.DatasetConfig`'s
+    fields, and ``--load-*`` its `LoadRanges`'."""
+    from tactile.gelsight.dataset import DatasetConfig, LoadRanges
 
     add_config_arguments(parser, DatasetConfig)
+    add_config_arguments(parser.add_argument_group("press loads"), LoadRanges, prefix="load-")
     parser.add_argument("--gel", choices=("taxels", "box"), default="taxels",
                         help="gel contact model of the pad (tactile.sim.gelsight_pad): the taxel grid "
                              "(normal force follows the indented area; the default) or the single gel box")
@@ -37,15 +39,16 @@ def run_simulate(args) -> None:
 
     from tactile.commands import check_output_folder
 
-    config = config_from_arguments(dataset.DatasetConfig, args)
+    loads = config_from_arguments(dataset.LoadRanges, args, prefix="load-")
+    config = config_from_arguments(dataset.DatasetConfig, args, loads=loads)
     check_output_folder(args.out, dataset.DATASET_FILES)
     pad, optics = replace(PRESS_PAD, gel_model=getattr(args, "gel", "taxels")), OpticalConfig()
     arrays = dataset.generate(config, pad, optics)
     out = dataset.save(args.out, arrays, config, pad, optics, command=command_line())
     forces = np.abs(arrays["wrenches"])
     contact = arrays["masks"].mean(axis=(1, 2))
-    print(f"wrote {len(forces)} presses ({config.indenters} indenters, seed {config.seed}, {pad.gel_model} gel) "
-          f"to {out}")
+    print(f"wrote {len(forces)} presses ({config.indenters} indenters, seed {config.seed}, {pad.gel_model} gel, "
+          f"normal force {loads.normal[0]:g}-{loads.normal[1]:g} N) to {out}")
     print(f"  |F| max N: {np.round(forces[:, :3].max(0), 3).tolist()}   "
           f"|T| max N*m: {np.round(forces[:, 3:].max(0), 4).tolist()}")
     print(f"  contact area fraction: median {np.median(contact):.4f}, max {contact.max():.4f}")

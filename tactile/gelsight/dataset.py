@@ -49,6 +49,18 @@ class LoadRanges:
     twist_arm: float = 0.0018
     position_fraction: float = 0.6
 
+    def __post_init__(self):
+        normal = tuple(self.normal)
+        if len(normal) != 2 or not all(np.isfinite(normal)) or not 0 < normal[0] <= normal[1]:
+            raise ValueError(f"normal: expected (min, max) N with 0 < min <= max, got {self.normal!r}")
+        object.__setattr__(self, "normal", tuple(float(value) for value in normal))
+        for name in ("shear_fraction", "twist_arm", "position_fraction"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"{name}: expected a finite number >= 0, got {value!r}")
+        if self.position_fraction > 1:
+            raise ValueError(f"position_fraction: expected at most 1 (the pad's edge), got {self.position_fraction!r}")
+
     def sample(self, rng: np.random.Generator, geometry: PadGeometry) -> PressLoad:
         """Draw one ``PressLoad``."""
         normal = rng.uniform(*self.normal)

@@ -3,6 +3,7 @@
 import argparse
 import json
 
+import numpy as np
 import pytest
 
 from calibration import gelsight_commands
@@ -70,3 +71,30 @@ def test_train_on_several_datasets(tmp_path, capsys):
                                 ["--samples", 2, "--seed", 7, "--gel", "box", "--out", tmp_path / "box"]))
     with pytest.raises(ValueError, match="different pad"):
         dataset.concatenate([parts[0], dataset.load(tmp_path / "box")])
+
+
+def test_simulate_draws_the_normal_force_it_is_given(tmp_path):
+    # `--load-normal MIN MAX` sets the presses' normal force (the wrench CNN's training range);
+    # the default range is the one the shipped datasets were made with, press for press.
+    from tactile.gelsight import dataset
+
+    for name, argv in (("default", []), ("explicit", ["--load-normal", 0.3, 6.0]), ("wide", ["--load-normal", 10, 12])):
+        commands.run_simulate(parse(commands.add_simulate_arguments,
+                                    ["--samples", 4, "--seed", 1, "--out", tmp_path / name, *argv]))
+    default, explicit, wide = (dataset.load(tmp_path / name) for name in ("default", "explicit", "wide"))
+    assert (default.wrenches == explicit.wrenches).all() and (default.images == explicit.images).all()
+    assert wide.meta["config"]["loads"]["normal"] == [10.0, 12.0]
+    pressed = -wide.wrenches[:, 2]
+    assert (pressed > 0.5).sum() >= 3  # an indenter may miss the gel
+    assert np.all((pressed[pressed > 0.5] > 9.0) & (pressed[pressed > 0.5] < 13.0)), pressed
+    assert pressed.max() > 2 * (-default.wrenches[:, 2]).max()
+
+
+@pytest.mark.parametrize("argv, message", [(["--load-normal", 5, 1], "normal"), (["--load-normal", 0, 3], "normal"),
+                                           (["--load-normal", 2], "normal"),
+                                           (["--load-position-fraction", 1.5], "position_fraction")])
+def test_simulate_refuses_bad_loads_before_writing(tmp_path, argv, message):
+    with pytest.raises(ValueError, match=message):
+        commands.run_simulate(parse(commands.add_simulate_arguments,
+                                    ["--samples", 2, "--seed", 0, "--out", tmp_path / "d", *argv]))
+    assert not (tmp_path / "d").exists()
