@@ -11,6 +11,9 @@ height map above the contact threshold, MuJoCo's wrench). Per task it prints:
   every task; the environments' box gel (``GelSightPadConfig.gel_model="box"``, force from
   MuJoCo's contact points, not from the indented area) gives one per object;
 - the contact points: how many each source gives and how far their centroids lie apart;
+- what the rendered images show: the share of the pad pressed and its deepest point (the gel
+  law's indentation), to set beside the CNN's training presses (their contact covers a median 8%
+  of the pad, `tars simulate gelsight` prints each set's);
 - the student's successes over the episodes, and with ``--oracle-wrench`` also its successes
   when it reads the GelSight contact points but MuJoCo's wrench (which half of the path costs).
 
@@ -33,9 +36,11 @@ from tactile.sim.gelsight_sensing import INDENTATIONS
 
 def record(task: str, episodes: int, oracle_wrench: bool = False,
            indentation: str = "force") -> tuple[np.ndarray, int]:
-    """(K, 6) rows per touching pad reading over ``episodes`` student episodes (seeds from 0):
+    """(K, 8) rows per touching pad reading over ``episodes`` student episodes (seeds from 0):
     oracle and GelSight normal force (N), oracle and GelSight point count, centroid distance
-    (m, NaN when either has no points), deepest indentation (m); and the successes. With
+    (m, NaN when either has no points), deepest indentation (m), and of the indentation the
+    image shows its share of the pad above the contact threshold and its deepest point (m);
+    and the successes. With
     ``oracle_wrench`` the student is given the GelSight points with MuJoCo's wrench. ``indentation``:
     what the rendered images show (`tactile.sim.gelsight_sensing`)."""
     path = f"data/policies/{task}/student"
@@ -52,8 +57,10 @@ def record(task: str, episodes: int, oracle_wrench: bool = False,
             oracle = pad.read(self.data, np.random.default_rng(index))
             both = len(oracle.points) and len(sensed.points)
             offset = np.linalg.norm(oracle.points[:, :2].mean(0) - sensed.points[:, :2].mean(0)) if both else np.nan
+            shown = self._gelsight.height_map(index, self.data)
             rows.append((-oracle.wrench[2], -sensed.wrench[2], len(oracle.points), len(sensed.points), offset,
-                         pad.height_map(self.data).max()))
+                         pad.height_map(self.data).max(), (shown > pad.config.contact_threshold).mean(),
+                         shown.max()))
             if oracle_wrench:
                 return TactileReading(sensed.sensor, sensed.points, oracle.wrench, None, sensed.pose, sensed.timestamp)
         return sensed
@@ -61,7 +68,7 @@ def record(task: str, episodes: int, oracle_wrench: bool = False,
     world._read_pad = read_both.__get__(world)
     policy = StudentPolicy(path)
     successes = sum(run_episode(env, policy, seed, task, "student").success for seed in range(episodes))
-    return np.asarray(rows, dtype=float).reshape(-1, 6), successes
+    return np.asarray(rows, dtype=float).reshape(-1, 8), successes
 
 
 def main() -> None:
@@ -76,21 +83,24 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     print("| task | touching readings | normal force, oracle / GelSight median (N) | GelSight error, mean abs (N) "
-          "| oracle N per mm of depth, median | points, oracle / GelSight median | centroid offset median (mm) | successes, GelSight | successes, GelSight points and MuJoCo's wrench |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "| oracle N per mm of depth, median | points, oracle / GelSight median | centroid offset median (mm) "
+          "| image: pad share pressed / deepest (mm), medians | successes, GelSight "
+          "| successes, GelSight points and MuJoCo's wrench |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for task in args.tasks:
         rows, successes = record(task, args.episodes, indentation=args.indentation)
         mixed = (f"{record(task, args.episodes, oracle_wrench=True, indentation=args.indentation)[1]}/{args.episodes}"
                  if args.oracle_wrench else "")
         rows = rows[rows[:, 2] > 0]  # the oracle sees contact
         if not len(rows):
-            print(f"| {task} | 0 | | | | | | {successes}/{args.episodes} | {mixed} |")
+            print(f"| {task} | 0 | | | | | | | {successes}/{args.episodes} | {mixed} |")
             continue
         oracle, sensed, depth = rows[:, 0], rows[:, 1], rows[:, 5]
         steep = np.median(oracle[depth > 1e-4] / (1e3 * depth[depth > 1e-4]))
         print(f"| {task} | {len(rows)} | {np.median(oracle):.1f} / {np.median(sensed):.1f} "
               f"| {np.mean(np.abs(sensed - oracle)):.1f} | {steep:.1f} "
               f"| {np.median(rows[:, 2]):.0f} / {np.median(rows[:, 3]):.0f} | {1e3 * np.nanmedian(rows[:, 4]):.2f} "
+              f"| {100 * np.median(rows[:, 6]):.0f}% / {1e3 * np.median(rows[:, 7]):.2f} "
               f"| {successes}/{args.episodes} | {mixed} |")
 
 
