@@ -12,8 +12,8 @@ height map above the contact threshold, MuJoCo's wrench). Per task it prints:
   MuJoCo's contact points, not from the indented area) gives one per object;
 - the contact points: how many each source gives and how far their centroids lie apart;
 - what the rendered images show: the share of the pad pressed and its deepest point (the gel
-  law's indentation), to set beside the CNN's training presses (their contact covers a median 8%
-  of the pad, `tars simulate gelsight` prints each set's);
+  law's indentation), to set beside the CNN's training presses (their contact covers a median 5%
+  of the pad and at most 20%, `tars simulate gelsight` prints each set's);
 - the student's successes over the episodes, and with ``--oracle-wrench`` also its successes
   when it reads the GelSight contact points but MuJoCo's wrench (which half of the path costs).
 
