@@ -34,17 +34,18 @@ from tactile.reading import TactileReading
 from tactile.sim.gelsight_sensing import INDENTATIONS
 
 
-def record(task: str, episodes: int, oracle_wrench: bool = False,
-           indentation: str = "force") -> tuple[np.ndarray, int]:
+def record(task: str, episodes: int, oracle_wrench: bool = False, indentation: str = "force",
+           gelsight_model: str | None = None) -> tuple[np.ndarray, int]:
     """(K, 8) rows per touching pad reading over ``episodes`` student episodes (seeds from 0):
     oracle and GelSight normal force (N), oracle and GelSight point count, centroid distance
     (m, NaN when either has no points), deepest indentation (m), and of the indentation the
     image shows its share of the pad above the contact threshold and its deepest point (m);
     and the successes. With
     ``oracle_wrench`` the student is given the GelSight points with MuJoCo's wrench. ``indentation``:
-    what the rendered images show (`tactile.sim.gelsight_sensing`)."""
+    what the rendered images show (`tactile.sim.gelsight_sensing`); ``gelsight_model``: a wrench
+    CNN folder to read the pads with instead of ``data/gelsight``."""
     path = f"data/policies/{task}/student"
-    obs_mode, kwargs = student_environment(path, 1, "gelsight")
+    obs_mode, kwargs = student_environment(path, 1, "gelsight", gelsight_model)
     env = make_env(task, obs_mode, **kwargs)
     world, rows = env.unwrapped, []
     world._gelsight.indentation = indentation
@@ -80,6 +81,9 @@ def main() -> None:
     parser.add_argument("--indentation", choices=INDENTATIONS, default="force",
                         help="what the pads' images show: the gel law's indentation under MuJoCo's force "
                              "(default) or MuJoCo's penetration of the box gel")
+    parser.add_argument("--gelsight-model", default=None, metavar="DIR",
+                        help="read the pads with the wrench CNN and adjustment in DIR (`tars train gelsight "
+                             "--out`) instead of data/gelsight")
     args = parser.parse_args()
     torch.set_num_threads(1)
     print("| task | touching readings | normal force, oracle / GelSight median (N) | GelSight error, mean abs (N) "
@@ -88,8 +92,8 @@ def main() -> None:
           "| successes, GelSight points and MuJoCo's wrench |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for task in args.tasks:
-        rows, successes = record(task, args.episodes, indentation=args.indentation)
-        mixed = (f"{record(task, args.episodes, oracle_wrench=True, indentation=args.indentation)[1]}/{args.episodes}"
+        rows, successes = record(task, args.episodes, indentation=args.indentation, gelsight_model=args.gelsight_model)
+        mixed = (f"{record(task, args.episodes, True, args.indentation, args.gelsight_model)[1]}/{args.episodes}"
                  if args.oracle_wrench else "")
         rows = rows[rows[:, 2] > 0]  # the oracle sees contact
         if not len(rows):

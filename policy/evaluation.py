@@ -62,6 +62,8 @@ def evaluate(task: str, spec: PolicySpec, episodes: int, seed: int, ray_address:
     runs = collect(task, spec, range(seed, seed + episodes), ray_address=ray_address, progress=progress)
     summary = summarise(task, spec.name, seed, runs, spec.deterministic)
     summary.update(downsample=spec.downsample, tactile_source=spec.tactile_source, object_name=spec.object_name)
+    if spec.gelsight_model is not None:
+        summary["gelsight_model"] = spec.gelsight_model
     return summary, runs
 
 

@@ -120,6 +120,8 @@ class TarsEnv(gym.Env):
     ``max_episode_steps``); the succeeding step is paid for the steps left of it. Pass the
     same value as ``max_episode_steps`` when overriding the time limit in ``gymnasium.make``.
     ``tactile_source``: one of ``TACTILE_SOURCES`` (see the module docstring).
+    ``gelsight_model``: with the GelSight source, a folder holding another wrench CNN and its
+    adjustment (`tars train gelsight --out`) to read the pads with instead of ``data/gelsight``.
     """
 
     default_horizon = 100
@@ -129,7 +131,7 @@ class TarsEnv(gym.Env):
     def __init__(self, obs_mode: str = "full", cloud: CloudConfig | None = None,
                  control: ControlConfig | None = None, robot: RobotConfig | None = None,
                  render_mode: str | None = None, horizon: int | None = None,
-                 tactile_source: str = "oracle"):
+                 tactile_source: str = "oracle", gelsight_model=None):
         if obs_mode not in ("full", "state"):
             raise ValueError(f"obs_mode: expected 'full' or 'state', got {obs_mode!r}")
         if render_mode not in (None, "rgb_array"):
@@ -139,6 +141,9 @@ class TarsEnv(gym.Env):
         if tactile_source != "oracle" and obs_mode != "full":
             raise ValueError(f"tactile_source: {tactile_source!r} needs obs_mode='full' (the state observation "
                              f"has no tactile readings), got obs_mode={obs_mode!r}")
+        if gelsight_model is not None and tactile_source != "gelsight":
+            raise ValueError(f"gelsight_model: only the 'gelsight' tactile source reads a wrench CNN, got "
+                             f"tactile_source={tactile_source!r} with gelsight_model={str(gelsight_model)!r}")
         horizon = self.default_horizon if horizon is None else horizon
         if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
             raise ValueError(f"horizon: expected a positive integer (the time limit, steps), got {horizon!r}")
@@ -165,9 +170,18 @@ class TarsEnv(gym.Env):
         self.tactile_source = tactile_source
         self._gelsight = None
         if tactile_source == "gelsight":
-            from tactile.sim.gelsight_sensing import GelSightSensing  # torch and OpenCV: only for this source
+            from tactile.gelsight.pipeline import GelSightPipeline  # torch and OpenCV: only for this source
+            from tactile.sim.gelsight_sensing import GelSightSensing
 
-            self._gelsight = GelSightSensing(self.pads)
+            pipeline = None
+            if gelsight_model is not None:
+                pad = self.robot_config.pad
+                try:
+                    pipeline = GelSightPipeline.from_folder(gelsight_model, geometry=pad.geometry,
+                                                            num_points=pad.num_points)
+                except ValueError as error:
+                    raise ValueError(f"gelsight_model: {error}") from None
+            self._gelsight = GelSightSensing(self.pads, pipeline=pipeline)
         self._arm_qpos = np.array([self.model.joint(n).qposadr[0] for n in JOINTS])
         self._arm_dof = np.array([self.model.joint(n).dofadr[0] for n in JOINTS])
         self._finger_qpos = np.array([self.model.joint(n).qposadr[0] for n in FINGERS])

@@ -22,14 +22,16 @@ class PolicySpec:
     """What to run, by name, so that a worker process can build it: ``"scripted"``, a teacher
     path or a student folder (`policy.policies.load_policy`), acting deterministically or
     sampling; a student reads ``downsample`` times fewer cloud points (the DS test) and its
-    pads through ``tactile_source`` (`policy.envs.base.TACTILE_SOURCES`); ``object_name``, if
-    given, replaces the task's training object (`policy.envs.objects`; Lift and PickPlace)."""
+    pads through ``tactile_source`` (`policy.envs.base.TACTILE_SOURCES`), the GelSight source with
+    the wrench CNN folder ``gelsight_model`` if given; ``object_name``, if given, replaces the
+    task's training object (`policy.envs.objects`; Lift and PickPlace)."""
 
     name: str
     deterministic: bool = True
     downsample: int = 1
     tactile_source: str = "oracle"
     object_name: str | None = None
+    gelsight_model: str | None = None
 
     def build(self, env):
         from policy.policies import load_policy
@@ -46,12 +48,20 @@ class PolicySpec:
         if self.object_name is not None:
             get_object(self.object_name)  # an unknown name fails here, naming the catalogue
             chosen = {"object_name": self.object_name}
+        if self.gelsight_model is not None:
+            from tactile.gelsight.pipeline import check_model_folder
+
+            try:
+                check_model_folder(self.gelsight_model)
+            except ValueError as error:
+                raise ValueError(f"gelsight_model: {error}") from None
         if self.name != "scripted" and is_student_folder(self.name):
-            obs_mode, kwargs = student_environment(self.name, self.downsample, self.tactile_source)
+            obs_mode, kwargs = student_environment(self.name, self.downsample, self.tactile_source,
+                                                   self.gelsight_model)
             return obs_mode, {**kwargs, **chosen}
-        if self.downsample != 1 or self.tactile_source != "oracle":
-            raise ValueError(f"downsample, tactile_source: only a student reads a cloud and the pads; {self.name!r} "
-                             "is not a student folder")
+        if self.downsample != 1 or self.tactile_source != "oracle" or self.gelsight_model is not None:
+            raise ValueError(f"downsample, tactile_source, gelsight_model: only a student reads a cloud and the pads; "
+                             f"{self.name!r} is not a student folder")
         return "state", chosen
 
 

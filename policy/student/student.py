@@ -39,12 +39,17 @@ def read_student_config(path) -> dict:
     return info
 
 
-def student_environment(path, downsample: int = 1, tactile_source: str = "oracle") -> tuple[str, dict]:
+def student_environment(path, downsample: int = 1, tactile_source: str = "oracle",
+                        gelsight_model=None) -> tuple[str, dict]:
     """(observation mode, environment keywords) the student in folder ``path`` reads: full mode
     with its cloud, ``downsample`` times fewer points for the DS test, the pads read through
-    ``tactile_source``."""
-    return "full", {"cloud": student_cloud(int(read_student_config(path)["points"]), downsample),
-                    "tactile_source": tactile_source}
+    ``tactile_source`` (and, with the GelSight source, the wrench CNN in ``gelsight_model`` if
+    given; `policy.envs.base`)."""
+    kwargs = {"cloud": student_cloud(int(read_student_config(path)["points"]), downsample),
+              "tactile_source": tactile_source}
+    if gelsight_model is not None:
+        kwargs["gelsight_model"] = str(gelsight_model)
+    return "full", kwargs
 
 
 class StudentNetworkPolicy:

@@ -123,10 +123,14 @@ class WrenchCNN(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return (self.wrench(x) - self.label_mean) / self.label_std  # (B, 6)
 
-    def loss(self, x: torch.Tensor, wrenches: torch.Tensor, weights: torch.Tensor | None = None) -> torch.Tensor:
+    def loss(self, x: torch.Tensor, wrenches: torch.Tensor, weights: torch.Tensor | None = None,
+             press_weights: torch.Tensor | None = None) -> torch.Tensor:
         """Mean squared error of standardised wrenches, each axis times ``weights`` (6,) when given
-        (then divided by their mean); ``wrenches`` (B, 6) in N, N*m."""
+        (then divided by their mean), each press times ``press_weights`` (B,) when given;
+        ``wrenches`` (B, 6) in N, N*m."""
         squared = (self(x) - (wrenches - self.label_mean) / self.label_std) ** 2
+        if press_weights is not None:
+            squared = squared * press_weights[:, None]
         if weights is None:
             return squared.mean()
         return (squared * weights).mean() / weights.mean()

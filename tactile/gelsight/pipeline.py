@@ -18,6 +18,18 @@ SENSOR = "gelsight_mini"
 DATA = Path(__file__).resolve().parents[2] / "data" / "gelsight"
 DEFAULT_CHECKPOINT = DATA / "wrench_cnn.pt"
 DEFAULT_ADJUSTMENT = DATA / "adjustment.json"
+# What a `tars train gelsight --out` folder (and ``data/gelsight``) holds for the pipeline.
+MODEL_FILES = (DEFAULT_CHECKPOINT.name, DEFAULT_ADJUSTMENT.name)
+
+
+def check_model_folder(folder) -> Path:
+    """``folder`` as a Path if it holds ``MODEL_FILES``; otherwise a ValueError naming what it lacks."""
+    folder = Path(folder)
+    missing = [name for name in MODEL_FILES if not (folder / name).is_file()]
+    if missing:
+        raise ValueError(f"expected a folder holding {' and '.join(MODEL_FILES)} (`tars train gelsight --out`), "
+                         f"got {str(folder)!r}, which lacks {' and '.join(missing)}")
+    return folder
 
 
 @dataclass
@@ -43,6 +55,13 @@ class GelSightPipeline:
         """Load a checkpoint and an adjustment file (default: the shipped ones in ``data/gelsight``)."""
         model, _ = load_checkpoint(checkpoint)
         return cls(model, load_adjustment(adjustment), **kwargs)
+
+    @classmethod
+    def from_folder(cls, folder, **kwargs) -> "GelSightPipeline":
+        """Load the checkpoint and adjustment of a `tars train gelsight --out` folder
+        (``MODEL_FILES``); a folder missing either is refused (`check_model_folder`)."""
+        folder = check_model_folder(folder)
+        return cls.from_files(folder / MODEL_FILES[0], folder / MODEL_FILES[1], **kwargs)
 
     def read(self, image, reference, rng: np.random.Generator, pose=None, timestamp: float = 0.0) -> TactileReading:
         """One reading.

@@ -43,6 +43,11 @@ class TrainConfig:
         threads: torch CPU threads.
         network: layer sizes.
         axis_weights: weight of each standardised wrench axis (Fx Fy Fz Tx Ty Tz) in the loss.
+        relative_loss_floor: N; when > 0 each press's squared error is weighed by
+            ``1 / max(|F|, floor)**2`` (weighted least squares for errors that grow in proportion
+            to the load, so that light and heavy presses count by their relative error; weights
+            scaled to a mean of 1 over the training split, the validation loss weighed alike);
+            0 (the default) weighs every press alike.
     """
 
     epochs: int = 24
@@ -54,6 +59,7 @@ class TrainConfig:
     threads: int = 2
     network: NetworkConfig = field(default_factory=NetworkConfig)
     axis_weights: tuple = (1.0, 1.0, 8.0, 1.0, 1.0, 1.0)
+    relative_loss_floor: float = 0.0
 
     def __post_init__(self):
         for name in ("epochs", "batch_size", "threads"):
@@ -64,6 +70,8 @@ class TrainConfig:
             raise ValueError(f"validation_fraction: expected a number in (0, 1), got {self.validation_fraction!r}")
         if len(self.axis_weights) != 6 or not all(np.isfinite(w) and w >= 0 for w in self.axis_weights):
             raise ValueError(f"axis_weights: expected six non-negative numbers, got {self.axis_weights!r}")
+        if not (np.isfinite(self.relative_loss_floor) and self.relative_loss_floor >= 0):
+            raise ValueError(f"relative_loss_floor: expected a finite force >= 0 N, got {self.relative_loss_floor!r}")
         if not self.learning_rate > 0:
             raise ValueError(f"learning_rate: expected > 0, got {self.learning_rate!r}")
 
@@ -107,6 +115,16 @@ def _predict(model: WrenchCNN, inputs: torch.Tensor, batch: int) -> np.ndarray:
     return torch.cat(out).double().numpy()
 
 
+def press_weights(wrenches: torch.Tensor, floor: float, scale: float | None = None) -> tuple[torch.Tensor, float]:
+    """(B,) loss weights ``scale / max(|F|, floor)**2`` of (B, 6) wrenches (N, N*m), and the scale;
+    ``scale`` None makes their mean 1. ``floor`` 0: all ones (`TrainConfig.relative_loss_floor`)."""
+    if floor == 0:
+        return torch.ones(len(wrenches)), 1.0
+    raw = 1.0 / torch.linalg.vector_norm(wrenches[:, :3], dim=1).clamp_min(floor) ** 2
+    scale = float(1.0 / raw.mean()) if scale is None else scale
+    return raw * scale, scale
+
+
 def train(data: Dataset, config: TrainConfig, out_dir, command: str = "", progress: bool = True) -> dict:
     """Train on ``data`` and write ``wrench_cnn.pt`` and ``training_curve.png`` to ``out_dir``.
 
@@ -145,13 +163,15 @@ def train(data: Dataset, config: TrainConfig, out_dir, command: str = "", progre
                                                    total_steps=config.epochs * steps_per_epoch, pct_start=0.1)
     generator = torch.Generator().manual_seed(config.seed)
     weights = torch.tensor(config.axis_weights, dtype=torch.float32)
+    train_weights, scale = press_weights(y_train, config.relative_loss_floor)
+    val_weights = press_weights(y_val, config.relative_loss_floor, scale)[0].numpy()[:, None]
     history = []
     bar = progress_bar(range(config.epochs), desc="epochs", disable=not progress)
     for epoch in bar:
         model.train()
         total = 0.0
         for step, batch in enumerate(torch.randperm(len(train_idx), generator=generator).split(config.batch_size)):
-            loss = model.loss(x_train[batch].float(), y_train[batch], weights)
+            loss = model.loss(x_train[batch].float(), y_train[batch], weights, train_weights[batch])
             if not bool(torch.isfinite(loss)):
                 raise TrainingDiverged(
                     f"training diverged: the loss is {loss.item()} at epoch {epoch + 1}, step {step + 1} "
@@ -163,7 +183,7 @@ def train(data: Dataset, config: TrainConfig, out_dir, command: str = "", progre
             schedule.step()
             total += loss.item() * len(batch)
         val_pred = _predict(model, x_val, 256)
-        val_loss = float(np.mean(((val_pred - y_val.numpy()) / model.label_std.numpy()) ** 2))
+        val_loss = float(np.mean(val_weights * ((val_pred - y_val.numpy()) / model.label_std.numpy()) ** 2))
         if not np.isfinite(val_loss):
             raise TrainingDiverged(f"training diverged: the validation loss is {val_loss} after epoch {epoch + 1}; "
                                    "nothing was written. Lower --learning-rate or check the data")

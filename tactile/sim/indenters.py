@@ -3,7 +3,9 @@
 An indenter is a rigid set of primitive parts in a body frame whose lowest point is at
 ``z = 0``; it is pressed down the ``-z`` axis of the pad. Families used for training:
 ``sphere``, ``cylinder``, ``edge``, ``box``, ``textured``; ``irregular`` (random convex
-polyhedra) is held out for testing generalisation.
+polyhedra) is held out for testing generalisation. The ``grasp`` set is what a gripper's pad
+meets on an object wider than itself: a tilted flat face (``face``), a large cylinder on its
+side (``roller``) and a large sphere (``dome``), which press a third of the pad or more.
 """
 
 from __future__ import annotations
@@ -15,7 +17,9 @@ from scipy.spatial.transform import Rotation
 
 TRAIN_FAMILIES = ("sphere", "cylinder", "edge", "box", "textured")
 HELD_OUT_FAMILIES = ("irregular",)
-FAMILY_SETS = {"train": TRAIN_FAMILIES, "held-out": HELD_OUT_FAMILIES}
+GRASP_FAMILIES = ("face", "roller", "dome")
+FAMILY_SETS = {"train": TRAIN_FAMILIES, "held-out": HELD_OUT_FAMILIES, "grasp": GRASP_FAMILIES}
+MAX_FACE_TILT = np.radians(8.0)  # rad, largest tilt of a ``face`` indenter off the gel plane
 PART_TYPES = ("sphere", "capsule", "cylinder", "box", "ellipsoid", "mesh")
 
 
@@ -111,6 +115,15 @@ def random_indenter(family: str, rng: np.random.Generator) -> Indenter:
         vertices = directions * axes * rng.uniform(0.8, 1.0, size=(len(directions), 1))
         parts = [Part("mesh", (0, 0, 0), quat=_quat(Rotation.random(random_state=rng.integers(2**31))),
                       vertices=vertices)]
+    elif family == "face":  # an object's side, wider than the pad, meeting it at a small angle
+        axis = rng.uniform(-np.pi, np.pi)
+        tilt = Rotation.from_rotvec(rng.uniform(0, MAX_FACE_TILT) * np.array([np.cos(axis), np.sin(axis), 0.0]))
+        parts = [Part("box", (rng.uniform(6e-3, 14e-3), rng.uniform(6e-3, 14e-3), 3e-3), quat=_quat(tilt * yaw))]
+    elif family == "roller":  # a bottle or handle lying across the pad
+        tilt = yaw * Rotation.from_euler("x", np.pi / 2)
+        parts = [Part("cylinder", (rng.uniform(4e-3, 20e-3), 15e-3, 0), quat=_quat(tilt))]
+    elif family == "dome":
+        parts = [Part("sphere", (rng.uniform(8e-3, 30e-3), 0, 0))]
     else:
-        raise ValueError(f"family: expected one of {TRAIN_FAMILIES + HELD_OUT_FAMILIES}, got {family!r}")
+        raise ValueError(f"family: expected one of {sum(FAMILY_SETS.values(), ())}, got {family!r}")
     return _lowered(family, parts)

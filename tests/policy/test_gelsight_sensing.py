@@ -3,6 +3,7 @@ image, the contact detector and the wrench CNN, checked against the ray-cast ora
 scripted Lift episode."""
 
 import re
+import shutil
 import subprocess
 import sys
 from dataclasses import replace
@@ -14,9 +15,11 @@ import pytest
 from policy.envs import env_id, scripted_policy
 from policy.envs.base import STATE
 from policy.envs.robot import RobotConfig, default_pad_config
+from policy.rollout.episodes import PolicySpec
+from tactile.gelsight.adjustment import GelSightAdjustment, save_adjustment
 from tactile.gelsight.contact import iou, true_mask_image
 from tactile.gelsight.optics import OpticalConfig, render_reference
-from tactile.gelsight.pipeline import GelSightPipeline
+from tactile.gelsight.pipeline import DEFAULT_CHECKPOINT, GelSightPipeline
 from tactile.sim.gelsight_sensing import GelSightSensing
 
 SEED = 0  # the scripted Lift grasp of seed 0 touches both pads from step 35 and succeeds at step 57
@@ -224,3 +227,27 @@ def test_the_oracle_source_does_not_import_torch():
               "env.step(env.action_space.sample())\n"
               "assert 'torch' not in sys.modules\n")
     subprocess.run([sys.executable, "-c", script], check=True)
+
+
+def test_another_wrench_cnn_folder_reads_the_pads(tmp_path):
+    # The shipped CNN with its adjustment's bias moved by `shift`: every wrench the pads read
+    # moves by exactly `shift` (the adjustment is affine, and the same seed gives the same images).
+    shipped = GelSightPipeline.from_files()
+    shift = np.array([0.5, -0.25, -2.0, 1e-3, -2e-3, 3e-3])
+    save_adjustment(tmp_path / "adjustment.json", GelSightAdjustment(shipped.adjustment.matrix,
+                                                                      shipped.adjustment.bias + shift))
+    shutil.copy(DEFAULT_CHECKPOINT, tmp_path / "wrench_cnn.pt")
+    default, _ = gym.make(env_id("Lift"), tactile_source="gelsight").reset(seed=SEED)
+    moved, _ = gym.make(env_id("Lift"), tactile_source="gelsight", gelsight_model=tmp_path).reset(seed=SEED)
+    np.testing.assert_allclose(moved["tactile_wrench"] - default["tactile_wrench"], [shift, shift], atol=1e-9)
+    np.testing.assert_array_equal(moved["tactile_points"], default["tactile_points"])
+
+
+def test_a_wrench_cnn_folder_is_checked_before_any_episode(tmp_path):
+    (tmp_path / "wrench_cnn.pt").write_bytes(DEFAULT_CHECKPOINT.read_bytes())
+    with pytest.raises(ValueError, match="gelsight_model: .* lacks adjustment.json"):
+        gym.make(env_id("Lift"), tactile_source="gelsight", gelsight_model=tmp_path)
+    with pytest.raises(ValueError, match="gelsight_model: only the 'gelsight' tactile source"):
+        gym.make(env_id("Lift"), gelsight_model=DEFAULT_CHECKPOINT.parent)
+    with pytest.raises(ValueError, match="gelsight_model: .* lacks adjustment.json"):
+        PolicySpec("data/policies/Lift/student", tactile_source="gelsight", gelsight_model=str(tmp_path)).environment()

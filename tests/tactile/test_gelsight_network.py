@@ -11,6 +11,7 @@ from tactile.gelsight.network import DIFFERENCE_SCALE, HEIGHT_SCALE, NetworkConf
 from tactile.gelsight.contact import binned_surface_height
 from tactile.gelsight.pipeline import DEFAULT_ADJUSTMENT, DEFAULT_CHECKPOINT, GelSightPipeline
 from tactile.gelsight.reference import reference_inputs
+from tactile.gelsight.training import TrainConfig, press_weights
 
 DATA = Path(__file__).resolve().parents[2] / "data" / "gelsight"
 
@@ -149,3 +150,21 @@ def test_weighted_loss_reduces_to_the_plain_loss_and_weighs_the_axes():
     squared = ((model(x) - wrenches) ** 2).mean(0)
     weights = torch.tensor([1.0, 1.0, 8.0, 1.0, 1.0, 1.0])
     assert torch.allclose(model.loss(x, wrenches, weights), (squared * weights).sum() / weights.sum())
+
+
+def test_press_weights_are_relative_and_scaled_to_a_mean_of_one():
+    # |F| of 1, 4 and 8 N with a 2 N floor: weights in the ratio 1/4 : 1/16 : 1/64, mean 1; the
+    # validation split reuses the training scale; a floor of 0 weighs every press alike.
+    wrenches = torch.tensor([[0.6, 0.8, 0.0, 1, 1, 1], [0.0, 0.0, -4.0, 0, 0, 0], [0.0, 4.8, -6.4, 0, 0, 0]])
+    weights, scale = press_weights(wrenches, 2.0)
+    expected = torch.tensor([1 / 4, 1 / 16, 1 / 64])
+    assert torch.allclose(weights, expected / expected.mean())
+    assert torch.allclose(press_weights(wrenches[1:], 2.0, scale)[0], weights[1:])
+    assert torch.equal(press_weights(wrenches, 0.0)[0], torch.ones(3))
+    torch.manual_seed(0)
+    model = WrenchCNN(NetworkConfig(channels=(4, 8), hidden=8))
+    x = torch.randn(3, 4, 120, 160)
+    squared = ((model(x) - wrenches) ** 2).mean(1)
+    assert torch.allclose(model.loss(x, wrenches, press_weights=weights), (squared * weights).mean())
+    with pytest.raises(ValueError, match="relative_loss_floor: expected a finite force >= 0 N"):
+        TrainConfig(relative_loss_floor=-1.0)

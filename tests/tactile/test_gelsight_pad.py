@@ -7,7 +7,7 @@ import pytest
 from tactile.gelsight.geometry import PadGeometry
 from tactile.sim.gelsight_pad import GelSightPad, GelSightPadConfig, attach_gelsight_pad, frame_from_height_map
 from tactile.sim.gelsight_press import PressLoad, simulate_press
-from tactile.sim.indenters import HELD_OUT_FAMILIES, TRAIN_FAMILIES, Part, random_indenter, Indenter
+from tactile.sim.indenters import GRASP_FAMILIES, HELD_OUT_FAMILIES, TRAIN_FAMILIES, Part, random_indenter, Indenter
 
 SPHERE = Indenter("sphere", (Part("sphere", (4e-3, 0, 0), (0, 0, 4e-3)),))
 
@@ -43,6 +43,19 @@ def test_every_family_indents_the_gel_under_its_centre(family):
     assert 0 < frame.height_map.max() < PadGeometry().gel_thickness
     xy = PadGeometry().grid_xy()[frame.mask]
     np.testing.assert_allclose(xy.mean(axis=0), [2e-3, 1e-3], atol=1.5e-3)
+
+
+@pytest.mark.parametrize("family", GRASP_FAMILIES)
+def test_grasp_families_press_a_wide_patch_that_carries_the_whole_load(family):
+    # An object wider than the pad, gripped at 15 N: the contact covers a large share of the
+    # pad (the manipulation tasks' grasps press a median 36%), stays within the gel, and the
+    # pad carries the applied load, shear included (the indenter sticks).
+    rng = np.random.default_rng(5)
+    load = PressLoad(15.0, shear=(2.0, -1.5), position=(1e-3, -1e-3))
+    frame = simulate_press(random_indenter(family, rng), load, rng)
+    assert frame.mask.mean() > 0.15
+    assert 0 < frame.height_map.max() < PadGeometry().gel_thickness
+    np.testing.assert_allclose(frame.wrench[:3], [2.0, -1.5, -15.0], atol=0.02 * 15.0)
 
 
 def test_points_lie_inside_the_pad_and_are_deterministic():
