@@ -115,8 +115,11 @@ def test_checkpoints_are_verified_on_load(trained, gelsight_dataset, tmp_path, c
     torch.save(payload, tmp_path / "nan.pt")
     with pytest.raises(ValueError, match=f"has NaN or inf in its weights \\('{name}'\\)"):
         load_checkpoint(tmp_path / "nan.pt")
-    assert "checksum" not in torch.load(DATA / "gelsight" / "wrench_cnn.pt", weights_only=True)
-    load_checkpoint(DATA / "gelsight" / "wrench_cnn.pt")  # the shipped checkpoint (no checksum) still loads
+    old_style = torch.load(trained / "wrench_cnn.pt", weights_only=True)
+    del old_style["checksum"]  # as the files written before checksums were
+    torch.save(old_style, tmp_path / "old.pt")
+    load_checkpoint(tmp_path / "old.pt")
+    load_checkpoint(DATA / "gelsight" / "wrench_cnn.pt")  # the shipped checkpoint passes its checks
 
 
 def refuse_work(monkeypatch, target):
