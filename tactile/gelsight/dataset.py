@@ -78,7 +78,8 @@ class DatasetConfig:
     Attributes:
         samples: number of presses.
         seed: seed of the dataset's generator.
-        indenters: indenter family set: the training families or the held-out one.
+        indenters: indenter family set (`tactile.sim.indenters.FAMILY_SETS`): the training
+            families, the held-out one, or the grasp set (objects wider than the pad).
         loads: ranges of the press loads.
         randomization: domain randomisation of the optics.
     """
