@@ -48,7 +48,7 @@ def test_every_family_indents_the_gel_under_its_centre(family):
 @pytest.mark.parametrize("family", GRASP_FAMILIES)
 def test_grasp_families_press_a_wide_patch_that_carries_the_whole_load(family):
     # An object wider than the pad, gripped at 15 N: the contact covers a large share of the
-    # pad (the manipulation tasks' grasps press a median 36%), stays within the gel, and the
+    # pad (PickPlace's grasps press a median 34-36%, Lift's 21%), stays within the gel, and the
     # pad carries the applied load, shear included (the indenter sticks).
     rng = np.random.default_rng(5)
     load = PressLoad(15.0, shear=(2.0, -1.5), position=(1e-3, -1e-3))
