@@ -69,7 +69,7 @@ def add_evaluate_policy_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tactile-source", choices=("oracle", "gelsight"), default="oracle",
                         help="a student's pads: 'oracle' (contact points from the simulated geometry, the default) "
                              "or 'gelsight' (rendered images, the contact detector and the wrench CNN)")
-    parser.add_argument("--gelsight-model", type=Path, default=None, metavar="DIR",
+    parser.add_argument("--gelsight-model", default=None, metavar="DIR",
                         help="with --tactile-source gelsight: read the pads with the wrench CNN and adjustment "
                              "in DIR (a `tars train gelsight --out` folder) instead of data/gelsight")
     parser.add_argument("--object", default=None, metavar="NAME",
@@ -88,7 +88,7 @@ def run_evaluate_policy(args: argparse.Namespace) -> int:
     name = args.policy if args.policy == "scripted" else str(Path(args.policy))
     spec = PolicySpec(name, deterministic=not args.sample, downsample=args.downsample,
                       tactile_source=args.tactile_source, object_name=args.object,
-                      gelsight_model=None if args.gelsight_model is None else str(args.gelsight_model))
+                      gelsight_model=args.gelsight_model)
     summary, episodes = evaluate(args.task, spec, args.episodes, args.seed, ray_address=args.ray)
     written = write_evaluation(args.out, summary, episodes, command=command_line())
     print(markdown_table(summary), end="")
