@@ -23,7 +23,7 @@ the given files instead of the shipped ones).
    frames, and over its light frames (true |F| from 0.05 N to half the press's peak).
    Then the same calibrations fed the simulator's own displacements and pressure on its mesh
    (`calibration.bubble_estimates.model_only_errors`): what the camera adds or hides.
-3. Writes ``magnitudes.png`` (or ``--plot``; the README's is ``--plot
+3. Writes ``magnitudes.png`` (or ``--plot``; `docs/soft-bubble.md` shows ``--plot
    data/results/bubble-fresh-presses.png``): estimated against true |F| over every fresh
    frame, per estimator.
 """

@@ -98,7 +98,7 @@ def test_the_contact_region_is_centred_on_the_geometric_one_and_smaller(episode)
     # Against MuJoCo's penetration footprint, which the students were trained on: the gel's
     # region under the same force lies at the same place (centroids measured 0.12-0.65 mm apart,
     # seed 0) but covers about half of it (IoU 0.41-0.50), the box gel sinking deeper than the
-    # taxel gel carrying the same force. This is the difference the README names as Lift's cost.
+    # taxel gel carrying the same force. This is the difference `docs/students.md` names as Lift's cost.
     _, steps = episode
     frames = [(g, m) for _, gelsight, _, geometric in steps for g, m in zip(gelsight, geometric) if g.any() and m.any()]
     assert len(frames) >= 40
