@@ -5,7 +5,7 @@ Run: ``.venv/bin/python bench/ds_input_effect.py [--policy data/policies/PickPla
 
 The student acts alone on its full cloud (its most likely component's mean, evaluation seeds 0,
 1, ...). At every step the same observation is also thinned to the rows a 4x downsampled cloud
-holds (`policy.student.inputs.downsampled_mask`, several draws a step) and the student's action
+holds (`policy.student.inputs.thinned_observation`, several draws a step) and the student's action
 is recomputed two ways:
 
 - *DS*: the VTA reads the thinned cloud too, as in the DS test (`tars evaluate policy
@@ -39,7 +39,7 @@ def main() -> None:
     import torch
 
     from policy.rollout.episodes import make_env
-    from policy.student.inputs import DS_FACTOR, POINT_SCALE, auxiliary_targets, downsampled_mask, student_inputs
+    from policy.student.inputs import DS_FACTOR, POINT_SCALE, auxiliary_targets, student_inputs, thinned_observation
     from policy.student.student import StudentPolicy, read_student_config, student_environment
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -84,8 +84,8 @@ def main() -> None:
                 estimate_cm["full"].append(estimate_error(estimate, target))
             camera = np.asarray(observation["cloud_features"])[:, 0] > 0
             for _ in range(DRAWS):
-                kept = downsampled_mask(observation["cloud_mask"], DS_FACTOR, rng)
-                thinned = {**observation, "cloud_mask": kept.astype(np.int8)}
+                thinned = thinned_observation(observation, DS_FACTOR, rng)
+                kept = thinned["cloud_mask"].astype(bool)
                 own = None if vta is None else vta.predict(thinned)
                 kept_full = None if vta is None else affordance * kept
                 for name, chosen in (("DS", own), ("DS, full-cloud affordance", kept_full)):

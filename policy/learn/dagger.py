@@ -11,6 +11,9 @@ steps. Every ``eval_every`` steps the student alone runs ``eval_episodes`` episo
 student-evaluation seeds; the best evaluation is kept. With ``ema_decay`` above 0 the student
 evaluated and kept is an exponential moving average of the trained weights (the collecting
 student stays the trained one), which smooths the policy's swings from one update to the next.
+With ``downsample_episodes`` above 0 the student acts in that share of the collection episodes
+on the DS test's 4x sparser cloud, and those samples are stored sparse: DAgger on the states a
+DS student reaches.
 
 Two schedules for ``beta``:
 
@@ -91,6 +94,11 @@ class StudentConfig:
         downsample_share: share of each batch's samples that the student trains on as the DS
             test's 4x sparser cloud shows them (`policy.student.inputs.downsampled_mask`: the
             other rows emptied), so that the same weights serve both clouds. 0: off.
+        downsample_episodes: share of collection episodes in which the student reads the DS
+            test's 4x sparser cloud (`policy.student.inputs.thinned_observation`; its VTA reads
+            the sparse cloud too): it acts on it, and its inputs are stored so, with the
+            teacher's labels as ever. DAgger then labels the states a DS student reaches, where
+            ``downsample_share`` only shows it sparse clouds of the full student's states. 0: off.
         ema_decay: the evaluated and kept student is an exponential moving average of the
             trained weights, each update moving it ``1 - ema_decay`` of the way (after update u,
             at most ``u / (u + 9)``, so the start fades). 0: off (the trained weights themselves).
@@ -119,11 +127,12 @@ class StudentConfig:
     auxiliary_input: bool = False
     downsample_share: float = 0.0
     ema_decay: float = 0.0
+    downsample_episodes: float = 0.0
 
     # Fields added after the paper's tables were first run, with the value that leaves a run as
     # it was: `definition` leaves them out at that value, so cached table cells keep their keys.
     ADDED_FIELDS = {"auxiliary_weight": 0.0, "auxiliary_input": False, "downsample_share": 0.0,
-                    "ema_decay": 0.0}
+                    "ema_decay": 0.0, "downsample_episodes": 0.0}
 
     def __post_init__(self):
         from policy.student.inputs import student_cloud
@@ -147,9 +156,10 @@ class StudentConfig:
         if self.auxiliary_input is not False and (self.auxiliary_input is not True or not self.auxiliary_weight):
             raise ValueError(f"auxiliary_input: expected a bool, True only with auxiliary_weight > 0, got "
                              f"{self.auxiliary_input!r} with auxiliary_weight {self.auxiliary_weight!r}")
-        if isinstance(self.downsample_share, bool) or not isinstance(self.downsample_share, (int, float)) \
-                or not 0 <= self.downsample_share <= 1:
-            raise ValueError(f"downsample_share: expected a share in [0, 1], got {self.downsample_share!r}")
+        for name in ("downsample_share", "downsample_episodes"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1:
+                raise ValueError(f"{name}: expected a share in [0, 1], got {value!r}")
         if isinstance(self.ema_decay, bool) or not isinstance(self.ema_decay, (int, float)) \
                 or not 0 <= self.ema_decay < 1:
             raise ValueError(f"ema_decay: expected a decay in [0, 1), got {self.ema_decay!r}")
@@ -279,7 +289,7 @@ def train_student(task: str, config: StudentConfig, out, teacher: str, vta: str 
     from policy.policies import load_policy
     from policy.rollout.episodes import make_env
     from policy.student.affordance import AffordanceModel
-    from policy.student.inputs import auxiliary_targets, student_cloud
+    from policy.student.inputs import DS_FACTOR, auxiliary_targets, student_cloud, thinned_observation
     from policy.student.student import StudentNetworkPolicy
     from tactile.progress import progress_bar
 
@@ -321,7 +331,7 @@ def train_student(task: str, config: StudentConfig, out, teacher: str, vta: str 
     bar = progress_bar(total=config.steps, initial=state["steps"], desc=f"{task} student (DAgger)", unit="step",
                        disable=not progress)
     losses, outcomes = [], []
-    observation, episode_over = None, True
+    observation, episode_over, sparse = None, True, False
     chunk_start = time.perf_counter()
     while state["steps"] < config.steps:
         if episode_over:
@@ -330,7 +340,9 @@ def train_student(task: str, config: StudentConfig, out, teacher: str, vta: str 
             seed = seed_ranges.STUDENT_COLLECTION + SEED_STRIDE * config.seed + state["episodes"]
             observation, _ = env.reset(seed=seed)
             state["episodes"] += 1
-        inputs = student.inputs(observation)
+            # the coin is only thrown when asked for, so that runs without it draw as they did
+            sparse = bool(config.downsample_episodes) and rng.random() < config.downsample_episodes
+        inputs = student.inputs(thinned_observation(observation, DS_FACTOR, rng) if sparse else observation)
         label = np.asarray(expert(observation), dtype=np.float64)
         buffer.add(inputs, label, auxiliary_targets(observation) if config.auxiliary_weight else None)
         beta = beta_at(config, state["steps"], state["updates"])

@@ -78,6 +78,15 @@ def downsampled_mask(mask: np.ndarray, downsample: int, rng: np.random.Generator
     return kept
 
 
+def thinned_observation(observation: dict, downsample: int, rng: np.random.Generator) -> dict:
+    """``observation`` (a student cloud's, full mode) as a cloud of ``downsample`` times fewer rows
+    shows it: the same arrays, with ``cloud_mask`` keeping only the rows `downsampled_mask` draws
+    (the inputs then empty the others). A thinned full cloud is the DS test's cloud in
+    distribution: both are uniform draws of the camera's points, and of each pad's contacts."""
+    kept = downsampled_mask(observation["cloud_mask"], downsample, rng)
+    return {**observation, "cloud_mask": kept.astype(np.int8)}
+
+
 def pad_normal_forces(observation: dict) -> np.ndarray:
     """(2,) N, the normal force each pad's reading measures (its wrench presses into the pad: -F_z)."""
     return np.maximum(0.0, -np.asarray(observation["tactile_wrench"])[:, 2])

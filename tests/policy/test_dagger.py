@@ -172,6 +172,29 @@ def test_a_share_of_each_batch_trains_on_the_ds_cloud():
     assert "downsample_share" not in StudentConfig().definition()  # old cells keep their keys
 
 
+
+def test_ds_episodes_store_and_act_on_the_sparse_cloud(tmp_path):
+    from policy.student.inputs import DS_FACTOR, TACTILE_SLOTS, student_cloud
+
+    def stored_masks(share, out):
+        config = StudentConfig(steps=40, eval_every=40, downsample_episodes=share, **TINY)
+        train_student("Lift", config, out, "scripted", progress=False)
+        return np.load(out / "checkpoint" / "buffer.npz")["mask"][:40].astype(bool)
+
+    full, sparse = stored_masks(0.0, tmp_path / "full"), stored_masks(1.0, tmp_path / "sparse")
+    camera = TINY["points"] - TACTILE_SLOTS
+    thin = student_cloud(TINY["points"], DS_FACTOR)
+    assert np.all(full[:, :camera].sum(1) == camera)  # the camera fills its rows in every full sample
+    assert np.all(sparse[:, :camera].sum(1) == thin.num_points - thin.num_tactile)  # 8 of 32, every sample
+    for pad in range(2):  # each pad keeps at most its sparse slots, and only rows it really had
+        rows = slice(camera + pad * TACTILE_SLOTS // 2, camera + (pad + 1) * TACTILE_SLOTS // 2)
+        assert np.all(sparse[:, rows].sum(1) <= thin.num_tactile // 2)
+    assert sparse[:, camera:].any()  # the scripted grasp touched, so some contacts were kept
+    assert "downsample_episodes" not in StudentConfig().definition()  # old cells keep their keys
+    with pytest.raises(ValueError, match="downsample_episodes"):
+        StudentConfig(downsample_episodes=-0.1)
+
+
 def test_the_kept_student_can_be_a_moving_average_of_the_trained_one(tmp_path):
     from policy.learn.dagger import _follow
     from policy.networks.vtp import VTPNetwork
