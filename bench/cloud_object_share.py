@@ -22,11 +22,10 @@ import numpy as np
 from policy.envs import TASKS
 from policy.policies import TeacherPolicy
 from policy.rollout.episodes import make_env
-from policy.student.inputs import CPU_POINTS, student_cloud
+from policy.student.inputs import CPU_POINTS, DS_FACTOR, student_cloud
 from tactile.commands import shipped_data_dir
 
-FIRST_SEED = 1000  # clear of the student-evaluation seeds
-DOWNSAMPLE = 4
+FIRST_SEED = 1000  # clear of seeds 0-299, which `tars evaluate policy --seed` runs for the README
 
 
 def grasped_shares(task: str, episodes: int) -> np.ndarray:
@@ -40,17 +39,17 @@ def grasped_shares(task: str, episodes: int) -> np.ndarray:
         observation, _ = env.reset(seed=FIRST_SEED + episode)
         done = False
         while not done:
-            _, geoms = world.camera.points(world.data)
-            shares.append(np.mean(world.model.geom_bodyid[geoms] == world._grasped_body()) if len(geoms) else 0.0)
+            _, geoms = world.camera.points(world.data)  # a second cast of the step's camera, for its geoms
+            shares.append(np.mean(world.model.geom_bodyid[geoms] == world.grasped_body()) if len(geoms) else 0.0)
             observation, _, terminated, truncated, _ = env.step(teacher(observation))
             done = terminated or truncated
     env.close()
     return np.asarray(shares)
 
 
-def at_least_two(expected: np.ndarray) -> np.ndarray:
-    """P(N >= 2) for N ~ Poisson(expected), elementwise."""
-    return 1.0 - np.exp(-expected) * (1.0 + expected)
+def fewer_than_two(expected: np.ndarray) -> np.ndarray:
+    """P(N < 2) for N ~ Poisson(expected), elementwise."""
+    return np.exp(-expected) * (1.0 + expected)
 
 
 def main() -> None:
@@ -58,12 +57,13 @@ def main() -> None:
     parser.add_argument("--tasks", nargs="+", choices=sorted(TASKS), default=["Lift", "PickPlace", "PullDrawer", "OpenDoor"])
     parser.add_argument("--episodes", type=int, default=10)
     args = parser.parse_args()
-    full, sparse = student_cloud(CPU_POINTS), student_cloud(CPU_POINTS, DOWNSAMPLE)
+    full, sparse = student_cloud(CPU_POINTS), student_cloud(CPU_POINTS, DS_FACTOR)
     rows_full = full.num_points - full.num_tactile
     rows_sparse = sparse.num_points - sparse.num_tactile
-    print(f"camera rows: {rows_full} (full), {rows_sparse} (DS {DOWNSAMPLE}x); teacher episodes from seed {FIRST_SEED}")
+    print(common.machine_line())
+    print(f"camera rows: {rows_full} (full), {rows_sparse} (DS {DS_FACTOR}x); teacher episodes from seed {FIRST_SEED}")
     print("| task | steps | grasped body's share of the camera points, median (10th pct) "
-          f"| rows on it, full | rows on it, DS | steps with under 2 DS rows on it |")
+          "| rows on it, full | rows on it, DS | steps with under 2 DS rows on it |")
     print("|---|---|---|---|---|---|")
     for task in args.tasks:
         shares = grasped_shares(task, args.episodes)
@@ -71,7 +71,7 @@ def main() -> None:
         print(f"| {task} | {len(shares)} | {100 * np.median(shares):.1f}% ({100 * np.percentile(shares, 10):.1f}%) "
               f"| {np.median(shares) * rows_full:.1f} ({np.percentile(shares, 10) * rows_full:.1f}) "
               f"| {np.median(expected_sparse):.1f} ({np.percentile(expected_sparse, 10):.1f}) "
-              f"| {100 * np.mean(1.0 - at_least_two(expected_sparse)):.0f}% |", flush=True)
+              f"| {100 * np.mean(fewer_than_two(expected_sparse)):.0f}% |", flush=True)
 
 
 if __name__ == "__main__":

@@ -15,11 +15,12 @@ is recomputed two ways:
   cloud's affordance).
 
 Printed: the median and 90th percentile of the distance between each thinned action and the
-full one (the action is a normalised (5,) vector in [-1, 1]); the VTA's affordance on the kept
+full one (the action is a normalised (ACTION_DIM,) vector in [-1, 1], `policy.envs.control`); the VTA's affordance on the kept
 camera rows, thinned against full (mean absolute difference, correlation over all rows of all
 steps, share above 0.5); and, for a
 student with an auxiliary head, the x-y error of its object and goal estimates for each input
-(cm). A student without a VTA has no affordance to compare: its two DS rows coincide.
+(cm). A student without a VTA has no affordance to compare: it gets the DS row alone. Students that
+do not read the pads (`touch` False, the vision-only rows of the tables) are refused.
 """
 
 import argparse
@@ -48,24 +49,27 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     policy = StudentPolicy(args.policy)
+    if not policy.touch:
+        raise SystemExit(f"--policy: {args.policy} is a vision-only student; this bench thins the cloud it reads with touch")
     network, vta = policy.network, policy.vta
     auxiliary = bool(network.config.auxiliary_outputs)
     task = read_student_config(args.policy)["task"]
     mode, env_options = student_environment(args.policy)
     env = make_env(task, mode, **env_options)
     rng = np.random.default_rng(0)
-    variants = ("full", "DS", "DS, full-cloud affordance")
+    variants = ("full", "DS") if vta is None else ("full", "DS", "DS, full-cloud affordance")
     moved = {name: [] for name in variants[1:]}
     estimate_cm = {name: [] for name in variants}
     thinned_affordance, full_affordance = [], []  # per thinning, the kept camera rows'
 
     def forward(inputs: dict) -> tuple[np.ndarray, np.ndarray | None]:
+        """The student's action and, with an auxiliary head, its (AUXILIARY_DIM,) estimate."""
+        if not auxiliary:
+            return policy.act(inputs), None
         batch = {key: torch.as_tensor(np.asarray(value)[None]) for key, value in inputs.items()}
         with torch.no_grad():
             code = network.encoder(batch["points"].float(), batch["features"].float(), batch["mask"].bool())
-            action = network.mixture(code, batch["proprio"].float()).mode()[0].double().numpy()
-            estimate = network.auxiliary(code)[0].numpy() if auxiliary else None
-        return action, estimate
+        return policy.act(inputs), network.auxiliary(code)[0].numpy()
 
     def estimate_error(estimate: np.ndarray, target: np.ndarray) -> tuple[float, float]:
         error = (estimate - target) * POINT_SCALE * 100
@@ -88,7 +92,7 @@ def main() -> None:
                 kept = thinned["cloud_mask"].astype(bool)
                 own = None if vta is None else vta.predict(thinned)
                 kept_full = None if vta is None else affordance * kept
-                for name, chosen in (("DS", own), ("DS, full-cloud affordance", kept_full)):
+                for name, chosen in zip(variants[1:], (own, kept_full)):
                     ds_action, ds_estimate = forward(student_inputs(thinned, chosen, policy.modality_flags))
                     moved[name].append(np.linalg.norm(ds_action - action))
                     if auxiliary:

@@ -251,6 +251,10 @@ class TarsEnv(gym.Env):
 
     # --- physics and observation -------------------------------------------------------------
 
+    def grasped_body(self) -> int:
+        """Id of the body the pads must hold (the object, or the body carrying the handle)."""
+        return self._grasped_body()
+
     def pad_forces(self) -> np.ndarray:
         """(2,) N, normal force the contacts press into each pad (left, right)."""
         return np.array([max(0.0, -pad.wrench(self.data)[2]) for pad in self.pads])

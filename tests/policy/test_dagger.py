@@ -173,23 +173,41 @@ def test_a_share_of_each_batch_trains_on_the_ds_cloud():
 
 
 
-def test_ds_episodes_store_and_act_on_the_sparse_cloud(tmp_path):
-    from policy.student.inputs import DS_FACTOR, TACTILE_SLOTS, student_cloud
+def test_ds_episodes_store_and_act_on_the_sparse_cloud(tmp_path, monkeypatch):
+    import policy.student.inputs as inputs_module
+    from policy.student.inputs import DS_FACTOR, TACTILE_SLOTS, student_cloud, thinned_observation
+    from policy.student.student import StudentNetworkPolicy
 
-    def stored_masks(share, out):
-        config = StudentConfig(steps=40, eval_every=40, downsample_episodes=share, **TINY)
-        train_student("Lift", config, out, "scripted", progress=False)
-        return np.load(out / "checkpoint" / "buffer.npz")["mask"][:40].astype(bool)
-
-    full, sparse = stored_masks(0.0, tmp_path / "full"), stored_masks(1.0, tmp_path / "sparse")
-    camera = TINY["points"] - TACTILE_SLOTS
+    camera, per_pad = TINY["points"] - TACTILE_SLOTS, TACTILE_SLOTS // 2
     thin = student_cloud(TINY["points"], DS_FACTOR)
-    assert np.all(full[:, :camera].sum(1) == camera)  # the camera fills its rows in every full sample
-    assert np.all(sparse[:, :camera].sum(1) == thin.num_points - thin.num_tactile)  # 8 of 32, every sample
-    for pad in range(2):  # each pad keeps at most its sparse slots, and only rows it really had
-        rows = slice(camera + pad * TACTILE_SLOTS // 2, camera + (pad + 1) * TACTILE_SLOTS // 2)
-        assert np.all(sparse[:, rows].sum(1) <= thin.num_tactile // 2)
-    assert sparse[:, camera:].any()  # the scripted grasp touched, so some contacts were kept
+    # the thinning itself: a subset of the real rows, the sparse cloud's count in each segment
+    mask = np.ones(TINY["points"], np.int8)
+    mask[camera + 40:camera + per_pad] = 0  # pad 0 has 40 contacts, pad 1 all 64
+    kept = thinned_observation({"cloud_mask": mask}, DS_FACTOR, np.random.default_rng(0))["cloud_mask"].astype(bool)
+    assert not np.any(kept & ~mask.astype(bool))
+    assert [kept[:camera].sum(), kept[camera:camera + per_pad].sum(), kept[camera + per_pad:].sum()] == \
+        [thin.num_points - thin.num_tactile, thin.num_tactile // 2, thin.num_tactile // 2]
+
+    acted_on, thinned_calls = [], []
+    act = StudentNetworkPolicy.act
+    monkeypatch.setattr(StudentNetworkPolicy, "act", lambda self, x: acted_on.append(x["mask"].copy()) or act(self, x))
+    thinning = inputs_module.thinned_observation
+    monkeypatch.setattr(inputs_module, "thinned_observation",
+                        lambda *a: thinned_calls.append(1) or thinning(*a))
+
+    def run(share, out):  # beta 0 from the first step: the student acts on every collection step
+        acted_on.clear()
+        config = StudentConfig(steps=40, eval_every=40, beta_decay_steps=1, downsample_episodes=share, **TINY)
+        train_student("Lift", config, out, "scripted", progress=False)
+        stored = np.load(out / "checkpoint" / "buffer.npz")["mask"][:40].astype(bool)
+        return stored, np.array(acted_on[:39])  # the evaluation episode's acts come after
+
+    full, full_acts = run(0.0, tmp_path / "full")
+    assert not thinned_calls  # at 0 nothing is thinned (and no coin is thrown: runs draw as before)
+    sparse, sparse_acts = run(1.0, tmp_path / "sparse")
+    assert np.all(full[:, :camera].sum(1) == camera) and np.all(full_acts[:, :camera].sum(1) == camera)
+    assert np.all(sparse[:, :camera].sum(1) == thin.num_points - thin.num_tactile)  # 8 of 32 rows, stored
+    assert np.array_equal(sparse_acts, sparse[1:40])  # and acted on: step k acts on what it stored
     assert "downsample_episodes" not in StudentConfig().definition()  # old cells keep their keys
     with pytest.raises(ValueError, match="downsample_episodes"):
         StudentConfig(downsample_episodes=-0.1)
