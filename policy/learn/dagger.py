@@ -98,7 +98,8 @@ class StudentConfig:
             test's 4x sparser cloud (`policy.student.inputs.thinned_observation`; its VTA reads
             the sparse cloud too): it acts on it, and its inputs are stored so, with the
             teacher's labels as ever. DAgger then labels the states a DS student reaches, where
-            ``downsample_share`` only shows it sparse clouds of the full student's states. 0: off.
+            ``downsample_share`` only shows it sparse clouds of the full student's states. The
+            kept student is still chosen on the full cloud's evaluations. 0: off.
         ema_decay: the evaluated and kept student is an exponential moving average of the
             trained weights, each update moving it ``1 - ema_decay`` of the way (after update u,
             at most ``u / (u + 9)``, so the start fades). 0: off (the trained weights themselves).
