@@ -38,11 +38,25 @@ from tactile.files import atomic_directory, portable_path, write_json_atomic
 CELL_FORMAT = 1
 STUDENT_RECIPE = {"steps": 6_000, "beta_decay_steps": 3_000, "batch_size": 32, "eval_every": 1_500,
                   "eval_episodes": 20, "threads": 1}  # the 30-minute cell budget (README)
+# Table III's: the standalone recipe that first learnt Pick and Place (estimate the object and
+# the goal, then act on the estimate; 45/100 at 40,000 steps, docs/students.md), so that its
+# points of training can rank the methods, which the cell recipe cannot (every method 0-5%).
+LEARNING_CURVE_RECIPE = {"steps": 40_000, "beta": "tars", "update_every": 2, "buffer_size": 48_000,
+                         "batch_size": 32, "auxiliary_weight": 1.0, "auxiliary_input": True,
+                         "eval_every": 5_000, "eval_episodes": 20, "threads": 1}
 VTA_RECIPE = {"label": "hindsight", "steps": 1_500, "threads": 1}  # as the shipped VTAs
-# Measured on this 2-core machine with one other job running (README): for the estimate only.
-SECONDS_PER_DAGGER_STEP = 0.28
+# Measured on this 2-core machine with one other job running (README), for the estimate only:
+# the cell recipe's 0.28 s per DAgger step (one update per step) and the 40,000-step PickPlace
+# run's 0.154 s (one per two steps) split into collection and a batch-32 update.
+SECONDS_PER_COLLECTION_STEP = 0.03
+SECONDS_PER_UPDATE = 0.25
 SECONDS_PER_VTA = 600.0
 SECONDS_PER_EVALUATION_STEP = 0.012
+
+
+def recipe_settings(recipe: dict) -> tuple:
+    """A recipe's `StudentConfig` settings but its step count, as `Cell.student` holds them."""
+    return tuple(sorted((k, v) for k, v in recipe.items() if k != "steps"))
 
 
 @dataclass(frozen=True)
@@ -70,7 +84,7 @@ class Cell:
     object_name: str | None = None
     downsample: int = 1
     teacher: str = ""
-    student: tuple = tuple(sorted((k, v) for k, v in STUDENT_RECIPE.items() if k != "steps"))
+    student: tuple = recipe_settings(STUDENT_RECIPE)
     vta: tuple = tuple(sorted(VTA_RECIPE.items()))
 
     def __post_init__(self):
@@ -206,7 +220,8 @@ def estimate_seconds(cells, root) -> list[float]:
         folder = root / "students" / training
         if not (folder / "snapshots" / str(cell.steps)).is_dir():
             done = max(trained.get(training, 0), _student_steps(folder))
-            seconds += max(0, cell.steps - done) * SECONDS_PER_DAGGER_STEP
+            update_every = dict(cell.student).get("update_every", 1)
+            seconds += max(0, cell.steps - done) * (SECONDS_PER_COLLECTION_STEP + SECONDS_PER_UPDATE / update_every)
             trained[training] = max(done, cell.steps)
         vta = cell.vta_definition()
         if vta is not None and definition_hash(vta) not in vtas:

@@ -4,8 +4,9 @@
   points (DS).
 - Table II: Lift trained on the light bulb only, tested on it and on six other objects: TARS,
   vision + affordance and vision only (= PN+MLP without tactile points).
-- Table III: Pick and Place success at 25, 50, 75 and 100% of the training budget: vision
-  only, vision + affordance, vision + tactile (RS) and TARS.
+- Table III: Pick and Place success at 25, 50, 75 and 100% of the training budget of its own
+  recipe (`LEARNING_CURVE_RECIPE`, one that learns the task): TARS, vision only, vision +
+  affordance and vision + tactile (RS).
 
 An entry pools every training seed of its cell that has finished (seeds 0 to
 ``MAX_SEEDS - 1``): successes over all their episodes, with a 95% Wilson interval, and each
@@ -25,7 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from policy.experiments.cells import Cell, definition_hash, estimate_seconds, finished, run_cell
+from policy.experiments.cells import (LEARNING_CURVE_RECIPE, Cell, definition_hash, estimate_seconds, finished,
+                                      recipe_settings, run_cell)
 from policy.experiments.methods import get_method
 from tactile.files import save_figure_atomic, write_json_atomic, write_text_atomic
 
@@ -34,6 +36,7 @@ TABLES = (1, 2, 3)
 TASK_ORDER = ("Lift", "PickPlace", "PullDrawer", "OpenDoor")
 TABLE_2_OBJECTS = ("light_bulb", "apple", "can", "bottle", "pear", "duck", "egg")  # the first is the training object
 TABLE_3_FRACTIONS = (0.25, 0.5, 0.75, 1.0)
+TABLE_3_METHODS = ("tars", "vision", "vision-affordance", "rs")  # rows; equal runs start in this order
 MAX_SEEDS = 5  # training seeds a cell may have (the students' ``--seed`` range)
 TITLES = {1: "Table I: success rate per task", 2: "Table II: Lift, trained on the light bulb, tested on other objects",
           3: "Table III: Pick and Place success at points of training"}
@@ -52,7 +55,8 @@ def layout(table: int, seeds: int = 1, **cell_settings) -> list[dict]:
         return {"row": row, "column": column, "method": method,
                 "cells": [Cell(method=method, seed=seed, **merged) for seed in range(seeds)]}
 
-    budget = cell_settings.pop("steps", Cell.steps)
+    steps = cell_settings.pop("steps", None)
+    budget = Cell.steps if steps is None else steps
     entries = []
     if table == 1:
         for method in ("tars", "rs", "va", "pn-mlp"):
@@ -64,9 +68,11 @@ def layout(table: int, seeds: int = 1, **cell_settings) -> list[dict]:
                               object_name=None if name == TABLE_2_OBJECTS[0] else name)
                         for name in TABLE_2_OBJECTS]
     else:
-        for method in ("vision", "vision-affordance", "rs", "tars"):
+        budget = LEARNING_CURVE_RECIPE["steps"] if steps is None else steps
+        recipe = {"student": cell_settings.get("student", recipe_settings(LEARNING_CURVE_RECIPE))}
+        for method in TABLE_3_METHODS:
             label = "vision + tactile (RS)" if method == "rs" else get_method(method).label
-            entries += [entry(label, f"{round(100 * f)}%", method, task="PickPlace", steps=round(f * budget))
+            entries += [entry(label, f"{round(100 * f)}%", method, task="PickPlace", steps=round(f * budget), **recipe)
                         for f in TABLE_3_FRACTIONS]
     return entries
 

@@ -15,7 +15,8 @@ pytest.importorskip("mujoco")
 import torch  # noqa: E402
 
 from policy.experiments import methods  # noqa: E402
-from policy.experiments.cells import Cell, definition_hash, estimate_seconds, run_cell, snapshot_steps  # noqa: E402
+from policy.experiments.cells import (LEARNING_CURVE_RECIPE, Cell, definition_hash, estimate_seconds,  # noqa: E402
+                                      recipe_settings, run_cell, snapshot_steps)
 from policy.experiments.tables import (TABLE_3_FRACTIONS, TABLES, all_cells, cheapest_first, groups,  # noqa: E402
                                        layout, readme_markers, render_markdown, report_layout, restore_cells,
                                        update_readme, write_table)
@@ -120,8 +121,15 @@ def test_the_tables_lay_out_the_papers_cells():
     assert {c.object_name for c in all_cells(two)} == {None, "apple", "can", "bottle", "pear", "duck", "egg"}
     three = layout(3)
     tars = [e["cells"][0] for e in three if e["method"] == "tars"]
-    assert [c.steps for c in tars] == [round(f * Cell.steps) for f in TABLE_3_FRACTIONS]
+    assert [c.steps for c in tars] == [round(f * LEARNING_CURVE_RECIPE["steps"]) for f in TABLE_3_FRACTIONS]
     assert snapshot_steps(tars[-1], all_cells(three)) == [c.steps for c in tars]  # one run, four snapshots
+    config = tars[-1].student_config()  # Table III's own recipe, the one that learns Pick and Place
+    assert (config.auxiliary_weight, config.auxiliary_input, config.update_every, config.beta) == (1.0, True, 2, "tars")
+    assert {c.student for c in all_cells(three)} == {recipe_settings(LEARNING_CURVE_RECIPE)}
+    table_1_tars = next(e["cells"][0] for e in one if e["method"] == "tars" and e["column"] == "PickPlace")
+    assert table_1_tars.student_config().auxiliary_weight == 0.0  # Table I keeps the cell recipe: its own run
+    assert definition_hash(table_1_tars.training_definition()) != definition_hash(tars[0].training_definition())
+    assert layout(3, steps=8, **TINY)[0]["cells"][0].student == TINY_STUDENT  # a given recipe still wins
     with pytest.raises(ValueError, match="table"):
         layout(4)
     with pytest.raises(ValueError, match="seeds"):
@@ -153,19 +161,25 @@ def test_cells_train_once_share_their_student_and_are_cached(tmp_path):
     assert cheapest_first(groups([fresh, short, long_ds]), tmp_path) == [[short, long_ds], [fresh]]
 
 
+def first_entry(entries: list[dict], method: str) -> int:
+    """Index of ``method``'s first entry (Table III: its 25% column)."""
+    return next(i for i, entry in enumerate(entries) if entry["method"] == method)
+
+
 def test_a_fresh_cache_resumes_from_the_cells_the_json_records(tmp_path):
     entries = layout(3, steps=8, **TINY)
-    cell = entries[0]["cells"][0]  # vision only at 25%: 2 steps, no VTA
+    vision = first_entry(entries, "vision")
+    cell = entries[vision]["cells"][0]  # vision only at 25%: 2 steps, no VTA
     first = run_cell(cell, tmp_path / "old", all_cells(entries), progress=False)
     write_table(3, entries, tmp_path / "old", tmp_path / "results")
     fresh = tmp_path / "fresh"
     assert restore_cells(3, fresh, tmp_path / "results", steps=8, log=lambda _: None, **TINY) == 1
     assert json.loads((fresh / "cells" / f"{cell.key()}.json").read_text()) == first
     again = write_table(3, entries, fresh, tmp_path / "results")  # the JSON keeps the cell
-    assert again["entries"][0]["finished"] and again["entries"][0]["successes"] == first["successes"]
+    assert again["entries"][vision]["finished"] and again["entries"][vision]["successes"] == first["successes"]
     assert restore_cells(3, fresh, tmp_path / "results", steps=8, log=lambda _: None, **TINY) == 0  # nothing twice
-    # Tables share cells: RS at 100% of Table III is Table I's RS on PickPlace, so Table I takes
-    # it back from table3.json alone.
+    # Tables share cells: under one recipe (here the tiny one) RS at 100% of Table III is Table
+    # I's RS on PickPlace, so Table I takes it back from table3.json alone.
     rs = next(e for e in entries if e["method"] == "rs" and e["column"] == "100%")["cells"][0]
     assert rs.key() in {c.key() for c in all_cells(layout(1, steps=8, **TINY))}
     run_cell(rs, tmp_path / "old", all_cells(entries), progress=False)
@@ -176,12 +190,12 @@ def test_a_fresh_cache_resumes_from_the_cells_the_json_records(tmp_path):
     assert restore_cells(3, tmp_path / "other", tmp_path / "results", steps=40, log=lambda _: None, **TINY) == 0
     # A record whose definition no longer hashes to its key was edited: refused, loudly.
     payload = json.loads((tmp_path / "results" / "table3.json").read_text())
-    payload["entries"][0]["cells"][0]["definition"]["steps"] = 3
+    payload["entries"][vision]["cells"][0]["definition"]["steps"] = 3
     (tmp_path / "results" / "table3.json").write_text(json.dumps(payload))
     with pytest.raises(ValueError, match="edited"):
         restore_cells(3, tmp_path / "edited", tmp_path / "results", steps=8, log=lambda _: None, **TINY)
     # A record without its result, or a file that is not a table JSON, is named, not half-restored.
-    del payload["entries"][0]["cells"][0]["successes"]
+    del payload["entries"][vision]["cells"][0]["successes"]
     (tmp_path / "results" / "table3.json").write_text(json.dumps(payload))
     with pytest.raises(ValueError, match="table3.json.*lacks successes"):
         restore_cells(3, tmp_path / "partial", tmp_path / "results", steps=8, log=lambda _: None, **TINY)
@@ -193,22 +207,23 @@ def test_a_fresh_cache_resumes_from_the_cells_the_json_records(tmp_path):
 
 def test_an_entry_pools_every_finished_seed_whatever_seeds_a_run_asks(tmp_path):
     two = layout(3, seeds=2, steps=8, **TINY)
-    vision = two[0]["cells"]  # vision only at 25%: 2 steps, no VTA, seeds 0 and 1
+    index = first_entry(two, "vision")
+    vision = two[index]["cells"]  # vision only at 25%: 2 steps, no VTA, seeds 0 and 1
     rows = [run_cell(cell, tmp_path / "runs", all_cells(two), progress=False) for cell in vision]
     assert [row["cell"]["seed"] for row in rows] == [0, 1]
     payload = write_table(3, report_layout(3, steps=8, **TINY), tmp_path / "runs", tmp_path / "results")
-    entry = payload["entries"][0]
+    entry = payload["entries"][index]
     assert entry["finished"] and entry["keys"] == [cell.key() for cell in vision] and entry["seeds"] == [0, 1]
     assert entry["episodes"] == 4 and entry["successes"] == sum(row["successes"] for row in rows)
-    assert not payload["entries"][1]["finished"] and payload["entries"][1]["keys"] == []
-    assert ", n=4, 2 seeds) |" in render_markdown(payload).splitlines()[2]
+    assert not payload["entries"][index + 1]["finished"] and payload["entries"][index + 1]["keys"] == []
+    assert ", n=4, 2 seeds) |" in render_markdown(payload).splitlines()[2 + index // 4]
     # A fresh cache takes both seeds back from the JSON, though a plain run trains one.
     assert restore_cells(3, tmp_path / "fresh", tmp_path / "results", steps=8, log=lambda _: None, **TINY) == 2
     again = write_table(3, report_layout(3, steps=8, **TINY), tmp_path / "fresh", tmp_path / "results")
-    assert again["entries"][0]["successes"] == entry["successes"] and again["entries"][0]["episodes"] == 4
+    assert again["entries"][index]["successes"] == entry["successes"] and again["entries"][index]["episodes"] == 4
     # One seed alone reads as before, without a seed count.
     one = write_table(3, layout(3, steps=8, **TINY), tmp_path / "fresh", tmp_path / "other")
-    assert one["entries"][0]["episodes"] == 2 and ", n=2) |" in render_markdown(one).splitlines()[2]
+    assert one["entries"][index]["episodes"] == 2 and ", n=2) |" in render_markdown(one).splitlines()[2 + index // 4]
 
 
 def test_markdown_comes_from_the_json_and_replaces_only_its_section(tmp_path):
