@@ -56,7 +56,8 @@ def layout(table: int, seeds: int = 1, **cell_settings) -> list[dict]:
                 "cells": [Cell(method=method, seed=seed, **merged) for seed in range(seeds)]}
 
     steps = cell_settings.pop("steps", None)
-    budget = Cell.steps if steps is None else steps
+    default_budget = LEARNING_CURVE_RECIPE["steps"] if table == 3 else Cell.steps
+    budget = default_budget if steps is None else steps
     entries = []
     if table == 1:
         for method in ("tars", "rs", "va", "pn-mlp"):
@@ -68,7 +69,6 @@ def layout(table: int, seeds: int = 1, **cell_settings) -> list[dict]:
                               object_name=None if name == TABLE_2_OBJECTS[0] else name)
                         for name in TABLE_2_OBJECTS]
     else:
-        budget = LEARNING_CURVE_RECIPE["steps"] if steps is None else steps
         recipe = {"student": cell_settings.get("student", recipe_settings(LEARNING_CURVE_RECIPE))}
         for method in TABLE_3_METHODS:
             label = "vision + tactile (RS)" if method == "rs" else get_method(method).label
