@@ -51,7 +51,7 @@ def run_train_teacher(args: argparse.Namespace) -> int:
 
 
 def add_evaluate_policy_arguments(parser: argparse.ArgumentParser) -> None:
-    """``tars evaluate policy --task T --policy PATH|scripted --episodes N --seed S --out DIR``."""
+    """``tars evaluate policy --task T --policy PATH|scripted --episodes N --seed S [--out DIR]``."""
     parser.add_argument("--task", choices=_task_choices(), required=True, help="which TARS task")
     parser.add_argument("--policy", required=True,
                         help="'scripted' (the task's scripted controller), a teacher folder or zip, or a student folder")
@@ -59,7 +59,7 @@ def add_evaluate_policy_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0,
                         help="first episode seed; episodes use seed, seed+1, ... (evaluation seeds lie below "
                              "10,000,000: training uses the blocks above, see policy.seeds)")
-    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--out", type=Path, default=None, help="output folder (default: out/evaluations/TASK)")
     parser.add_argument("--sample", action="store_true",
                         help="sample actions (a teacher's Gaussian, a student's mixture) instead of acting "
                              "deterministically (a student: its most likely component's mean)")
@@ -90,7 +90,8 @@ def run_evaluate_policy(args: argparse.Namespace) -> int:
                       tactile_source=args.tactile_source, object_name=args.object,
                       gelsight_model=args.gelsight_model)
     summary, episodes = evaluate(args.task, spec, args.episodes, args.seed, ray_address=args.ray)
-    written = write_evaluation(args.out, summary, episodes, command=command_line())
+    out = args.out or Path("out/evaluations") / args.task
+    written = write_evaluation(out, summary, episodes, command=command_line())
     print(markdown_table(summary), end="")
     for path in written:
         print(f"wrote {path}")

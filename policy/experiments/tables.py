@@ -149,26 +149,30 @@ def run_table(table: int, root, results, seeds: int = 1, tasks=None, ray_address
 
 
 def _run_on_ray(todo: list[Cell], cells: list[Cell], root, address: str, write) -> None:
-    """VTAs first (one task each), then one task per group of cells sharing a student, the
-    cheapest queued first; ``root`` must be a folder every worker sees (a shared file system)."""
+    """One task per VTA and one per group of cells sharing a student, queued cheapest first; a
+    group that needs a VTA waits for that VTA's task only, so the others start at once. ``root``
+    must be a folder every worker sees (a shared file system)."""
     import ray
 
     from policy.experiments.cells import cell_vta
     from policy.ray_cluster import join_ray
 
     join_ray(address)
-    vta_jobs, seen = [], set()
+    train_vta = ray.remote(num_cpus=1)(cell_vta)
+    vtas = {}  # VTA definition hash -> its task's result
     for cell in todo:
         definition = cell.vta_definition()
-        if definition is not None and definition_hash(definition) not in seen:
-            seen.add(definition_hash(definition))
-            vta_jobs.append(ray.remote(num_cpus=1)(cell_vta).remote(cell, Path(root), False))
-    ray.get(vta_jobs)
+        if definition is not None and definition_hash(definition) not in vtas:
+            vtas[definition_hash(definition)] = train_vta.remote(cell, Path(root), False)
 
-    def finish(group):
+    @ray.remote(num_cpus=1)
+    def finish(group, *vta_ready):  # Ray runs it once every argument's task has finished
         return [run_cell(cell, root, cells, progress=False) for cell in group]
 
-    pending = [ray.remote(num_cpus=1)(finish).remote(group) for group in cheapest_first(groups(todo), root)]
+    pending = []
+    for group in cheapest_first(groups(todo), root):
+        definition = group[0].vta_definition()  # a group shares its training, so its VTA
+        pending.append(finish.remote(group, *([] if definition is None else [vtas[definition_hash(definition)]])))
     while pending:
         done, pending = ray.wait(pending)
         ray.get(done)

@@ -3,6 +3,7 @@ runs and snapshots, the cache, and the shipped table JSON checked against today'
 and the README."""
 
 import json
+import shlex
 import zipfile
 from dataclasses import replace
 from pathlib import Path
@@ -14,12 +15,13 @@ pytest.importorskip("mujoco")
 
 import torch  # noqa: E402
 
+from policy.cli import main  # noqa: E402
 from policy.experiments import methods  # noqa: E402
 from policy.experiments.cells import (LEARNING_CURVE_RECIPE, Cell, definition_hash, estimate_seconds,  # noqa: E402
                                       recipe_settings, run_cell, snapshot_steps)
-from policy.experiments.tables import (TABLE_3_FRACTIONS, TABLES, all_cells, cheapest_first, groups,  # noqa: E402
-                                       layout, readme_markers, render_markdown, report_layout, restore_cells,
-                                       update_readme, write_table)
+from policy.experiments.tables import (TABLE_3_FRACTIONS, TABLES, _run_on_ray, all_cells,  # noqa: E402
+                                       cheapest_first, groups, layout, readme_markers, render_markdown,
+                                       report_layout, restore_cells, update_readme, write_table)
 from policy.networks.vtp import VTPConfig, VTPNetwork  # noqa: E402
 from policy.student.inputs import PROPRIO_DIM  # noqa: E402
 from policy.student.student import StudentNetworkPolicy  # noqa: E402
@@ -136,7 +138,8 @@ def test_the_tables_lay_out_the_papers_cells():
         layout(1, seeds=0)
 
 
-def test_cells_train_once_share_their_student_and_are_cached(tmp_path):
+def test_cells_train_once_share_their_student_and_are_cached(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # where the commands a cell records run from
     short = Cell("tars", "Lift", steps=10, **TINY)
     long_ds = Cell("tars", "Lift", steps=20, downsample=4, **TINY)
     cells = [short, long_ds]
@@ -147,6 +150,9 @@ def test_cells_train_once_share_their_student_and_are_cached(tmp_path):
     assert first["training"]["student_steps"] == 10 and "--vta" in first["training"]["command"]
     low, high = first["success_interval_95"]
     assert low <= first["success_rate"] <= high
+    assert main(shlex.split(first["evaluation_command"])[1:]) == 0  # the command recorded gives the result
+    again = json.loads((tmp_path / "out" / "evaluations" / "Lift" / "evaluation.json").read_text())
+    assert (again["successes"], again["mean_length"]) == (first["successes"], first["mean_length"])
     second = run_cell(long_ds, tmp_path, cells, progress=False)
     assert second["training"]["student_steps"] == 20  # resumed the shared run from 10 steps
     runs = list((tmp_path / "students").iterdir())
@@ -203,6 +209,31 @@ def test_a_fresh_cache_resumes_from_the_cells_the_json_records(tmp_path):
     (tmp_path / "results" / "table3.json").write_text("{")
     with pytest.raises(ValueError, match="table3.json: not a table JSON"):
         restore_cells(3, tmp_path / "broken", tmp_path / "results", steps=8, log=lambda _: None, **TINY)
+
+
+def test_on_ray_the_cells_match_an_in_process_run(tmp_path):
+    """Two groups, one needing a VTA (its task waits for the VTA's) and one not: the workers
+    train and evaluate exactly what one process does, seed for seed."""
+    ray = pytest.importorskip("ray")
+    entries = layout(3, steps=8, **TINY)
+    cells = all_cells(entries)
+    chosen = [entries[first_entry(entries, method)]["cells"][0] for method in ("vision-affordance", "rs")]
+    local = [run_cell(cell, tmp_path / "local", cells, progress=False) for cell in chosen]
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    try:
+        _run_on_ray(chosen, cells, tmp_path / "ray", "local", write=lambda: None)
+    finally:
+        ray.shutdown()
+    assert len(list((tmp_path / "ray" / "vta").iterdir())) == 1
+    for cell, here in zip(chosen, local):
+        there = json.loads((tmp_path / "ray" / "cells" / f"{cell.key()}.json").read_text())
+        assert (there["successes"], there["mean_length"]) == (here["successes"], here["mean_length"])
+        weights = [torch.load(Path(root) / "students" / definition_hash(cell.training_definition()) / "snapshots"
+                              / str(cell.steps) / "student.pt", weights_only=True)
+                   for root in (tmp_path / "local", tmp_path / "ray")]
+        assert weights[0].keys() == weights[1].keys()
+        for name in weights[0]:
+            torch.testing.assert_close(weights[0][name], weights[1][name], rtol=0, atol=0)
 
 
 def test_an_entry_pools_every_finished_seed_whatever_seeds_a_run_asks(tmp_path):
