@@ -56,7 +56,8 @@ def layout(table: int, seeds: int = 1, **cell_settings) -> list[dict]:
                 "cells": [Cell(method=method, seed=seed, **merged) for seed in range(seeds)]}
 
     steps = cell_settings.pop("steps", None)
-    budget = Cell.steps if steps is None else steps
+    default_budget = LEARNING_CURVE_RECIPE["steps"] if table == 3 else Cell.steps
+    budget = default_budget if steps is None else steps
     entries = []
     if table == 1:
         for method in ("tars", "rs", "va", "pn-mlp"):
@@ -68,7 +69,6 @@ def layout(table: int, seeds: int = 1, **cell_settings) -> list[dict]:
                               object_name=None if name == TABLE_2_OBJECTS[0] else name)
                         for name in TABLE_2_OBJECTS]
     else:
-        budget = LEARNING_CURVE_RECIPE["steps"] if steps is None else steps
         recipe = {"student": cell_settings.get("student", recipe_settings(LEARNING_CURVE_RECIPE))}
         for method in TABLE_3_METHODS:
             label = "vision + tactile (RS)" if method == "rs" else get_method(method).label
@@ -149,26 +149,30 @@ def run_table(table: int, root, results, seeds: int = 1, tasks=None, ray_address
 
 
 def _run_on_ray(todo: list[Cell], cells: list[Cell], root, address: str, write) -> None:
-    """VTAs first (one task each), then one task per group of cells sharing a student, the
-    cheapest queued first; ``root`` must be a folder every worker sees (a shared file system)."""
+    """One task per VTA and one per group of cells sharing a student, queued cheapest first; a
+    group that needs a VTA waits for that VTA's task only, so the others start at once. ``root``
+    must be a folder every worker sees (a shared file system)."""
     import ray
 
     from policy.experiments.cells import cell_vta
     from policy.ray_cluster import join_ray
 
     join_ray(address)
-    vta_jobs, seen = [], set()
+    train_vta = ray.remote(num_cpus=1)(cell_vta)
+    vtas = {}  # VTA definition hash -> its task's result
     for cell in todo:
         definition = cell.vta_definition()
-        if definition is not None and definition_hash(definition) not in seen:
-            seen.add(definition_hash(definition))
-            vta_jobs.append(ray.remote(num_cpus=1)(cell_vta).remote(cell, Path(root), False))
-    ray.get(vta_jobs)
+        if definition is not None and definition_hash(definition) not in vtas:
+            vtas[definition_hash(definition)] = train_vta.remote(cell, Path(root), False)
 
-    def finish(group):
+    @ray.remote(num_cpus=1)
+    def finish(group, *vta_ready):  # Ray runs it once every argument's task has finished
         return [run_cell(cell, root, cells, progress=False) for cell in group]
 
-    pending = [ray.remote(num_cpus=1)(finish).remote(group) for group in cheapest_first(groups(todo), root)]
+    pending = []
+    for group in cheapest_first(groups(todo), root):
+        definition = group[0].vta_definition()  # a group shares its training, so its VTA
+        pending.append(finish.remote(group, *([] if definition is None else [vtas[definition_hash(definition)]])))
     while pending:
         done, pending = ray.wait(pending)
         ray.get(done)
