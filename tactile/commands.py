@@ -1,4 +1,4 @@
-"""Helpers every ``tars`` command shares: the command line it records, where shipped data
+"""Helpers every ``tars`` command shares: the command line and library versions it records, where shipped data
 lives, where outputs go by default, the checks of an output path made before the work starts,
 SIGTERM as an interruption, and command-line options made from a config dataclass.
 
@@ -102,6 +102,25 @@ def command_line() -> str:
     if sys.argv and (sys.argv[0].endswith("tars") or Path(sys.argv[0]).resolve() == TARS_MODULE):
         return shlex.join(["tars", *sys.argv[1:]])
     return shlex.join(sys.argv)
+
+
+RECORDED_LIBRARIES = ("mujoco", "torch", "numpy", "scipy", "gymnasium", "stable-baselines3")
+
+
+def library_versions() -> dict[str, str | None]:
+    """Python's and the installed versions of the libraries that shape a training run or an
+    evaluation (None for one not installed): what a record carries so that two runs of one
+    command can be told apart by their environment."""
+    import platform
+    from importlib import metadata
+
+    versions = {"python": platform.python_version()}
+    for name in RECORDED_LIBRARIES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return versions
 
 
 def shipped_data_dir() -> Path:

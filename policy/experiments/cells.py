@@ -13,7 +13,11 @@ test). Its work splits into runs that other cells share:
 Every run resumes where it stopped (the trainers' own checkpoints), and a finished cell is a
 ``cells/<hash>.json`` that is never recomputed; the hash covers the whole definition (method,
 settings, teacher weights, evaluation), so changing any of them makes a new cell rather than
-reusing a stale one.
+reusing a stale one. A cell records the library versions that trained its student (from the
+snapshot's ``training.json``) and those that evaluated it (`tactile.commands.library_versions`):
+they are not in the hash, but they tell two runs of one definition apart (two Table III rows
+rerun in a rebuilt environment differed from their first runs, and no versions were on record
+to say why).
 
 Folder (``root``, default ``out/tables``)::
 
@@ -33,6 +37,7 @@ from pathlib import Path
 
 from policy.experiments.methods import get_method
 from policy.learn.resume import teacher_weights, weights_digest
+from tactile.commands import library_versions
 from tactile.files import atomic_directory, portable_path, write_json_atomic
 
 CELL_FORMAT = 1
@@ -311,13 +316,13 @@ def _student(cell: Cell, root: Path, vta_folder: Path | None, snapshots: list[in
                               progress=progress)
         _snapshot(folder / "run", folder / "snapshots" / str(steps),
                   {"steps": state["steps"], "wall_s": round(state["wall_s"], 1), "best": state["best"],
-                   "command": command})
+                   "command": command, "libraries": library_versions()})
         write_json_atomic(folder / "progress.json", {"steps": state["steps"]})
         if steps >= cell.steps:
             break
     info = json.loads((snapshot / "training.json").read_text())
     return snapshot, {"student_steps": info["steps"], "student_wall_s": info["wall_s"], "command": info["command"],
-                      "student": portable_path(snapshot)}
+                      "student": portable_path(snapshot), "libraries": info.get("libraries")}  # None: an older snapshot
 
 
 def _student_command(cell: Cell, config, vta_folder: Path | None, out: Path) -> str:
@@ -361,4 +366,4 @@ def _evaluate(cell: Cell, student: Path, ray_address: str | None, progress: bool
         command += f" --object {cell.object_name}"
     return {"successes": summary["successes"], "episodes": summary["episodes"], "success_rate": summary["success_rate"],
             "success_interval_95": summary["success_interval_95"], "mean_length": summary["mean_length"],
-            "evaluation_command": command}
+            "evaluation_command": command, "evaluation_libraries": library_versions()}
