@@ -1,6 +1,7 @@
-"""Helpers every ``tars`` command shares: the command line and library versions it records, where shipped data
-lives, where outputs go by default, the checks of an output path made before the work starts,
-SIGTERM as an interruption, and command-line options made from a config dataclass.
+"""Helpers every ``tars`` command shares: the command line and library versions it records,
+where shipped data lives, where outputs go by default, the checks of an output path made before
+the work starts, SIGTERM as an interruption, and command-line options made from a config
+dataclass.
 
 A frozen config dataclass is the single source of a setting's default and meaning:
 `add_config_arguments` turns its fields into ``argparse`` options (defaults from the

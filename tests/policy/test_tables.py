@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("mujoco")
+mujoco = pytest.importorskip("mujoco")
 
 import torch  # noqa: E402
 
@@ -148,7 +148,7 @@ def test_cells_train_once_share_their_student_and_are_cached(tmp_path, monkeypat
     first = run_cell(short, tmp_path, cells, progress=False)
     assert first["episodes"] == 2 and 0 <= first["successes"] <= 2 and first["key"] == short.key()
     assert first["training"]["student_steps"] == 10 and "--vta" in first["training"]["command"]
-    import mujoco  # the environment that trained and evaluated the cell is on its record
+    # The environment that trained and evaluated the cell is on its record.
     assert first["training"]["libraries"]["mujoco"] == first["evaluation_libraries"]["mujoco"] == mujoco.__version__
     assert first["evaluation_libraries"]["torch"] == torch.__version__
     low, high = first["success_interval_95"]
