@@ -208,7 +208,10 @@ def test_a_signal_to_a_real_process_ends_with_one_line(gelsight_dataset, tmp_pat
     earlier = snapshot(out)
     process = subprocess.Popen([sys.executable, "-m", "policy.cli", "simulate", "gelsight", "--samples", "400",
                                 "--seed", "1", "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)
+                               stderr=subprocess.PIPE, text=True,
+                               # as from a terminal, also when this run inherited SIGINT ignored (a
+                               # background shell's children do)
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     started = process.stderr.readline()  # the progress bar's first line: the presses are under way
     assert started.startswith("presses:"), started
     time.sleep(0.5)

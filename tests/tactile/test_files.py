@@ -129,10 +129,16 @@ def test_signals_wait_for_a_commit_to_finish():
     import os
     import signal
 
-    order = []
-    with pytest.raises(KeyboardInterrupt):
-        with files.deferred_signals():
-            os.kill(os.getpid(), signal.SIGINT)
-            order.append("commit finished")
-    assert order == ["commit finished"]
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    # Python's own Ctrl-C handler, also when this run inherited SIGINT ignored (a background
+    # shell's children do); the inherited one is put back at the end.
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        order = []
+        with pytest.raises(KeyboardInterrupt):
+            with files.deferred_signals():
+                os.kill(os.getpid(), signal.SIGINT)
+                order.append("commit finished")
+        assert order == ["commit finished"]
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, inherited)
