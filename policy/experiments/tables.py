@@ -159,20 +159,21 @@ def _run_on_ray(todo: list[Cell], cells: list[Cell], root, address: str, write) 
 
     join_ray(address)
     train_vta = ray.remote(num_cpus=1)(cell_vta)
-    vtas = {}  # VTA definition hash -> its task's result
-    for cell in todo:
-        definition = cell.vta_definition()
-        if definition is not None and definition_hash(definition) not in vtas:
-            vtas[definition_hash(definition)] = train_vta.remote(cell, Path(root), False)
 
     @ray.remote(num_cpus=1)
     def finish(group, *vta_ready):  # Ray runs it once every argument's task has finished
         return [run_cell(cell, root, cells, progress=False) for cell in group]
 
-    pending = []
+    vtas, pending = {}, []  # VTA definition hash -> its task; the groups' tasks
     for group in cheapest_first(groups(todo), root):
         definition = group[0].vta_definition()  # a group shares its training, so its VTA
-        pending.append(finish.remote(group, *([] if definition is None else [vtas[definition_hash(definition)]])))
+        needs = []
+        if definition is not None:
+            key = definition_hash(definition)
+            if key not in vtas:
+                vtas[key] = train_vta.remote(group[0], Path(root), False)
+            needs = [vtas[key]]
+        pending.append(finish.remote(group, *needs))
     while pending:
         done, pending = ray.wait(pending)
         ray.get(done)
