@@ -110,7 +110,8 @@ def run_simulated(out: Path, data: Path, membrane: str = "linear", rest_height_r
     fitting, held_out = simulated_split(data / "recordings")
     print(f"2. Simulated soft bubble: calibrating on {len(fitting)} presses ({CALIBRATION_ROWS} of each), "
           f"estimating {len(held_out)} others")
-    front_end = FrontEndConfig(flow=FlowConfig(scale=1.0))  # the shipped recordings are 160 x 120
+    # The shipped recordings are 160 x 120: the flow runs at their size, refined to their own pixels.
+    front_end = FrontEndConfig(flow=FlowConfig(scale=1.0, full_resolution=True))
     sources = []
     for directory in fitting:
         recording = open_recording(directory)

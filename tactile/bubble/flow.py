@@ -19,17 +19,26 @@ class FlowConfig:
             flows are returned in full-resolution pixels.
         preset: OpenCV DIS preset, one of ``PRESETS`` (speed against accuracy).
         warm_start: start each frame's flow from the previous frame's (a video stream).
+        full_resolution: refine the flow down to the (scaled) image's own pixels. OpenCV's presets
+            stop one or two octaves above them ("medium" at half resolution), which on a small
+            contact averages the moving membrane with the still one around it: on the simulated
+            160 x 120 presses the flow then reads contact motion at about half its size
+            (``bench/bubble_flow_accuracy.py``). It costs about three times the flow's time.
     """
 
     scale: float = 0.5
     preset: str = "medium"
     warm_start: bool = True
+    full_resolution: bool = False
 
     def __post_init__(self):
         if not 0.1 <= self.scale <= 1.0:
             raise ValueError(f"flow scale: expected a factor in [0.1, 1], got {self.scale!r}")
         if self.preset not in PRESETS:
             raise ValueError(f"flow preset: expected one of {PRESETS}, got {self.preset!r}")
+        for name in ("warm_start", "full_resolution"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"flow {name}: expected true or false, got {getattr(self, name)!r}")
 
 
 def to_gray(color: np.ndarray, scale: float) -> np.ndarray:
@@ -59,6 +68,8 @@ class DenseFlow:
         preset = {"ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST, "fast": cv2.DISOPTICAL_FLOW_PRESET_FAST,
                   "medium": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM}[config.preset]
         self._dis = cv2.DISOpticalFlow_create(preset)
+        if config.full_resolution:
+            self._dis.setFinestScale(0)
         self._previous: np.ndarray | None = None
 
     def reset(self) -> None:

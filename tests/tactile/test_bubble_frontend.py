@@ -75,6 +75,37 @@ def test_recovers_a_known_in_plane_displacement(holes):
     assert np.median(error) < 0.05e-3 and error.max() < 0.15e-3
 
 
+def test_full_resolution_flow_reads_a_small_contact_at_its_size():
+    """A 2 px slide of a patch 6 px across (a sphere's contact on the 160 x 120 simulated images):
+    the medium preset stops at half resolution and reads it at about half its size; refined down
+    to the image's own pixels the flow reads most of it."""
+    rng = np.random.default_rng(3)
+    reference = texture(rng)
+    u, v = np.meshgrid(np.arange(W, dtype=np.float32), np.arange(H, dtype=np.float32))
+    slide = 2.0 * np.exp(-((u - W / 2) ** 2 + (v - H / 2) ** 2) / (2 * 6.0 ** 2))  # px along x
+    moved = cv2.remap(reference, u - slide, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+    inside = slide > 1.0
+    pixels = np.column_stack([u[inside], v[inside]])
+
+    def gain(config):
+        flow = DenseFlow(reference, config)
+        read = flow.sample(flow(moved), pixels)[:, 0]
+        return float(read @ slide[inside] / (slide[inside] @ slide[inside]))
+
+    preset, full = gain(FlowConfig(scale=1.0)), gain(FlowConfig(scale=1.0, full_resolution=True))
+    assert preset < 0.65
+    assert full > 0.8 and full > preset + 0.2
+
+
+def test_flow_settings_of_older_files_still_load():
+    from tactile.bubble import FrontEndConfig
+
+    config = FrontEndConfig.from_dict({"flow": {"scale": 1.0, "preset": "medium", "warm_start": True}})
+    assert config.flow.full_resolution is False
+    with pytest.raises(ValueError, match="front_end.flow: flow full_resolution: expected true or false, got 'yes'"):
+        FrontEndConfig.from_dict({"flow": {"full_resolution": "yes"}})
+
+
 def test_outlier_vertex_is_rejected():
     rng = np.random.default_rng(1)
     reference = texture(rng)
@@ -107,7 +138,8 @@ def test_zero_force_fill_leaves_hidden_vertices_unloaded():
 
 @pytest.mark.skipif(not (SIM_RECORDING / "ground_truth.npz").is_file() or not SIM_SENSOR.is_file(),
                     reason="the shipped simulated recordings (data/recordings/sim-*) are not in this checkout")
-def test_front_end_recovers_simulated_displacements():
+@pytest.mark.parametrize("full_resolution, bound", [(False, 0.10), (True, 0.065)])
+def test_front_end_recovers_simulated_displacements(full_resolution, bound):
     from tactile.sim.bubble_recording import read_ground_truth
 
     description = load_sensor(SIM_SENSOR)
@@ -116,7 +148,8 @@ def test_front_end_recovers_simulated_displacements():
     from tactile.bubble import FrontEndConfig
 
     sensor = BubbleSensor.from_recording(recording, description, reference_frames=(0,),
-                                         config=FrontEndConfig(flow=FlowConfig(scale=1.0)))
+                                         config=FrontEndConfig(flow=FlowConfig(scale=1.0,
+                                                                               full_resolution=full_resolution)))
     # The ground truth's displacements interpolated at the fitted mesh's vertices.
     reference = truth.reference_vertices
     peak = int(np.argmax(np.abs(truth.displacements).max(axis=(1, 2))))
@@ -131,9 +164,10 @@ def test_front_end_recovers_simulated_displacements():
     scale = np.linalg.norm(expected[seen], axis=1).max()
     assert seen.sum() > 0.5 * sensor.model.interior.sum()
     assert scale > 1e-3  # the press moves the membrane by millimetres
-    # Measured on sim-sphere-0 at 160x120 px: RMS error 0.34 mm at a 5.9 mm peak (6 %); the
-    # bound leaves room for the interpolation of the simulator's mesh onto the fitted one.
-    assert np.sqrt(np.mean(error**2)) < 0.10 * scale, (np.sqrt(np.mean(error**2)), scale)
+    # Measured on sim-sphere-0 at 160x120 px: RMS error 0.34 mm at a 5.9 mm peak (5.8 %) with the
+    # preset's half-resolution flow, 0.29 mm (5.0 %) refined to full resolution; the bounds leave
+    # room for the interpolation of the simulator's mesh onto the fitted one.
+    assert np.sqrt(np.mean(error**2)) < bound * scale, (np.sqrt(np.mean(error**2)), scale)
 
 
 # Bad input: a tiny synthetic recording in the punyo-press layout.
