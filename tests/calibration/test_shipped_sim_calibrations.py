@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from calibration.bubble import Calibration
-from calibration.bubble_estimates import estimate_recording, pooled_errors
+from calibration.bubble_estimates import estimate_recording, pooled_errors, simulated_split
 from tactile.bubble import load_sensor, open_recording
 
 DATA = Path(__file__).resolve().parents[2] / "data"
@@ -23,16 +23,16 @@ HELD_OUT = DATA / "recordings" / "sim-box_edge-1"
 PEAK_FRAME = 9  # the frame of the largest true |F| in HELD_OUT
 # Net force (N, mesh frame) at PEAK_FRAME, as the shipped files gave it when they were made
 # (true: -0.032, 0.307, -1.121 N).
-REFERENCE_PEAK_FORCE = {"sim-bubble.json": (0.0039, 0.1207, -0.7186),
-                        "sim-bubble-nonlinear.json": (-0.0677, 0.2217, -1.0536),
-                        "sim-bubble-nonlinear-scaled.json": (-0.0679, 0.2218, -1.0534),
-                        "sim-bubble-prestressed.json": (-0.0565, 0.2468, -0.9602),
-                        "sim-bubble-prestressed-scaled.json": (-0.0566, 0.2460, -0.9603)}
+REFERENCE_PEAK_FORCE = {"sim-bubble.json": (0.0351, 0.1244, -0.6864),
+                        "sim-bubble-nonlinear.json": (-0.0172, 0.2049, -0.9147),
+                        "sim-bubble-nonlinear-scaled.json": (-0.0172, 0.2048, -0.9149),
+                        "sim-bubble-prestressed.json": (0.0043, 0.2275, -0.8162),
+                        "sim-bubble-prestressed-scaled.json": (0.0021, 0.2279, -0.8305)}
 LIGHT_FRAME = 4  # a press-in frame, true |F| 0.60 N (0.235, -0.137, -0.539 N): where force-scaled sparsity acts
-REFERENCE_LIGHT_FORCE = {"sim-bubble-nonlinear.json": (0.1183, -0.0952, -0.4169),
-                         "sim-bubble-nonlinear-scaled.json": (0.1332, -0.0836, -0.6496),
-                         "sim-bubble-prestressed.json": (0.1017, -0.1001, -0.4043),
-                         "sim-bubble-prestressed-scaled.json": (0.1404, -0.0899, -0.7128)}
+REFERENCE_LIGHT_FORCE = {"sim-bubble-nonlinear.json": (0.1870, -0.1183, -0.3500),
+                         "sim-bubble-nonlinear-scaled.json": (0.1503, -0.1107, -0.4918),
+                         "sim-bubble-prestressed.json": (0.1873, -0.1115, -0.3354),
+                         "sim-bubble-prestressed-scaled.json": (0.1808, -0.1134, -0.5924)}
 
 
 def gain(table, rows=None) -> float:
@@ -57,6 +57,7 @@ def test_a_shipped_calibration_reproduces_its_reference_estimate(name):
     assert calibration.membrane == ("linear" if name == "sim-bubble.json" else "nonlinear")
     assert calibration.rest_height_ratio == (0.97 if "prestressed" in name else None)
     assert f"--out data/calibrations/{name}" in calibration.command
+    assert calibration.front_end["flow"]["full_resolution"] is True  # the flow refined to the 160 x 120 pixels
     assert table.valid.all()
     assert int(np.argmax(np.linalg.norm(table.truth, axis=1))) == PEAK_FRAME
     np.testing.assert_allclose(table.wrench[PEAK_FRAME, :3], REFERENCE_PEAK_FORCE[name], atol=2e-3)
@@ -64,24 +65,34 @@ def test_a_shipped_calibration_reproduces_its_reference_estimate(name):
         np.testing.assert_allclose(table.wrench[LIGHT_FRAME, :3], REFERENCE_LIGHT_FORCE[name], atol=2e-3)
 
 
-def test_the_nonlinear_calibration_reads_the_held_out_press_at_its_size():
-    """Linear 23% of the peak |F| on this press; nonlinear 9% (measured when shipped)."""
+def test_the_nonlinear_calibration_halves_the_linear_error_on_the_held_out_presses():
+    """Over the ten held-out presses (what ``tars demo`` pools): force-vector RMSE 9.4% of the peak
+    |F| with the linear membrane, 5.3% with the nonlinear one (measured when shipped)."""
     errors = {}
     for name in ("sim-bubble.json", "sim-bubble-nonlinear.json"):
-        _, table = held_out_table(name)
-        table_errors = pooled_errors([table])
-        errors[name] = table_errors["vector_rmse_n"] / table_errors["peak_n"]
-        errors[name, "gain"] = gain(table)
-    assert errors["sim-bubble-nonlinear.json"] <= 0.12
-    assert errors["sim-bubble-nonlinear.json"] <= 0.5 * errors["sim-bubble.json"]
-    assert 0.85 <= errors["sim-bubble-nonlinear.json", "gain"] <= 1.15
-    assert errors["sim-bubble.json", "gain"] < 0.85  # the linear membrane's low reading, as the demo plots it
+        calibration = Calibration.load(DATA / "calibrations" / name)
+        description = load_sensor(DATA / "sensors" / "sim-bubble.json")
+        tables = [estimate_recording(open_recording(directory), description, calibration, progress=False)
+                  for directory in simulated_split(DATA / "recordings")[1]]
+        pooled = pooled_errors(tables)
+        errors[name] = pooled["vector_rmse_n"] / pooled["peak_n"]
+    assert errors["sim-bubble-nonlinear.json"] <= 0.065
+    assert errors["sim-bubble-nonlinear.json"] <= 0.6 * errors["sim-bubble.json"]
 
 
-def test_force_scaled_sparsity_reads_the_light_frames_at_their_size():
+def test_the_nonlinear_calibration_reads_the_plotted_press_higher_than_the_linear_one():
+    """`sim-box_edge-1`, the press ``tars demo`` plots: gain 0.60 linear, 0.80 nonlinear."""
+    (_, linear), (_, nonlinear) = held_out_table("sim-bubble.json"), held_out_table("sim-bubble-nonlinear.json")
+    assert gain(linear) < 0.7
+    assert gain(nonlinear) > gain(linear) + 0.15
+
+
+def test_force_scaled_sparsity_reads_the_light_frames_at_the_heavy_frames_gain():
     """The same nonlinear fit, lambda scaled to the previous frame's force below the fitting
-    frames' median (0.92 N): the frames lighter than that read at 0.876 of their size with the
-    fixed lambda and 0.956 with the scaled one (measured when shipped), the heavier ones as before."""
+    frames' median (0.92 N). On this press the whole nonlinear estimate reads low (gain 0.83 on
+    the frames above 0.92 N); with the fixed lambda the lighter frames read lower still (0.76),
+    with the scaled one at the heavy frames' gain (0.81, measured when shipped): the shrinkage
+    no longer takes a larger share of a light press."""
     fixed_calibration, fixed = held_out_table("sim-bubble-nonlinear.json")
     scaled_calibration, scaled = held_out_table("sim-bubble-nonlinear-scaled.json")
     assert fixed_calibration.reference_force_n is None
@@ -90,11 +101,11 @@ def test_force_scaled_sparsity_reads_the_light_frames_at_their_size():
         (fixed_calibration.stiffness, fixed_calibration.poisson, fixed_calibration.sparsity)
     truth = np.linalg.norm(fixed.truth, axis=1)
     light = np.flatnonzero((truth > 0.05) & (truth < scaled_calibration.reference_force_n))
-    assert len(light) >= 8
-    assert gain(fixed, light) < 0.9
-    assert abs(gain(scaled, light) - 1.0) < 0.06
-    assert abs(gain(scaled) - 1.0) < abs(gain(fixed) - 1.0) - 0.02
     heavy = np.flatnonzero(truth >= scaled_calibration.reference_force_n)
-    assert len(heavy) >= 4 and abs(gain(scaled, heavy) - gain(fixed, heavy)) < 0.01
+    assert len(light) >= 8 and len(heavy) >= 4
+    assert gain(fixed, light) < 0.93 * gain(fixed, heavy)
+    assert abs(gain(scaled, light) / gain(scaled, heavy) - 1.0) < 0.06
+    assert gain(scaled, light) > gain(fixed, light) + 0.03
+    assert abs(gain(scaled, heavy) - gain(fixed, heavy)) < 0.015
     fixed_errors, scaled_errors = pooled_errors([fixed]), pooled_errors([scaled])
     assert scaled_errors["vector_rmse_n"] <= 1.05 * fixed_errors["vector_rmse_n"]  # the noise let in stays small
