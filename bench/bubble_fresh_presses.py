@@ -2,7 +2,9 @@
 
 Run: ``.venv/bin/python bench/bubble_fresh_presses.py [--seed 2027] [--calibration FILE ...]``
 (about 2 minutes on one core; writes under ``out/bench/fresh-presses/``; ``--calibration`` runs
-the given files instead of the shipped ones).
+the given files instead of the shipped ones). With several seeds (``--seed 2027 2028 2030``) it
+prints one line per calibration instead: each seed's force-vector error and verdict, their median,
+and the gains of all their presses (group-sparse alone, no plot).
 
 1. Simulates one press of each indenter with a seed no shipped file used (``tars simulate
    bubble --presses 1 --seed SEED --width 160 --height 120 --frame-every 40``, the shipped
@@ -154,6 +156,33 @@ def plot(results: dict, path: Path) -> None:
     temporary.replace(path)
 
 
+def meets_target(figures: dict) -> bool:
+    """The issue's fresh-press target on `score`'s figures: force-vector RMSE within FORCE_TARGET
+    and every press's gain inside GAIN_RANGE."""
+    inside = all(GAIN_RANGE[0] <= g <= GAIN_RANGE[1] for g in figures["gains"].values())
+    return figures["vector_pct"] <= FORCE_TARGET and inside
+
+
+def summarise_seeds(out: Path, seeds: list[int], calibrations: dict) -> None:
+    """Per calibration (group-sparse): each seed's force-vector RMSE (% of that seed's peak) and
+    verdict, their median, and the per-press gains of all the seeds' presses."""
+    folders = {seed: fresh_recordings(out / f"seed-{seed}", seed) for seed in seeds}
+    print(f"fresh presses: seeds {' '.join(map(str, seeds))}, one press per indenter each; group-sparse; "
+          f"force-vector RMSE % of each seed's peak |F| (target {FORCE_TARGET:g}%, every gain in "
+          f"{GAIN_RANGE[0]:g}-{GAIN_RANGE[1]:g}; * missed)")
+    for label, calibration in calibrations.items():
+        errors, cells, gains, met = [], [], [], 0
+        for seed, directories in folders.items():
+            figures = score([(d.name, *press_estimates(d, calibration, False)) for d in directories])
+            met += meets_target(figures)
+            errors.append(figures["vector_pct"])
+            cells.append(f"{figures['vector_pct']:.1f}{'' if meets_target(figures) else '*'}")
+            gains += figures["gains"].values()
+        inside = sum(GAIN_RANGE[0] <= g <= GAIN_RANGE[1] for g in gains)
+        print(f"{label:>26s} | {' '.join(cells)} | median {np.median(errors):.1f}% | met on {met} of {len(seeds)} | "
+              f"gains {min(gains):.2f}-{max(gains):.2f}, {inside} of {len(gains)} presses inside", flush=True)
+
+
 def shipped_calibrations() -> dict:
     """The shipped simulated-bubble calibrations, by label."""
     folder = DATA / "calibrations"
@@ -166,7 +195,10 @@ def shipped_calibrations() -> dict:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seed", type=int, default=2027, help="seed of the fresh presses (the shipped ones: 0)")
+    parser.add_argument("--seed", type=int, nargs="+", default=[2027],
+                        help="seed of the fresh presses (the shipped ones: 0); with several, one line per "
+                             "calibration (group-sparse): each seed's error and verdict, their median, and the "
+                             "gains of all their presses")
     parser.add_argument("--out", default=str(ROOT / "out" / "bench" / "fresh-presses"), help="working folder")
     parser.add_argument("--plot", default=None, help="where to write the plot (default: OUT/magnitudes.png)")
     parser.add_argument("--calibration", nargs="+", type=Path, default=None, metavar="FILE",
@@ -174,13 +206,17 @@ def main() -> int:
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    directories = fresh_recordings(out / f"seed-{args.seed}", args.seed)
     calibrations = shipped_calibrations() if args.calibration is None else {
         path.stem: Calibration.load(path) for path in args.calibration}
     import mujoco
 
     print(f"{common.machine_line()}, mujoco {mujoco.__version__} (the fresh presses are simulated on this machine)")
-    print(f"fresh presses: seed {args.seed}, {len(directories)} presses; gains: slope of estimated on true |F| "
+    if len(args.seed) > 1:
+        summarise_seeds(out, args.seed, calibrations)
+        return 0
+    seed = args.seed[0]
+    directories = fresh_recordings(out / f"seed-{seed}", seed)
+    print(f"fresh presses: seed {seed}, {len(directories)} presses; gains: slope of estimated on true |F| "
           f"(all frames / light frames, true |F| {LIGHT_FLOOR_N:g} N to {LIGHT_FRACTION:g} x the press's peak)")
     print(f"{'calibration':>26s} {'estimate':>20s} | {'E*t':>5s} | vector % | normal % | shear % | gains")
     results = {}
@@ -191,8 +227,7 @@ def main() -> int:
             estimator = "group-sparse + refit" if debias else "group-sparse"
             results[f"{label}, {estimator}"] = (presses, figures)
             gains = ", ".join(f"{figures['gains'][n]:.2f}/{figures['light_gains'][n]:.2f}" for n, *_ in presses)
-            inside = all(GAIN_RANGE[0] <= g <= GAIN_RANGE[1] for g in figures["gains"].values())
-            verdict = "met" if figures["vector_pct"] <= FORCE_TARGET and inside else "missed"
+            verdict = "met" if meets_target(figures) else "missed"
             print(f"{label:>26s} {estimator:>20s} | {calibration.stiffness:5.0f} | {figures['vector_pct']:8.1f} | "
                   f"{figures['normal_pct']:8.1f} | {figures['shear_pct']:7.1f} | {gains} ({verdict})", flush=True)
     for label, calibration in calibrations.items():
