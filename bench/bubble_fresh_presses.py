@@ -115,7 +115,8 @@ def score(presses) -> dict:
         gains[name] = gain(estimated, truth)
         light[name] = gain(estimated, truth, np.flatnonzero((magnitude > LIGHT_FLOOR_N)
                                                              & (magnitude < LIGHT_FRACTION * magnitude.max())))
-    return {"vector_pct": 100 * table["vector_rmse_n"] / table["peak_n"],
+    return {"vector_pct": 100 * table["vector_rmse_n"] / table["peak_n"], "vector_n": table["vector_rmse_n"],
+            "peak_n": table["peak_n"],
             "normal_pct": 100 * table["normal_rmse_n"] / table["peak_normal_n"],
             "shear_pct": 100 * table["shear_rmse_n"] / table["peak_shear_n"],
             "gains": gains, "light_gains": light, "frames": table["n"]}
@@ -169,14 +170,15 @@ def summarise_seeds(out: Path, seeds: list[int], calibrations: dict) -> None:
     folders = {seed: fresh_recordings(out / f"seed-{seed}", seed) for seed in seeds}
     print(f"fresh presses: seeds {' '.join(map(str, seeds))}, one press per indenter each; group-sparse; "
           f"force-vector RMSE % of each seed's peak |F| (target {FORCE_TARGET:g}%, every gain in "
-          f"{GAIN_RANGE[0]:g}-{GAIN_RANGE[1]:g}; * missed)")
+          f"{GAIN_RANGE[0]:g}-{GAIN_RANGE[1]:g}; * missed), then (RMSE / peak |F| N)")
     for label, calibration in calibrations.items():
         errors, cells, gains, met = [], [], [], 0
         for seed, directories in folders.items():
             figures = score([(d.name, *press_estimates(d, calibration, False)) for d in directories])
             met += meets_target(figures)
             errors.append(figures["vector_pct"])
-            cells.append(f"{figures['vector_pct']:.1f}{'' if meets_target(figures) else '*'}")
+            cells.append(f"{figures['vector_pct']:.1f}{'' if meets_target(figures) else '*'} "
+                         f"({figures['vector_n']:.2f}/{figures['peak_n']:.2f} N)")
             gains += figures["gains"].values()
         inside = sum(GAIN_RANGE[0] <= g <= GAIN_RANGE[1] for g in gains)
         print(f"{label:>26s} | {' '.join(cells)} | median {np.median(errors):.1f}% | met on {met} of {len(seeds)} | "
