@@ -23,7 +23,7 @@ class FlowConfig:
             stop one or two octaves above them ("medium" at half resolution), which on a small
             contact averages the moving membrane with the still one around it: on the simulated
             160 x 120 presses the flow then reads contact motion at about half its size
-            (``bench/bubble_flow_accuracy.py``). It costs about three times the flow's time.
+            (``bench/bubble_flow_accuracy.py``). The flow then takes 2.5-4 times as long.
     """
 
     scale: float = 0.5
