@@ -29,9 +29,10 @@ The grids are finer than the camera calibration's (E*t on 21 log-spaced points i
 Poisson ratio in steps of 0.05, rest height in steps of 0.005): exact data can resolve them, and
 the calibration's greedy search (Poisson ratio chosen on the direct estimate at the grid's E*t,
 then the sparsity, then E*t refined) lands far from the best parameters on the coarse grid
-(``--stiffness-steps 6`` shows it). ``--fresh-seed`` also tests every fitted model on
-one fresh press per indenter of that seed (`bubble_fresh_presses.fresh_recordings`, simulated
-under ``out/bench/fresh-presses-SEED`` when missing), presses the fit never sees. The fitted
+(``--stiffness-steps 6`` shows it). ``--fresh-seed S ...`` also tests every fitted model on
+one fresh press per indenter of each seed (`bubble_fresh_presses.fresh_recordings`, the same
+folders as that bench's, ``out/bench/fresh-presses/seed-S``, simulated when missing), presses
+the fit never sees. The fitted
 calibrations are written to ``out/bench/exact-calibration/``.
 """
 
@@ -98,16 +99,16 @@ def main() -> None:
     parser.add_argument("--rest-height-ratios", type=float, nargs="+", default=REST_HEIGHT_RATIOS,
                         help="the nonlinear model's rest shapes searched (default: 1 to 0.95 in steps of 0.005)")
     parser.add_argument("--poisson-grid", type=float, nargs="+", default=POISSON_GRID, help="Poisson ratios searched")
-    parser.add_argument("--fresh-seed", type=int, default=None,
-                        help="also test on one fresh press per indenter of this seed (the shipped presses: 0)")
+    parser.add_argument("--fresh-seed", type=int, nargs="+", default=[],
+                        help="also test on one fresh press per indenter of each of these seeds (the shipped "
+                             "presses: 0)")
     parser.add_argument("--stiffness-steps", type=int, default=STIFFNESS_STEPS,
                         help=f"points of the log-spaced E*t grid (default {STIFFNESS_STEPS}; the calibration's: "
                              f"{CalibrationConfig.stiffness_steps})")
     parser.add_argument("--models", nargs="+", choices=MODELS, default=MODELS, help="rows to fit (default: all)")
     args = parser.parse_args()
-    fresh = None
-    if args.fresh_seed is not None:
-        fresh = fresh_recordings(ROOT / "out" / "bench" / f"fresh-presses-{args.fresh_seed}", args.fresh_seed)
+    fresh = {seed: fresh_recordings(ROOT / "out" / "bench" / "fresh-presses" / f"seed-{seed}", seed)
+             for seed in args.fresh_seed}
     saved = ROOT / "out" / "bench" / "exact-calibration"
 
     fitting, held_out = simulated_split(args.data / "recordings")
@@ -117,11 +118,11 @@ def main() -> None:
                                    torque_bias=np.zeros(3), calibrate=False)  # the truth is in the mesh frame
     print(common.machine_line())
     print(f"calibrating on the exact displacements of {sum(len(r) for r in rows)} frames of {len(fitting)} presses, "
-          f"testing on {len(held_out)} held-out presses" + (f" and {len(fresh)} fresh ones (seed {args.fresh_seed})"
-                                                             if fresh else ""))
+          f"testing on {len(held_out)} held-out presses" + "".join(f", {len(d)} fresh ones of seed {seed}"
+                                                                    for seed, d in fresh.items()))
     print(f"{'membrane':<40} {'E*t N/m':>8} {'Poisson':>7} {'lambda*E mm':>11} {'loss N^2':>9} "
-          f"{'normal %':>8} {'shear %':>7} {'vector N':>8} {'fit s':>6}" + (f" {'fresh normal / shear %':>22}"
-                                                                           if fresh else ""))
+          f"{'normal %':>8} {'shear %':>7} {'vector N':>8} {'fit s':>6}"
+          + "".join(f" {f'{seed} normal / shear %':>22}" for seed in fresh))
     ratios = tuple(args.rest_height_ratios)
     searches = [("linear", "linear", (1.0,)), ("nonlinear", "nonlinear", (1.0,)),
                 ("nonlinear-prestressed", "nonlinear", ratios), ("nonlinear-simulator-rest", "nonlinear", None),
@@ -160,8 +161,8 @@ def main() -> None:
         normal, shear = percent_of_peak(errors := model_only_errors(held_out, calibration, model_for))
         line = (f"{label:<40} {stiffness:8.0f} {poisson:7.2f} {scale * 1e3:11.1f} {loss:9.4f} {normal:8.1f} "
                 f"{shear:7.1f} {errors['vector_rmse_n']:8.3f} {seconds:6.0f}")
-        if fresh:
-            fresh_normal, fresh_shear = percent_of_peak(model_only_errors(fresh, calibration, model_for))
+        for directories in fresh.values():
+            fresh_normal, fresh_shear = percent_of_peak(model_only_errors(directories, calibration, model_for))
             line += f" {fresh_normal:14.1f} / {fresh_shear:5.1f}"
         print(line, flush=True)
 
