@@ -175,9 +175,10 @@ def summarise_seeds(out: Path, seeds: list[int], calibrations: dict) -> None:
         errors, cells, gains, met = [], [], [], 0
         for seed, directories in folders.items():
             figures = score([(d.name, *press_estimates(d, calibration, False)) for d in directories])
-            met += meets_target(figures)
+            verdict = meets_target(figures)
+            met += verdict
             errors.append(figures["vector_pct"])
-            cells.append(f"{figures['vector_pct']:.1f}{'' if meets_target(figures) else '*'} "
+            cells.append(f"{figures['vector_pct']:.1f}{'' if verdict else '*'} "
                          f"({figures['vector_n']:.2f}/{figures['peak_n']:.2f} N)")
             gains += figures["gains"].values()
         inside = sum(GAIN_RANGE[0] <= g <= GAIN_RANGE[1] for g in gains)
