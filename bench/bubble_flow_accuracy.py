@@ -90,7 +90,7 @@ def score(cases: list[dict], config: FlowConfig) -> dict:
                 true, seen = true_motion[contact], motion[contact]
                 gains.append(np.sum(seen * true) / np.sum(true * true))
                 contact_errors.append(np.median(error[contact]))
-    return {"gain": np.median(gains), "gain_p10": np.percentile(gains, 10), "frames": len(gains),
+    return {"gain": np.median(gains), "gain_p10": np.percentile(gains, 10),
             "contact_px": np.median(contact_errors), "visible_px": np.median(visible_errors),
             "ms": 1e3 * np.median(seconds)}
 
@@ -122,7 +122,8 @@ def main() -> int:
         r = score(cases, config)
         print(f"{label:>38} | {r['gain']:.2f} ({r['gain_p10']:.2f})     | {r['contact_px']:14.2f} | "
               f"{r['visible_px']:14.3f} | {r['ms']:8.2f}")
-    print(f"({r['frames']} frames with at least {MIN_CONTACT_VERTICES} visible vertices in contact)")
+    scored = sum(contact.sum() >= MIN_CONTACT_VERTICES for case in cases for _, _, contact in case["frames"])
+    print(f"({scored} frames with at least {MIN_CONTACT_VERTICES} visible vertices in contact)")
     return 0
 
 

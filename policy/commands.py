@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from tactile.commands import add_config_arguments, command_line, config_from_arguments
+from tactile.commands import add_config_arguments, command_line, config_from_arguments, default_output_dir
 
 
 def _task_choices():
@@ -90,7 +90,7 @@ def run_evaluate_policy(args: argparse.Namespace) -> int:
                       tactile_source=args.tactile_source, object_name=args.object,
                       gelsight_model=args.gelsight_model)
     summary, episodes = evaluate(args.task, spec, args.episodes, args.seed, ray_address=args.ray)
-    out = args.out or Path("out/evaluations") / args.task
+    out = args.out or default_output_dir("evaluations", args.task)
     written = write_evaluation(out, summary, episodes, command=command_line())
     print(markdown_table(summary), end="")
     for path in written:
