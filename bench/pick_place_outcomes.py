@@ -1,10 +1,11 @@
 """Where a Pick and Place policy's episodes end: how each failure happened.
 
 Run: ``.venv/bin/python bench/pick_place_outcomes.py [--policy data/policies/PickPlace/student]
-[--episodes 20] [--seed 0]`` (a student episode takes 2-4 s on one core).
+[--episodes 20] [--seed 0] [--downsample 4]`` (a student episode takes 2-4 s on one core).
 
 The policy (a student folder, a teacher or ``scripted``) acts deterministically on evaluation
-seeds ``seed, seed + 1, ...``. Each episode is sorted by its privileged states, in this order:
+seeds ``seed, seed + 1, ...``; a student reads ``downsample`` times fewer points with
+``--downsample`` (the DS test). Each episode is sorted by its privileged states, in this order:
 
 - ``success``: the task's own criterion;
 - ``never lifted``: the object never rose ``LIFTED`` above its start (the grasp missed);
@@ -66,9 +67,16 @@ def main() -> None:
                         help="a student folder, a teacher folder or 'scripted'")
     parser.add_argument("--episodes", type=int, default=20, help="episodes, on evaluation seeds seed, seed + 1, ...")
     parser.add_argument("--seed", type=int, default=0, help="the first evaluation seed")
+    parser.add_argument("--downsample", type=int, default=1,
+                        help="a student reads this many times fewer cloud points (the DS test)")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    mode, options = student_environment(args.policy) if is_student_folder(args.policy) else ("state", {})
+    if is_student_folder(args.policy):
+        mode, options = student_environment(args.policy, args.downsample)
+    elif args.downsample != 1:
+        raise SystemExit(f"--downsample: only a student reads a cloud; {args.policy!r} is not a student folder")
+    else:
+        mode, options = "state", {}
     env = make_env("PickPlace", mode, **options)
     policy = load_policy(args.policy, env.unwrapped)
     counts = Counter()
@@ -83,7 +91,8 @@ def main() -> None:
               f"{100 * closest:5.1f} cm, final x-y {100 * final:5.1f} cm", flush=True)
     env.close()
     print(common.machine_line())
-    print(f"PickPlace, {args.policy}, seeds {args.seed}-{args.seed + args.episodes - 1}:")
+    sparse = f", {args.downsample}x fewer points" if args.downsample != 1 else ""
+    print(f"PickPlace, {args.policy}{sparse}, seeds {args.seed}-{args.seed + args.episodes - 1}:")
     for name, count in counts.most_common():
         print(f"  {name:<28} {count:>3} / {args.episodes}")
 

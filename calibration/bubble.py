@@ -36,6 +36,7 @@ import numpy as np
 from calibration.errors import error_table
 from calibration.io import read_json
 from fem.model import MEMBRANES
+from fem.rest_shape import RestShapeError
 from tactile import fields
 from tactile.files import portable_path, write_json_atomic
 from tactile.progress import progress_bar
@@ -470,7 +471,12 @@ class _Objective:
         key = (round(stiffness, 9), poisson, scale_m)
         if key not in self._cache:
             self.evaluations += 1
-            estimated = self.net_forces(stiffness, poisson, scale_m)
+            try:
+                estimated = self.net_forces(stiffness, poisson, scale_m)
+            except RestShapeError:  # an inflated rest shape (`fem.rest_shape`) does not exist at these parameters
+                self._cache[key] = (math.inf, self.mount.rotation, self.mount.force_bias,
+                                    np.full((len(self.raw), 3), np.nan))
+                return math.inf
             if self.fit_mount_too:
                 rotation, bias, residual = fit_mount(estimated, self.raw, self.huber)
             else:
@@ -558,6 +564,9 @@ def fit_parameters(measured: list, mount, config: CalibrationConfig, progress: b
     stiffness = _golden_log(lambda e: objective(e, poisson, scale), lower, upper, config.refine_steps)
     poisson = min(config.poisson_grid, key=lambda nu: objective(stiffness, nu, scale))
     loss, rotation, bias, estimated = objective.details(stiffness, poisson, scale)
+    if not math.isfinite(loss):
+        raise ValueError(f"stiffness_bounds: at no E*t in {config.stiffness_bounds} N/m and Poisson ratio in "
+                         f"{config.poisson_grid} does a rest shape inflate to the reference (`fem.rest_shape`)")
     return stiffness, poisson, scale, loss, rotation, bias, estimated, n_contact, objective.evaluations
 
 

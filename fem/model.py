@@ -8,7 +8,7 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from fem import assembly, debias as debiasing, geometry, nonlinear, validation
+from fem import assembly, debias as debiasing, geometry, nonlinear, rest_shape, validation
 from fem.estimate import Estimate, direct_forces, pressure_load
 from fem.sparse_solver import (DEFAULT_TOLERANCE, MAX_SWEEPS, SOLVE_METHODS, GroupSparseSolver,
                                UnconvergedSolveWarning, spd_factor)
@@ -52,6 +52,10 @@ class BubbleModel:
             plane (`fem.geometry.lowered_dome`; the inflation's stretch then pre-stresses
             the reference), for a bubble whose stress-free shape is not measured. None or 1:
             the reference is unstressed.
+        inflated_rest: nonlinear only, with ``reference_gauge`` > 0 and instead of the two
+            above: the rest shape is the one the reference gauge pressure inflates to the
+            reference at these E*t and Poisson ratio (`fem.rest_shape`), the physics' own answer
+            for a bubble whose stress-free shape is not measured.
 
     Raises:
         ValueError: naming the argument, on any malformed input (see `fem.validation`).
@@ -60,7 +64,7 @@ class BubbleModel:
     def __init__(self, vertices, triangles, boundary=None, stiffness: float = 800.0,
                  poisson: float = 0.5, contact_threshold: float = DEFAULT_CONTACT_THRESHOLD, *,
                  membrane: str = "linear", rest_vertices=None, reference_gauge: float = 0.0,
-                 pretension: float = 0.0, rest_height_ratio: float | None = None):
+                 pretension: float = 0.0, rest_height_ratio: float | None = None, inflated_rest: bool = False):
         vertices, triangles, rim = validation.membrane_mesh(vertices, triangles, boundary)
         if membrane not in MEMBRANES:
             raise ValueError(f"membrane: expected one of {MEMBRANES}, got {membrane!r}")
@@ -75,6 +79,15 @@ class BubbleModel:
                 raise ValueError("rest_height_ratio: expected None with rest_vertices (each sets the rest shape), "
                                  f"got {rest_height_ratio}")
         self.rest_height_ratio = rest_height_ratio
+        if not isinstance(inflated_rest, (bool, np.bool_)):
+            raise ValueError(f"inflated_rest: expected a bool, got {inflated_rest!r}")
+        self.inflated_rest = bool(inflated_rest)
+        if self.inflated_rest and (membrane != "nonlinear" or rest_vertices is not None or rest_height_ratio is not None
+                                   or self.pretension or not self.reference_gauge > 0):
+            raise ValueError("inflated_rest: expected the nonlinear membrane with a reference_gauge > 0 Pa and no "
+                             f"rest_vertices, rest_height_ratio or pretension; got membrane {membrane!r}, "
+                             f"reference_gauge {self.reference_gauge}, rest_height_ratio {rest_height_ratio}, "
+                             f"pretension {self.pretension}" + (", rest_vertices" if rest_vertices is not None else ""))
         if rest_vertices is not None:
             rest_vertices = validation.finite_array("rest_vertices", rest_vertices, vertices.shape, "m")
         elif rest_height_ratio is not None and rest_height_ratio < 1.0:
@@ -92,6 +105,10 @@ class BubbleModel:
         self.stiffness = validation.finite_scalar("stiffness", stiffness, "N/m (E * thickness)",
                                                   minimum=0.0, strict_minimum=True)
         self.poisson = validation.finite_scalar("poisson", poisson, "(dimensionless)", 0.0, 0.5)
+        if self.inflated_rest:
+            rest = rest_shape.inflated_rest_shape(vertices, triangles, rim, self.stiffness, self.poisson,
+                                                  self.reference_gauge)
+            self.rest_vertices = _read_only(rest.vertices)
         self.contact_threshold = validation.finite_scalar("contact_threshold", contact_threshold, "Pa")
         n = len(vertices)
         crosses = geometry.triangle_crosses(vertices, triangles)
@@ -115,13 +132,14 @@ class BubbleModel:
 
     def with_parameters(self, stiffness: float | None = None, poisson: float | None = None,
                         membrane: str | None = None, rest_height_ratio: float | None = None) -> "BubbleModel":
-        """A new model on the same mesh with other material parameters, or another membrane
-        model (``membrane``, one of ``MEMBRANES``; a change of model drops the nonlinear
-        model's rest shape, gauge and pre-tension: the new one has an unstressed reference),
-        or another ``rest_height_ratio`` (which replaces the rest shape)."""
+        """A new model on the same mesh with other material parameters (an ``inflated_rest``
+        model finds its rest shape again), or another membrane model (``membrane``, one of
+        ``MEMBRANES``; a change of model drops the nonlinear model's rest shape, gauge and
+        pre-tension: the new one has an unstressed reference), or another ``rest_height_ratio``
+        (which replaces the rest shape)."""
         options = self._membrane_options if membrane in (None, self.membrane) else {"membrane": membrane}
         if rest_height_ratio is not None:
-            options = {**options, "rest_vertices": None, "rest_height_ratio": rest_height_ratio}
+            options = {**options, "rest_vertices": None, "rest_height_ratio": rest_height_ratio, "inflated_rest": False}
         return BubbleModel(self.vertices, self.triangles, self.rim,
                            stiffness=self.stiffness if stiffness is None else stiffness,
                            poisson=self.poisson if poisson is None else poisson,
@@ -129,7 +147,9 @@ class BubbleModel:
 
     @property
     def _membrane_options(self) -> dict:
-        if self.rest_height_ratio is not None:
+        if self.inflated_rest:  # found again for the new E*t and Poisson ratio
+            shape = {"rest_vertices": None, "inflated_rest": True}
+        elif self.rest_height_ratio is not None:
             shape = {"rest_vertices": None, "rest_height_ratio": self.rest_height_ratio}
         else:
             shape = {"rest_vertices": self.rest_vertices}
