@@ -21,7 +21,9 @@ Rows: the linear model; the nonlinear one with the reference unstressed; with th
 rest shape (`fem.geometry.lowered_dome`, searched); and, as the bound of what a rest shape can
 do, with the simulator's own stress-free shape (``rest_vertices``) and its reference gauge
 pressure, E*t, Poisson ratio and sparsity fitted the same way. A real bubble's stress-free
-shape is not known; that row says how much the lowered dome leaves on the table. The last
+shape is not known; that row says how much the lowered dome leaves on the table. Between them,
+the rest shape that the reference gauge pressure inflates to the reference at each E*t and
+Poisson ratio tried (`fem.rest_shape`, ``inflated_rest``): no shape searched, the physics'. The last
 row fits nothing: the simulator's rest shape at its own E*t and Poisson ratio, the direct estimate
 (sparsity 0).
 
@@ -39,6 +41,7 @@ calibrations are written to ``out/bench/exact-calibration/``.
 import argparse
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 import common  # noqa: F401  (sets single-threaded BLAS before numpy loads)
@@ -62,16 +65,21 @@ from tactile.sim.bubble_recording import read_ground_truth  # noqa: E402
 REST_HEIGHT_RATIOS = tuple(np.round(np.arange(1.0, 0.9499, -0.005), 3))  # the rest shapes searched
 POISSON_GRID = (0.3, 0.35, 0.4, 0.45, 0.5)
 STIFFNESS_STEPS = 21  # E*t from 200 to 20,000 N/m in steps of 26% (the calibration's default 6: 2.5x)
-MODELS = ("linear", "nonlinear", "nonlinear-prestressed", "nonlinear-simulator-rest", "simulator-own")
+REST_SHAPES = {"nonlinear-inflated-rest": "inflated", "nonlinear-simulator-rest": "simulator"}
+MODELS = ("linear", "nonlinear", "nonlinear-prestressed", "nonlinear-inflated-rest", "nonlinear-simulator-rest",
+          "simulator-own")
 
 
-def exact_frames(directory: Path, rows, own_rest_shape: bool = False) -> MeasuredFrames:
+def exact_frames(directory: Path, rows, rest_shape: str | None = None) -> MeasuredFrames:
     """The calibration rows of one simulated press, observed exactly: every non-rim vertex's true
     displacement, the true pressure change, the true net contact force (mesh frame); the model
-    is the linear one, or with ``own_rest_shape`` `simulator_rest_model`."""
+    is the linear one, or with ``rest_shape`` "simulator" `simulator_rest_model`, with "inflated"
+    `inflated_rest_model`."""
     ground = read_ground_truth(directory)
-    model = simulator_rest_model(ground) if own_rest_shape else BubbleModel(ground.reference_vertices,
-                                                                            ground.triangles, ground.rim)
+    if rest_shape is None:
+        model = BubbleModel(ground.reference_vertices, ground.triangles, ground.rim)
+    else:
+        model = {"simulator": simulator_rest_model, "inflated": inflated_rest_model}[rest_shape](ground)
     observed = np.ones(len(ground.reference_vertices), dtype=bool)
     observed[ground.rim] = False
     observations = [Observation(displacements=np.where(observed[:, None], ground.displacements[k], 0.0),
@@ -83,9 +91,21 @@ def exact_frames(directory: Path, rows, own_rest_shape: bool = False) -> Measure
 def simulator_rest_model(ground, stiffness: float = 800.0, poisson: float = 0.3) -> BubbleModel:
     """The nonlinear model of a recording measured from the simulator's stress-free shape, its
     reference pre-stressed by the inflation at the reference gauge pressure."""
-    gauge = ground.reference_pressure_pa - ground.parameters["config"]["atmospheric"]
     return BubbleModel(ground.reference_vertices, ground.triangles, ground.rim, stiffness=stiffness, poisson=poisson,
-                       membrane="nonlinear", rest_vertices=ground.rest_vertices, reference_gauge=gauge)
+                       membrane="nonlinear", rest_vertices=ground.rest_vertices, reference_gauge=reference_gauge(ground))
+
+
+def inflated_rest_model(ground, stiffness: float = 800.0, poisson: float = 0.3) -> BubbleModel:
+    """The nonlinear model of a recording pre-stressed from the rest shape that its reference gauge
+    pressure inflates to its reference at these E*t and Poisson ratio (`fem.rest_shape`): what the
+    physics says of a rest shape nobody measured."""
+    return BubbleModel(ground.reference_vertices, ground.triangles, ground.rim, stiffness=stiffness, poisson=poisson,
+                       membrane="nonlinear", reference_gauge=reference_gauge(ground), inflated_rest=True)
+
+
+def reference_gauge(ground) -> float:
+    """Pa, a recording's reference gauge pressure (its absolute reference pressure less the ambient)."""
+    return ground.reference_pressure_pa - ground.parameters["config"]["atmospheric"]
 
 
 def percent_of_peak(errors: dict) -> tuple[float, float]:
@@ -125,7 +145,8 @@ def main() -> None:
           + "".join(f" {f'{seed} normal / shear %':>22}" for seed in fresh))
     ratios = tuple(args.rest_height_ratios)
     searches = [("linear", "linear", (1.0,)), ("nonlinear", "nonlinear", (1.0,)),
-                ("nonlinear-prestressed", "nonlinear", ratios), ("nonlinear-simulator-rest", "nonlinear", None),
+                ("nonlinear-prestressed", "nonlinear", ratios), ("nonlinear-inflated-rest", "nonlinear", None),
+                ("nonlinear-simulator-rest", "nonlinear", None),
                 ("simulator-own", "nonlinear", None)]
     plain = [exact_frames(d, r) for d, r in zip(fitting, rows)]
     for name, membrane, searched in (search for search in searches if search[0] in args.models):
@@ -136,7 +157,7 @@ def main() -> None:
             simulator = read_ground_truth(fitting[0]).parameters["config"]
             ratio, fit = None, (simulator["young"] * simulator["thickness"], simulator["poisson"], 0.0, float("nan"))
         elif searched is None:
-            measured = [exact_frames(d, r, own_rest_shape=True) for d, r in zip(fitting, rows)]
+            measured = [exact_frames(d, r, rest_shape=REST_SHAPES[name]) for d, r in zip(fitting, rows)]
             ratio, fit = None, fit_parameters(measured, truth_frame, config, membrane=membrane)
         else:
             _, ratio, fit, _ = fit_membrane(plain, truth_frame, config)
@@ -147,13 +168,16 @@ def main() -> None:
                                   config=config, front_end={}, data=[], membrane=membrane,
                                   rest_height_ratio=ratio if searched and searched != (1.0,) else None)
         calibration.save(saved / f"{name}.json")
+        # the simulator's rest shape (fitted or at its own parameters) or the inflation's, when no rest height was searched
         model_for = None
-        if searched is None:  # the simulator's rest shape, fitted or at its own parameters
-            def model_for(ground):
-                return simulator_rest_model(ground, stiffness, poisson)
+        if searched is None:
+            builder = inflated_rest_model if name == "nonlinear-inflated-rest" else simulator_rest_model
+            model_for = partial(builder, stiffness=stiffness, poisson=poisson)
         label = name
         if name == "nonlinear-prestressed":
             label = f"nonlinear, rest height {ratio:g} (of {len(ratios)})"
+        elif name == "nonlinear-inflated-rest":
+            label = "nonlinear, rest shape of the inflation"
         elif name == "nonlinear-simulator-rest":
             label = "nonlinear, the simulator's rest shape"
         elif name == "simulator-own":
