@@ -2,6 +2,9 @@
 a known rest shape inflated and recovered, the reference left in equilibrium, the model rebuilt
 for new parameters."""
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -12,6 +15,7 @@ from fem.rest_shape import RestShapeError, inflated_rest_shape
 STIFFNESS = 800.0  # N/m, E * t
 POISSON = 0.4
 GAUGE = 1500.0  # Pa
+SIMULATED_PRESS = Path(__file__).resolve().parents[2] / "data" / "recordings" / "sim-sphere-0" / "ground_truth.npz"
 
 
 @pytest.fixture(scope="module")
@@ -90,3 +94,20 @@ def test_a_dome_that_is_no_inflation_is_refused():
     vertices, triangles, rim = elliptic_dome(200, rim_z=0.054, centre=(0.04025, 0.0), height=0.03)
     with pytest.raises(RestShapeError, match="no rest shape inflates to this reference"):
         inflated_rest_shape(vertices, triangles, rim, STIFFNESS, POISSON, GAUGE)
+
+
+def test_the_simulated_bubble_was_inflated_from_the_rest_shape_the_physics_finds():
+    # The MuJoCo bubble (a different membrane discretisation) inflated its stress-free dome to the
+    # shipped reference; from that reference, its gauge pressure and its own E*t and Poisson ratio the
+    # inverse finds the simulator's stress-free mesh to 0.014 mm RMS (measured), where the best lowered
+    # dome (`fem.geometry.lowered_dome`, the calibration's other rest shape) is 1.0 mm away.
+    truth = np.load(SIMULATED_PRESS)
+    simulator = json.loads(str(truth["parameters"]))["config"]
+    gauge = float(truth["reference_pressure_pa"]) - simulator["atmospheric"]
+    reference, rest, triangles, rim = (truth[k] for k in ("reference_vertices", "rest_vertices", "triangles", "rim"))
+    found = inflated_rest_shape(reference, triangles, rim, simulator["young"] * simulator["thickness"],
+                                simulator["poisson"], gauge)
+    rms = np.sqrt(np.mean(np.sum((found.vertices - rest) ** 2, axis=1)))
+    lowered = min(np.sqrt(np.mean(np.sum((geometry.lowered_dome(reference, rim, r) - rest) ** 2, axis=1)))
+                  for r in np.arange(0.94, 1.0, 0.01))
+    assert rms < 0.03e-3 and lowered > 0.5e-3, (rms, lowered)
