@@ -210,6 +210,33 @@ def test_the_rest_height_survives_the_file_round_trip_and_is_checked(tmp_path):
         CalibrationConfig(membrane="nonlinear", rest_height_ratios=(0.0,))
 
 
+def test_the_fit_finds_the_stiffness_of_a_membrane_inflated_to_its_reference():
+    # A reference that is an inflation's equilibrium (a lowered dome blown up at 1500 Pa), frames from
+    # the model whose rest shape is found from it (`fem.rest_shape`, again at every E*t tried): the fit
+    # finds E*t, and candidates at which no rest shape inflates to the reference count as infeasible.
+    from fem import geometry
+    from fem.nonlinear import NonlinearMembrane, solve_equilibrium
+
+    gauge = 1500.0
+    vertices, triangles, rim = elliptic_dome(n_vertices=200, rim_z=0.054, centre=(0.04025, 0.0), height=0.03)
+    rest = geometry.lowered_dome(vertices, rim, 0.9)
+    free = np.flatnonzero(np.repeat(~np.isin(np.arange(len(rest)), rim), 3))
+    inflation = solve_equilibrium(NonlinearMembrane.build(rest, triangles, rim, TRUE_STIFFNESS, TRUE_POISSON),
+                                  np.zeros_like(rest), gauge, free)
+    truth = BubbleModel(rest + inflation.displacements, triangles, rim, stiffness=TRUE_STIFFNESS, poisson=TRUE_POISSON,
+                        membrane="nonlinear", reference_gauge=gauge, inflated_rest=True)
+    measured = replace(dented_frames(truth), model=truth.with_parameters(stiffness=1000.0))
+    # One Poisson ratio: the greedy search's choice of it on the coarse grid is another test's matter
+    # (with three it picks 0.5 on the grid, then 0.4 at 1397 N/m).
+    config = CalibrationConfig(sparsity_scales_m=(0.0,), refine_steps=12, membrane="nonlinear",
+                               poisson_grid=(TRUE_POISSON,))
+    fit = fit_parameters([measured], nominal_mount(False), config, membrane="nonlinear")
+    assert abs(fit[0] / TRUE_STIFFNESS - 1) < 0.01 and fit[3] < 1e-4, fit[:4]  # 200 and 502 N/m: infeasible (measured)
+    with pytest.raises(ValueError, match="stiffness_bounds"):  # far too soft: no rest shape anywhere
+        fit_parameters([measured], nominal_mount(False), replace(config, stiffness_bounds=(10.0, 30.0)),
+                       membrane="nonlinear")
+
+
 def test_membrane_model_survives_the_file_round_trip(tmp_path):
     vertices, triangles, rim = elliptic_dome(n_vertices=200, rim_z=0.054, centre=(0.04025, 0.0), height=0.03)
     calibration = Calibration(sensor="s", stiffness=1200.0, poisson=0.4, sparsity=2e-6, mount=None,
