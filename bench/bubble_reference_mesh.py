@@ -1,0 +1,115 @@
+"""How far the front end's reference mesh is from the simulated membrane, and what an equilibrium
+reference would find.
+
+Run: ``.venv/bin/python bench/bubble_reference_mesh.py [--recording data/recordings/sim-sphere-0]
+[--stiffness 400 600 780 1000 1500 3000] [--poisson 0.45]`` (about half a minute on one core).
+
+1. The reference mesh the front end builds (`tactile.bubble.mesh_fit.fit_reference_mesh`: the
+   description's elliptic dome, height and bulge fitted to the reference depth) against the
+   simulator's true reference surface: the RMS height error over the non-rim vertices, and by
+   normalised elliptic radius.
+2. A prototype of an equilibrium reference (not in the library): the *stress-free* dome's height
+   and bulge fitted so that its inflation at the recording's reference gauge pressure (the
+   nonlinear membrane at each E*t given, `fem.nonlinear.solve_equilibrium`) matches the
+   reference depth inside ``FIT_RHO`` of the radius (each vertex against the mean of its
+   ``NEIGHBOURS`` nearest depth points in x-y). Printed per E*t: the dome found, its inflation's
+   misfit to the depth, the inflation against the true reference surface, and the dome against
+   the simulator's stress-free mesh. The depth's misfit is smallest near the simulator's own E*t:
+   the reference shape itself measures E*t against the pressure.
+
+The gauge pressure and the true surfaces come from the recording's ``ground_truth.npz``.
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+import common  # noqa: F401  (sets single-threaded BLAS before numpy loads)
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+NEIGHBOURS = 12  # depth points averaged against each inflated vertex
+FIT_RHO = 0.9  # vertices inside this normalised elliptic radius are fitted (the wall beyond is steep)
+RADIUS_BANDS = ((0.0, 0.6), (0.6, 0.8), (0.8, 0.9), (0.9, 1.01))
+
+
+def main() -> None:
+    from scipy.interpolate import LinearNDInterpolator
+    from scipy.optimize import least_squares
+    from scipy.spatial import cKDTree
+
+    from fem.nonlinear import NonlinearMembrane, solve_equilibrium
+    from tactile.bubble import load_sensor, open_recording
+    from tactile.bubble.mesh_fit import _rho, dome_mesh, fit_reference_mesh, median_depth, surface_points
+    from tactile.sim.bubble_recording import read_ground_truth
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--recording", type=Path, default=ROOT / "data" / "recordings" / "sim-sphere-0",
+                        help="a simulated recording (with ground_truth.npz)")
+    parser.add_argument("--sensor", type=Path, default=ROOT / "data" / "sensors" / "sim-bubble.json")
+    parser.add_argument("--stiffness", type=float, nargs="+", default=[400, 600, 780, 1000, 1500, 3000],
+                        help="E*t values, N/m, at which the stress-free dome is fitted")
+    parser.add_argument("--poisson", type=float, default=0.45, help="the Poisson ratio of those fits")
+    args = parser.parse_args()
+    description, recording = load_sensor(args.sensor), open_recording(args.recording)
+    truth = read_ground_truth(args.recording)
+    gauge = truth.reference_pressure_pa - truth.parameters["config"]["atmospheric"]
+    depth = median_depth([recording.depth(recording.frames[0], description.depth_unit_m)])
+    points = surface_points(depth, recording.ray_x, recording.ray_y, description.mesh_from_camera)
+    true_surface = LinearNDInterpolator(truth.reference_vertices[:, :2], truth.reference_vertices[:, 2])
+
+    def surface_error(vertices: np.ndarray, interior: np.ndarray) -> tuple[float, list[float]]:
+        error = vertices[:, 2] - true_surface(vertices[:, :2])
+        kept = interior & np.isfinite(error)
+        rho = _rho(vertices, description)
+        bands = [np.sqrt(np.mean(error[kept & (rho >= low) & (rho < high)] ** 2)) for low, high in RADIUS_BANDS]
+        return float(np.sqrt(np.mean(error[kept] ** 2))), bands
+
+    vertices, triangles, rim, fit = fit_reference_mesh(description, depth, recording.ray_x, recording.ray_y)
+    interior = np.ones(len(vertices), dtype=bool)
+    interior[rim] = False
+    total, bands = surface_error(vertices, interior)
+    print(common.machine_line())
+    print(f"{args.recording.name}: reference gauge {gauge:g} Pa; the simulator's stress-free dome: height "
+          f"{truth.parameters['config']['dome_height'] * 1e3:.2f} mm, bulge {truth.parameters['config']['bulge']:g}")
+    band_names = ", ".join(f"{low:g}-{min(high, 1):g}" for low, high in RADIUS_BANDS)
+    print(f"fitted dome (height {fit.height * 1e3:.2f} mm, bulge {fit.bulge:.3f}) against the true reference surface: "
+          f"{total * 1e3:.3f} mm RMS; by radius {band_names}: " + ", ".join(f"{b * 1e3:.3f}" for b in bands) + " mm")
+
+    tree = cKDTree(points[:, :2])
+    free = np.flatnonzero(np.repeat(interior, 3))
+    print(f"stress-free dome fitted through its inflation (Poisson {args.poisson:g}):")
+    print(f"{'E*t N/m':>8} {'height mm':>9} {'bulge':>6} {'depth misfit mm':>15} {'to true surface mm':>18} "
+          f"{'to simulator rest mm':>20}")
+    for stiffness in args.stiffness:
+        warm = {"U": None}
+
+        def inflate(theta):
+            rest = dome_mesh(description, theta[0], theta[1])[0]
+            membrane = NonlinearMembrane.build(rest, triangles, rim, stiffness, args.poisson)
+            solved = solve_equilibrium(membrane, np.zeros_like(rest), gauge, free, initial=warm["U"])
+            if not solved.converged:  # a warm start from a far trial can fail where a cold one does not
+                solved = solve_equilibrium(membrane, np.zeros_like(rest), gauge, free)
+            warm["U"] = solved.displacements
+            return rest, rest + solved.displacements
+
+        def misfit(theta):
+            inflated = inflate(theta)[1]
+            distances, nearest = tree.query(inflated[:, :2], k=NEIGHBOURS)
+            used = interior & (_rho(inflated, description) < FIT_RHO) & (distances.max(axis=1) < 0.004)
+            return np.where(used, inflated[:, 2] - points[nearest, 2].mean(axis=1), 0.0)
+
+        result = least_squares(misfit, [fit.height * 0.99, min(fit.bulge, 0.95)],
+                               bounds=([0.01, 0.05], [0.08, 0.99]), diff_step=1e-3)
+        rest, inflated = inflate(result.x)
+        residual = misfit(result.x)
+        depth_rms = np.sqrt(np.mean(residual[residual != 0] ** 2))
+        to_rest = np.sqrt(np.mean(np.sum((rest - truth.rest_vertices) ** 2, axis=1)))
+        print(f"{stiffness:8.0f} {result.x[0] * 1e3:9.2f} {result.x[1]:6.3f} {depth_rms * 1e3:15.3f} "
+              f"{surface_error(inflated, interior)[0] * 1e3:18.3f} {to_rest * 1e3:20.3f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
