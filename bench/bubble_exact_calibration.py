@@ -2,8 +2,8 @@
 other presses' exact displacements.
 
 Run: ``.venv/bin/python bench/bubble_exact_calibration.py [--fresh-seed 2029] [--models ...]`` (the
-shipped ``data/recordings/sim-*``; about 30 minutes on one core with the default grids, 25 of them
-the rest-shape search; ``--models`` picks the rows).
+shipped ``data/recordings/sim-*``; about 35 minutes on one core with the default grids, 25 of them
+the rest-height search, 3-4 the inflated rest shape; ``--models`` picks the rows).
 
 The demo's calibration is fitted to what the RGB-D front end measures, so its E*t and sparsity
 absorb the front end's errors; fed exact displacements it is not at its best (the README's
