@@ -15,8 +15,10 @@ and the gains of all their presses (group-sparse alone, no plot).
    frame's lambda follows the previous frame's force, `tactile.bubble.sensor`) and
    ``sim-bubble-prestressed.json`` (the nonlinear command plus ``--rest-height-ratios``: the
    rest shape the reference was inflated from, searched) and ``sim-bubble-prestressed-scaled.json``
-   (that plus ``--force-scaled-sparsity``; all fitted on 4 frames of the first shipped press of
-   each indenter, the commands are in the files),
+   (that plus ``--force-scaled-sparsity``) and ``sim-bubble-equilibrium.json`` (the nonlinear,
+   force-scaled command about an equilibrium reference, ``--lift-equilibrium-reference``: the
+   inflation of a stress-free dome fitted to the reference depth; all fitted on 4 frames of the
+   first shipped press of each indenter, the commands are in the files),
    through the RGB-D front end over the fresh presses, group-sparse alone and with the refit
    of `fem.debias` (``estimate(debias=True)``). It prints the force-vector RMSE as %
    of the largest true |F|, the normal / shear RMSE as % of their peaks (split along the
@@ -193,7 +195,8 @@ def shipped_calibrations() -> dict:
             "nonlinear": Calibration.load(folder / "sim-bubble-nonlinear.json"),
             "nonlinear, force-scaled": Calibration.load(folder / "sim-bubble-nonlinear-scaled.json"),
             "nonlinear, pre-stressed": Calibration.load(folder / "sim-bubble-prestressed.json"),
-            "pre-stressed, force-scaled": Calibration.load(folder / "sim-bubble-prestressed-scaled.json")}
+            "pre-stressed, force-scaled": Calibration.load(folder / "sim-bubble-prestressed-scaled.json"),
+            "equilibrium reference, force-scaled": Calibration.load(folder / "sim-bubble-equilibrium.json")}
 
 
 def main() -> int:

@@ -350,6 +350,20 @@ class Calibration:
         return FrontEndConfig.from_dict(self.front_end, self.source, "front_end")
 
 
+def _preferred_rest_stiffness(recording, description, config: CalibrationConfig, front_end) -> tuple[float, dict]:
+    """E*t N/m at which the first recording's reference depth is best fitted by an inflated stress-free
+    dome (`tactile.bubble.mesh_fit.preferred_rest_stiffness`), and the misfit of every value tried."""
+    from tactile.bubble.mesh_fit import fit_dome, median_depth, preferred_rest_stiffness, surface_points
+
+    rows = [int(r) for r in config.reference_frames]
+    depth = median_depth([recording.depth(recording.frames[r], description.depth_unit_m) for r in rows])
+    pressure = float(np.mean(description.pressure_pa(recording.column(description.pressure_column))[rows]))
+    points = surface_points(depth, recording.ray_x, recording.ray_y, description.mesh_from_camera)
+    lift = front_end.lift
+    return preferred_rest_stiffness(description, points, fit_dome(points, description),
+                                    pressure - lift.ambient_pressure_pa, lift.rest_poisson)
+
+
 def fit_mount(estimated: np.ndarray, raw: np.ndarray, huber: float, iterations: int = 30):
     """Rotation R and bias b with ``estimated ~ R (raw - b)``, robustly (Huber IRLS on Kabsch).
 
@@ -411,7 +425,9 @@ def _measure(recording, description, rows, reference_frames, front_end, progress
     the fit, never fitted as zero force."""
     from tactile.bubble.sensor import BubbleSensor
 
-    sensor = BubbleSensor.from_recording(recording, description, reference_frames, config=front_end)
+    # an equilibrium reference's model carries its rest dome and gauge (a nonlinear one; the search rebuilds it)
+    membrane = "nonlinear" if front_end.lift.equilibrium_reference else "linear"
+    sensor = BubbleSensor.from_recording(recording, description, reference_frames, config=front_end, membrane=membrane)
     wanted = set(int(r) for r in rows)
     observations, invalid = {}, []
     for row in range(max(wanted) + 1):
@@ -588,6 +604,10 @@ def fit_membrane(measured: list, mount, config: CalibrationConfig, progress: boo
     searches = [(name, None) if name == "linear" else (name, float(ratio))
                 for name in names for ratio in (config.rest_height_ratios if name == "nonlinear" else (None,))]
     several = len(config.rest_height_ratios) > 1
+    # measured models with a rest shape of their own (an equilibrium reference) keep it: no ratio replaces it
+    own_rest = all(m.model.rest_vertices is not None and m.model.rest_height_ratio is None for m in measured)
+    if own_rest:
+        searches = [(name, None) for name, _ in searches]
     fits, candidates = {}, {}
     for name, ratio in searches:
         label = f"{name} at rest height {ratio:g}" if ratio is not None and several else name
@@ -636,6 +656,15 @@ def calibrate(sources, description, config: CalibrationConfig = CalibrationConfi
             raise ValueError(f"frames: rows {rows.tolist()} outside the {recording.n_frames} frames of "
                              f"{recording.directory}")
     start = time.perf_counter()
+    rest_scan = None
+    if front_end.lift.equilibrium_reference:
+        if config.rest_height_ratios != (1.0,):
+            raise ValueError(f"rest_height_ratios: expected none with lift.equilibrium_reference (its rest shape is the "
+                             f"fitted stress-free dome), got {config.rest_height_ratios}")
+        if not front_end.lift.rest_stiffness_n_per_m > 0:
+            chosen, rest_scan = _preferred_rest_stiffness(sources[0][0], description, config, front_end)
+            front_end = dataclasses.replace(front_end, lift=dataclasses.replace(front_end.lift,
+                                                                                rest_stiffness_n_per_m=chosen))
     bar = None
     if progress:
         bar = progress_bar(total=sum(int(rows.max()) + 1 for _, rows in sources), desc="measuring", unit="frame")
@@ -665,6 +694,8 @@ def calibrate(sources, description, config: CalibrationConfig = CalibrationConfi
               "contact_frames": n_contact, "fitting_frames": error_table(estimated, truth),
               "mesh_fit": [m.mesh_fit.to_dict() for m in measured],
               "sparsity_scale_m": scale, "invalid_frames": invalid, "membrane_candidates": candidates}
+    if rest_scan is not None:
+        report["rest_stiffness_depth_rms_m"] = {f"{e:g}": rms for e, rms in rest_scan.items()}
     if mount.calibrate:
         angle = math.degrees(math.acos(np.clip((np.trace(rotation @ mount.rotation.T) - 1) / 2, -1, 1)))
         report["mount_rotation_from_nominal_deg"] = angle

@@ -129,6 +129,11 @@ def format_calibration(calibration) -> str:
              + (f", rest shape at {calibration.rest_height_ratio:g} of the reference's height"
                 if calibration.rest_height_ratio is not None else ""),
              f"fit: {calibration.report['fit_seconds']:.1f} s, {calibration.report['evaluations']} evaluations"]
+    lift = calibration.front_end.get("lift", {})
+    if lift.get("equilibrium_reference"):
+        lines.append(f"reference mesh: the inflation of a stress-free dome fitted at E*t {lift['rest_stiffness_n_per_m']:g} "
+                     f"N/m and Poisson {lift['rest_poisson']:g}, gauge = reference pressure - "
+                     f"{lift['ambient_pressure_pa']:g} Pa")
     if calibration.reference_force_n is not None:
         from tactile.bubble.sensor import SPARSITY_SHARE_FLOOR
 

@@ -39,6 +39,17 @@ class LiftConfig:
             pixel is within this of the vertex's own depth (the mesh fit holds there).
         max_displacement_m: larger displacements are rejected as outliers.
         neighbour_tolerance_m: a displacement this far from its mesh neighbours' median is an outlier.
+        equilibrium_reference: the reference mesh is the inflation of a stress-free dome fitted to
+            the reference depth (`tactile.bubble.mesh_fit.fit_equilibrium_mesh`), and the nonlinear
+            membrane is pre-stressed from that dome at the reference's gauge pressure; else the
+            fitted dome itself.
+        ambient_pressure_pa: Pa, what an absolute pressure reading is measured against for
+            ``equilibrium_reference`` (the gauge is the reference's pressure less this; 0 for a
+            gauge sensor).
+        rest_stiffness_n_per_m: N/m, E*t of the inflation that fits the stress-free dome; 0: not
+            chosen yet (`tars calibrate` picks the one the reference depth fits best,
+            `mesh_fit.preferred_rest_stiffness`, and records it).
+        rest_poisson: the Poisson ratio of that inflation.
     """
 
     window: int = 3
@@ -48,8 +59,18 @@ class LiftConfig:
     visible_tolerance_m: float = 0.005
     max_displacement_m: float = 0.025
     neighbour_tolerance_m: float = 0.004
+    equilibrium_reference: bool = False
+    ambient_pressure_pa: float = 101325.0
+    rest_stiffness_n_per_m: float = 0.0
+    rest_poisson: float = 0.45
 
     def __post_init__(self):
+        if not isinstance(self.equilibrium_reference, bool):
+            raise ValueError(f"lift config: equilibrium_reference: expected true or false, got "
+                             f"{self.equilibrium_reference!r}")
+        fields.number("lift config", "ambient_pressure_pa", self.ambient_pressure_pa, 0.0, 2.0e5, "Pa")
+        fields.number("lift config", "rest_stiffness_n_per_m", self.rest_stiffness_n_per_m, 0.0, 1.0e5, "N/m")
+        fields.number("lift config", "rest_poisson", self.rest_poisson, 0.0, 0.5)
         # window and border index pixels: stored as ints (a file's 3.0 would fail as an index later)
         for name, high in (("window", 50), ("border", None)):
             object.__setattr__(self, name, fields.number("lift config", name, getattr(self, name), 0, high, "px",

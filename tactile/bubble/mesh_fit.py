@@ -3,6 +3,16 @@
 The rim (plane, centre, semi-axes) comes from the sensor description; the dome's height and
 bulge (see `fem.meshes.dome_height_profile`) are fitted by robust least squares to the
 membrane surface seen by the internal camera in the contact-free reference frames.
+
+An inflated membrane is no elliptic dome: on the simulated bubble the fitted dome is 0.76 mm RMS
+from the true reference surface (`bench/bubble_reference_mesh.py`), and no membrane is in
+equilibrium in it. `fit_equilibrium_mesh` fits the *stress-free* dome instead: its height and
+bulge chosen so that its inflation at the reference gauge pressure (`fem.nonlinear`, at a given
+E*t and Poisson ratio) matches the reference depth; the reference mesh is then that inflation,
+an exact equilibrium, and the stress-free dome its rest shape. On the simulated bubble it finds
+a dome within 0.1 mm of the simulator's and an inflation 0.15-0.17 mm from the true surface.
+`preferred_rest_stiffness` picks the E*t at which such an inflation fits the depth best: the
+reference shape measures E*t against the pressure.
 """
 
 from __future__ import annotations
@@ -14,11 +24,16 @@ from scipy.optimize import least_squares
 
 from fem import elliptic_dome
 from fem.meshes import dome_height_profile
+from fem.nonlinear import NonlinearMembrane, solve_equilibrium
 from tactile.bubble.description import DOME_HEIGHT_RANGE_M, SensorDescription, SensorDescriptionError
 
 FIT_POINTS = 6000  # surface points used by the fit (a deterministic subsample)
 FIT_LOSS_SCALE = 1.0e-3  # m, soft-L1 scale: residuals beyond ~1 mm count as outliers
 RIM_MARGIN = 0.97  # only points inside this normalised elliptic radius are fitted (no rim clamp)
+INFLATION_RHO = 0.9  # an inflated mesh is fitted inside this normalised elliptic radius (the wall beyond is steep)
+INFLATION_NEIGHBOURS = 12  # depth points averaged against each inflated vertex
+INFLATION_REACH_M = 0.004  # m: a vertex whose nearest depth points lie farther than this in x-y is not fitted
+REST_STIFFNESS_GRID = (400.0, 550.0, 700.0, 850.0, 950.0, 1100.0, 1300.0, 1600.0, 2000.0, 3000.0)  # N/m
 
 
 @dataclass(frozen=True)
@@ -106,6 +121,89 @@ def fit_dome(points: np.ndarray, description: SensorDescription) -> DomeFit:
     return DomeFit(height=float(result.x[0]), bulge=float(result.x[1]),
                    rms_residual=float(np.sqrt(np.mean(final**2))),
                    median_residual=float(np.median(np.abs(final))), n_points=len(chosen))
+
+
+@dataclass(frozen=True)
+class RestDomeFit:
+    """The stress-free dome fitted through its inflation (`fit_equilibrium_mesh`).
+
+    Attributes:
+        height: m, the stress-free dome's height. bulge: its bulge.
+        stiffness: E * t, N/m, and poisson: the membrane the inflation was computed with.
+        gauge: Pa, the inflating gauge pressure.
+        depth_rms: m, RMS height residual of the inflated mesh against the reference depth.
+    """
+
+    height: float
+    bulge: float
+    stiffness: float
+    poisson: float
+    gauge: float
+    depth_rms: float
+
+    def to_dict(self) -> dict:
+        return {"rest_height_m": self.height, "rest_bulge": self.bulge, "stiffness_n_per_m": self.stiffness,
+                "poisson": self.poisson, "gauge_pa": self.gauge, "depth_rms_m": self.depth_rms}
+
+
+def fit_equilibrium_mesh(description: SensorDescription, points: np.ndarray, start: DomeFit, gauge: float,
+                         stiffness: float, poisson: float):
+    """The stress-free dome whose inflation matches the reference surface, and that inflation.
+
+    Args:
+        description: the sensor description. points: (P, 3) m, reference surface points (mesh
+            frame, `surface_points`). start: the dome fitted to them (`fit_dome`), the first guess.
+        gauge: Pa, the reference's gauge pressure (> 0). stiffness: E * t, N/m. poisson: nu.
+    Returns:
+        ``(reference (M, 3) m: the inflation, rest (M, 3) m: the stress-free dome, triangles (T, 3),
+        rim (R,), RestDomeFit)``.
+    Raises:
+        ValueError: on a gauge that does not inflate (<= 0 Pa).
+    """
+    from scipy.spatial import cKDTree
+
+    if not gauge > 0:
+        raise ValueError(f"gauge: an equilibrium reference needs the bubble inflated, a gauge pressure > 0 Pa; got "
+                         f"{gauge!r} (is the ambient pressure above the reference's?)")
+    _, triangles, rim = dome_mesh(description, start.height, start.bulge)
+    interior = np.ones(description.mesh["n_vertices"], dtype=bool)
+    interior[rim] = False
+    free = np.flatnonzero(np.repeat(interior, 3))
+    tree = cKDTree(points[:, :2])
+    warm = {"displacements": None}
+
+    def inflate(theta):
+        rest = dome_mesh(description, theta[0], theta[1])[0]
+        membrane = NonlinearMembrane.build(rest, triangles, rim, stiffness, poisson)
+        solved = solve_equilibrium(membrane, np.zeros_like(rest), gauge, free, initial=warm["displacements"])
+        if not solved.converged:  # a warm start from a distant trial can fail where a cold one does not
+            solved = solve_equilibrium(membrane, np.zeros_like(rest), gauge, free)
+        warm["displacements"] = solved.displacements
+        return rest, rest + solved.displacements
+
+    def residual(theta):
+        inflated = inflate(theta)[1]
+        distances, nearest = tree.query(inflated[:, :2], k=INFLATION_NEIGHBOURS)
+        used = interior & (_rho(inflated, description) < INFLATION_RHO) & (distances.max(axis=1) < INFLATION_REACH_M)
+        return np.where(used, inflated[:, 2] - points[nearest, 2].mean(axis=1), 0.0)
+
+    low, high = DOME_HEIGHT_RANGE_M
+    guess = [min(max(start.height, low), high), min(max(start.bulge, 0.05), 0.95)]
+    result = least_squares(residual, guess, bounds=([low, 0.01], [high, 1.0]), diff_step=1e-3)
+    rest, reference = inflate(result.x)
+    final = residual(result.x)
+    depth_rms = float(np.sqrt(np.mean(final[final != 0.0] ** 2))) if np.any(final != 0.0) else float("nan")
+    fit = RestDomeFit(height=float(result.x[0]), bulge=float(result.x[1]), stiffness=float(stiffness),
+                      poisson=float(poisson), gauge=float(gauge), depth_rms=depth_rms)
+    return reference, rest, triangles, rim, fit
+
+
+def preferred_rest_stiffness(description: SensorDescription, points: np.ndarray, start: DomeFit, gauge: float,
+                             poisson: float, grid=REST_STIFFNESS_GRID) -> tuple[float, dict]:
+    """E*t N/m of ``grid`` whose equilibrium mesh (`fit_equilibrium_mesh`) fits the reference surface
+    ``points`` best, and ``{E*t: depth RMS m}`` of every value tried."""
+    misfits = {float(e): fit_equilibrium_mesh(description, points, start, gauge, e, poisson)[4].depth_rms for e in grid}
+    return min(misfits, key=misfits.get), misfits
 
 
 def dome_mesh(description: SensorDescription, height: float, bulge: float):

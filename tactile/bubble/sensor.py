@@ -28,7 +28,8 @@ from tactile import fields
 from tactile.bubble.description import SensorDescription, SensorDescriptionError
 from tactile.bubble.flow import DenseFlow, FlowConfig
 from tactile.bubble.lifting import LiftConfig, Observation, VertexTracker, ZeroForceFill, window_depth
-from tactile.bubble.mesh_fit import DomeFit, fit_reference_mesh, median_depth
+from tactile.bubble.mesh_fit import (DomeFit, fit_dome, fit_equilibrium_mesh, fit_reference_mesh, median_depth,
+                                    surface_points)
 from tactile.bubble.recording import Recording
 from tactile.reading import ReadingQuality, TactileReading
 
@@ -47,6 +48,22 @@ def force_scaled_sparsity(sparsity: float, reference_force_n: float | None, prev
         return sparsity
     share = float(np.linalg.norm(previous.net_force)) / reference_force_n
     return sparsity * min(max(share, SPARSITY_SHARE_FLOOR), 1.0)
+
+
+def equilibrium_reference(description: SensorDescription, reference_depth: np.ndarray, ray_x, ray_y,
+                          pressure_pa: float, lift: LiftConfig):
+    """The equilibrium reference mesh of ``lift.equilibrium_reference`` (`mesh_fit.fit_equilibrium_mesh`):
+    ``(vertices (M, 3) m, triangles, rim, the dome fit, the stress-free dome (M, 3) m, gauge Pa)``,
+    the gauge ``pressure_pa`` (the reference's absolute pressure) less ``lift.ambient_pressure_pa``."""
+    if not lift.rest_stiffness_n_per_m > 0:
+        raise ValueError("lift.rest_stiffness_n_per_m: expected the E*t of the reference's inflation (> 0 N/m) with "
+                         "lift.equilibrium_reference; tars calibrate chooses and records it")
+    points = surface_points(reference_depth, ray_x, ray_y, description.mesh_from_camera)
+    fit = fit_dome(points, description)
+    gauge = pressure_pa - lift.ambient_pressure_pa
+    vertices, rest, triangles, rim, _ = fit_equilibrium_mesh(description, points, fit, gauge,
+                                                             lift.rest_stiffness_n_per_m, lift.rest_poisson)
+    return vertices, triangles, rim, fit, rest, gauge
 
 
 class InvalidFrameError(ValueError):
@@ -280,10 +297,18 @@ class BubbleSensor:
         if np.shape(ray_x) != shape or np.shape(ray_y) != shape:
             raise ValueError(f"ray_x, ray_y: expected shape {shape}, got {np.shape(ray_x)} and {np.shape(ray_y)}")
         reference_depth = median_depth(depths)
-        vertices, triangles, rim, fit = fit_reference_mesh(description, reference_depth, ray_x, ray_y)
+        shape = {"rest_height_ratio": rest_height_ratio}
+        if config.lift.equilibrium_reference:
+            vertices, triangles, rim, fit, rest, gauge = equilibrium_reference(
+                description, reference_depth, ray_x, ray_y, float(np.mean(pressures)), config.lift)
+            if rest_height_ratio is not None:
+                raise ValueError(f"rest_height_ratio: expected None with lift.equilibrium_reference (its rest shape "
+                                 f"is the fitted stress-free dome), got {rest_height_ratio}")
+            shape = {"rest_vertices": rest, "reference_gauge": gauge} if membrane == "nonlinear" else {}
+        else:
+            vertices, triangles, rim, fit = fit_reference_mesh(description, reference_depth, ray_x, ray_y)
         model = BubbleModel(vertices, triangles, rim, stiffness=stiffness, poisson=poisson,
-                            contact_threshold=config.contact_threshold_pa, membrane=membrane,
-                            rest_height_ratio=rest_height_ratio)
+                            contact_threshold=config.contact_threshold_pa, membrane=membrane, **shape)
         tracker = VertexTracker(vertices, triangles, rim, reference_depth, ray_x, ray_y, description.pinhole,
                                 description.mesh_from_camera, config.lift)
         sensor = cls(description, model, tracker, colors[0], float(np.mean(pressures)), sparsity, fit, config,

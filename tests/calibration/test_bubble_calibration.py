@@ -237,6 +237,17 @@ def test_the_fit_finds_the_stiffness_of_a_membrane_inflated_to_its_reference():
                        membrane="nonlinear")
 
 
+def test_an_equilibrium_reference_takes_no_rest_height_search():
+    from calibration.bubble import calibrate
+    from tactile.bubble import FrontEndConfig, LiftConfig, load_sensor, open_recording
+
+    recording = open_recording(DATA / "recordings" / "sim-sphere-0")
+    front_end = FrontEndConfig(lift=LiftConfig(equilibrium_reference=True, rest_stiffness_n_per_m=950.0))
+    config = CalibrationConfig(membrane="nonlinear", rest_height_ratios=(1.0, 0.97))
+    with pytest.raises(ValueError, match="rest_height_ratios"):
+        calibrate([(recording, [4, 8, 12, 16, 19])], load_sensor(DATA / "sensors" / "sim-bubble.json"), config, front_end)
+
+
 def test_membrane_model_survives_the_file_round_trip(tmp_path):
     vertices, triangles, rim = elliptic_dome(n_vertices=200, rim_z=0.054, centre=(0.04025, 0.0), height=0.03)
     calibration = Calibration(sensor="s", stiffness=1200.0, poisson=0.4, sparsity=2e-6, mount=None,

@@ -5,7 +5,9 @@ linear membrane reads low. The files were fitted on 4 frames of the first press 
 indenter (the commands are recorded in them); `sim-bubble-nonlinear-scaled.json` is the nonlinear
 fit with force-scaled sparsity (`tactile.bubble.sensor`), `sim-bubble-prestressed.json` the nonlinear
 fit over rest shapes (`CalibrationConfig.rest_height_ratios`), `sim-bubble-prestressed-scaled.json` that
-fit with force-scaled sparsity.
+fit with force-scaled sparsity, `sim-bubble-equilibrium.json` the force-scaled nonlinear fit about an
+equilibrium reference (`LiftConfig.equilibrium_reference`: the inflation of a stress-free dome fitted
+to the reference depth, at the E*t the depth prefers).
 """
 
 from functools import lru_cache
@@ -27,12 +29,14 @@ REFERENCE_PEAK_FORCE = {"sim-bubble.json": (0.0351, 0.1244, -0.6864),
                         "sim-bubble-nonlinear.json": (-0.0172, 0.2049, -0.9147),
                         "sim-bubble-nonlinear-scaled.json": (-0.0172, 0.2048, -0.9149),
                         "sim-bubble-prestressed.json": (0.0043, 0.2275, -0.8162),
-                        "sim-bubble-prestressed-scaled.json": (0.0021, 0.2279, -0.8305)}
+                        "sim-bubble-prestressed-scaled.json": (0.0021, 0.2279, -0.8305),
+                        "sim-bubble-equilibrium.json": (0.0371, 0.2188, -0.9054)}
 LIGHT_FRAME = 4  # a press-in frame, true |F| 0.60 N (0.235, -0.137, -0.539 N): where force-scaled sparsity acts
 REFERENCE_LIGHT_FORCE = {"sim-bubble-nonlinear.json": (0.1870, -0.1183, -0.3500),
                          "sim-bubble-nonlinear-scaled.json": (0.1503, -0.1107, -0.4918),
                          "sim-bubble-prestressed.json": (0.1873, -0.1115, -0.3354),
-                         "sim-bubble-prestressed-scaled.json": (0.1808, -0.1134, -0.5924)}
+                         "sim-bubble-prestressed-scaled.json": (0.1808, -0.1134, -0.5924),
+                         "sim-bubble-equilibrium.json": (0.2026, -0.1460, -0.5512)}
 
 
 def gain(table, rows=None) -> float:

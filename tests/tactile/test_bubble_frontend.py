@@ -170,6 +170,62 @@ def test_front_end_recovers_simulated_displacements(full_resolution, bound):
     assert np.sqrt(np.mean(error**2)) < bound * scale, (np.sqrt(np.mean(error**2)), scale)
 
 
+@pytest.mark.skipif(not (SIM_RECORDING / "ground_truth.npz").is_file() or not SIM_SENSOR.is_file(),
+                    reason="the shipped simulated recordings (data/recordings/sim-*) are not in this checkout")
+def test_the_equilibrium_reference_is_the_inflation_of_a_fitted_stress_free_dome():
+    # The simulator inflated a 40 mm dome of bulge 0.75 at 1500 Pa. Fitted through its inflation at 950 N/m
+    # (where the depth prefers it), the stress-free dome lands 0.15 mm from the simulator's and its
+    # inflation 0.16 mm from the true surface, where the plain dome fit is 0.76 mm off (measured).
+    from tactile.bubble import FrontEndConfig
+    from tactile.sim.bubble_recording import read_ground_truth
+
+    description, recording = load_sensor(SIM_SENSOR), open_recording(SIM_RECORDING)
+    truth = read_ground_truth(SIM_RECORDING)
+    surface = LinearNDInterpolator(truth.reference_vertices[:, :2], truth.reference_vertices[:, 2])
+    lift = LiftConfig(equilibrium_reference=True, rest_stiffness_n_per_m=950.0, rest_poisson=0.45)
+    model = BubbleSensor.from_recording(recording, description, (0,), config=FrontEndConfig(lift=lift),
+                                        membrane="nonlinear", stiffness=950.0, poisson=0.45).model
+    plain = BubbleSensor.from_recording(recording, description, (0,)).model
+
+    def surface_rms(vertices):
+        error = vertices[:, 2] - surface(vertices[:, :2])
+        kept = model.interior & np.isfinite(error)
+        return np.sqrt(np.mean(error[kept] ** 2))
+
+    assert surface_rms(model.vertices) < 0.25e-3 and surface_rms(plain.vertices) > 0.6e-3
+    assert np.sqrt(np.mean(np.sum((model.rest_vertices - truth.rest_vertices) ** 2, axis=1))) < 0.3e-3
+    assert model.reference_gauge == pytest.approx(1500.0)
+    pressure_force = model.reference_gauge * model.vertex_areas[model.interior].max()
+    assert np.abs(model.nonlinear.reference_forces[model.interior]).max() < 1e-6 * pressure_force  # an equilibrium
+    np.testing.assert_array_equal(model.vertices[model.rim], plain.vertices[model.rim])
+
+
+@pytest.mark.skipif(not (SIM_RECORDING / "ground_truth.npz").is_file() or not SIM_SENSOR.is_file(),
+                    reason="the shipped simulated recordings (data/recordings/sim-*) are not in this checkout")
+def test_the_reference_depth_prefers_the_simulators_stiffness_and_bad_settings_are_named():
+    from tactile.bubble import FrontEndConfig
+    from tactile.bubble.mesh_fit import fit_dome, median_depth, preferred_rest_stiffness, surface_points
+
+    description, recording = load_sensor(SIM_SENSOR), open_recording(SIM_RECORDING)
+    depth = median_depth([recording.depth(recording.frames[0], description.depth_unit_m)])
+    points = surface_points(depth, recording.ray_x, recording.ray_y, description.mesh_from_camera)
+    # The simulator's E*t is 780 N/m; the depth misfit is 0.40, 0.10 and 0.44 mm at these (measured).
+    chosen, misfits = preferred_rest_stiffness(description, points, fit_dome(points, description), 1500.0, 0.45,
+                                               grid=(400.0, 950.0, 3000.0))
+    assert chosen == 950.0 and min(misfits[400.0], misfits[3000.0]) > 2 * misfits[950.0], misfits
+    unchosen = FrontEndConfig(lift=LiftConfig(equilibrium_reference=True))
+    with pytest.raises(ValueError, match="rest_stiffness_n_per_m"):
+        BubbleSensor.from_recording(recording, description, (0,), config=unchosen)
+    deflated = FrontEndConfig(lift=LiftConfig(equilibrium_reference=True, rest_stiffness_n_per_m=950.0,
+                                              ambient_pressure_pa=1.9e5))
+    with pytest.raises(ValueError, match="gauge"):
+        BubbleSensor.from_recording(recording, description, (0,), config=deflated)
+    for bad in ({"equilibrium_reference": "yes"}, {"rest_poisson": 0.7}, {"ambient_pressure_pa": -1.0},
+                {"rest_stiffness_n_per_m": -5.0}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            LiftConfig(**bad)
+
+
 # Bad input: a tiny synthetic recording in the punyo-press layout.
 
 def description_dict(width=W, height=H):
