@@ -279,7 +279,9 @@ class BubbleSensor:
             reference: what the reference frames are, for messages (e.g. "frames [0] of rec").
             membrane: the membrane model, "linear" or "nonlinear" (`fem.BubbleModel`).
             rest_height_ratio: the nonlinear model's rest shape, the reference dome lowered to
-                this share of its height (`fem.BubbleModel`); None: the reference unstressed.
+                this share of its height (`fem.BubbleModel`); None: the reference unstressed. With
+                ``config.lift.equilibrium_reference`` the mesh is the inflation of a fitted stress-free
+                dome instead (`equilibrium_reference`), and a nonlinear model is pre-stressed from it.
             reference_force_n: N, force-scaled sparsity's reference force (module docstring), or None.
 
         Raises:
@@ -297,18 +299,18 @@ class BubbleSensor:
         if np.shape(ray_x) != shape or np.shape(ray_y) != shape:
             raise ValueError(f"ray_x, ray_y: expected shape {shape}, got {np.shape(ray_x)} and {np.shape(ray_y)}")
         reference_depth = median_depth(depths)
-        shape = {"rest_height_ratio": rest_height_ratio}
+        rest_shape = {"rest_height_ratio": rest_height_ratio}
         if config.lift.equilibrium_reference:
-            vertices, triangles, rim, fit, rest, gauge = equilibrium_reference(
-                description, reference_depth, ray_x, ray_y, float(np.mean(pressures)), config.lift)
             if rest_height_ratio is not None:
                 raise ValueError(f"rest_height_ratio: expected None with lift.equilibrium_reference (its rest shape "
                                  f"is the fitted stress-free dome), got {rest_height_ratio}")
-            shape = {"rest_vertices": rest, "reference_gauge": gauge} if membrane == "nonlinear" else {}
+            vertices, triangles, rim, fit, rest, gauge = equilibrium_reference(
+                description, reference_depth, ray_x, ray_y, float(np.mean(pressures)), config.lift)
+            rest_shape = {"rest_vertices": rest, "reference_gauge": gauge} if membrane == "nonlinear" else {}
         else:
             vertices, triangles, rim, fit = fit_reference_mesh(description, reference_depth, ray_x, ray_y)
         model = BubbleModel(vertices, triangles, rim, stiffness=stiffness, poisson=poisson,
-                            contact_threshold=config.contact_threshold_pa, membrane=membrane, **shape)
+                            contact_threshold=config.contact_threshold_pa, membrane=membrane, **rest_shape)
         tracker = VertexTracker(vertices, triangles, rim, reference_depth, ray_x, ray_y, description.pinhole,
                                 description.mesh_from_camera, config.lift)
         sensor = cls(description, model, tracker, colors[0], float(np.mean(pressures)), sparsity, fit, config,
