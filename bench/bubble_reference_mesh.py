@@ -8,11 +8,10 @@ Run: ``.venv/bin/python bench/bubble_reference_mesh.py [--recording data/recordi
    description's elliptic dome, height and bulge fitted to the reference depth) against the
    simulator's true reference surface: the RMS height error over the non-rim vertices, and by
    normalised elliptic radius.
-2. A prototype of an equilibrium reference (not in the library): the *stress-free* dome's height
-   and bulge fitted so that its inflation at the recording's reference gauge pressure (the
-   nonlinear membrane at each E*t given, `fem.nonlinear.solve_equilibrium`) matches the
-   reference depth inside ``FIT_RHO`` of the radius (each vertex against the mean of its
-   ``NEIGHBOURS`` nearest depth points in x-y). Printed per E*t: the dome found, its inflation's
+2. The equilibrium reference (`tactile.bubble.mesh_fit.fit_equilibrium_mesh`, what
+   ``LiftConfig.equilibrium_reference`` builds): the *stress-free* dome's height and bulge fitted
+   so that its inflation at the recording's reference gauge pressure (the nonlinear membrane at
+   each E*t given) matches the reference depth. Printed per E*t: the dome found, its inflation's
    misfit to the depth, the inflation against the true reference surface, and the dome against
    the simulator's stress-free mesh. The depth's misfit is smallest near the simulator's own E*t:
    the reference shape itself measures E*t against the pressure.
@@ -30,19 +29,14 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-NEIGHBOURS = 12  # depth points averaged against each inflated vertex
-FIT_RHO = 0.9  # vertices inside this normalised elliptic radius are fitted (the wall beyond is steep)
 RADIUS_BANDS = ((0.0, 0.6), (0.6, 0.8), (0.8, 0.9), (0.9, 1.01))
 
 
 def main() -> None:
     from scipy.interpolate import LinearNDInterpolator
-    from scipy.optimize import least_squares
-    from scipy.spatial import cKDTree
 
-    from fem.nonlinear import NonlinearMembrane, solve_equilibrium
     from tactile.bubble import load_sensor, open_recording
-    from tactile.bubble.mesh_fit import _rho, dome_mesh, fit_reference_mesh, median_depth, surface_points
+    from tactile.bubble.mesh_fit import _rho, fit_equilibrium_mesh, fit_reference_mesh, median_depth, surface_points
     from tactile.sim.bubble_recording import read_ground_truth
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -78,36 +72,13 @@ def main() -> None:
     print(f"fitted dome (height {fit.height * 1e3:.2f} mm, bulge {fit.bulge:.3f}) against the true reference surface: "
           f"{total * 1e3:.3f} mm RMS; by radius {band_names}: " + ", ".join(f"{b * 1e3:.3f}" for b in bands) + " mm")
 
-    tree = cKDTree(points[:, :2])
-    free = np.flatnonzero(np.repeat(interior, 3))
     print(f"stress-free dome fitted through its inflation (Poisson {args.poisson:g}):")
     print(f"{'E*t N/m':>8} {'height mm':>9} {'bulge':>6} {'depth misfit mm':>15} {'to true surface mm':>18} "
           f"{'to simulator rest mm':>20}")
     for stiffness in args.stiffness:
-        warm = {"U": None}
-
-        def inflate(theta):
-            rest = dome_mesh(description, theta[0], theta[1])[0]
-            membrane = NonlinearMembrane.build(rest, triangles, rim, stiffness, args.poisson)
-            solved = solve_equilibrium(membrane, np.zeros_like(rest), gauge, free, initial=warm["U"])
-            if not solved.converged:  # a warm start from a far trial can fail where a cold one does not
-                solved = solve_equilibrium(membrane, np.zeros_like(rest), gauge, free)
-            warm["U"] = solved.displacements
-            return rest, rest + solved.displacements
-
-        def misfit(theta):
-            inflated = inflate(theta)[1]
-            distances, nearest = tree.query(inflated[:, :2], k=NEIGHBOURS)
-            used = interior & (_rho(inflated, description) < FIT_RHO) & (distances.max(axis=1) < 0.004)
-            return np.where(used, inflated[:, 2] - points[nearest, 2].mean(axis=1), 0.0)
-
-        result = least_squares(misfit, [fit.height * 0.99, min(fit.bulge, 0.95)],
-                               bounds=([0.01, 0.05], [0.08, 0.99]), diff_step=1e-3)
-        rest, inflated = inflate(result.x)
-        residual = misfit(result.x)
-        depth_rms = np.sqrt(np.mean(residual[residual != 0] ** 2))
+        inflated, rest, _, _, dome = fit_equilibrium_mesh(description, points, fit, gauge, stiffness, args.poisson)
         to_rest = np.sqrt(np.mean(np.sum((rest - truth.rest_vertices) ** 2, axis=1)))
-        print(f"{stiffness:8.0f} {result.x[0] * 1e3:9.2f} {result.x[1]:6.3f} {depth_rms * 1e3:15.3f} "
+        print(f"{stiffness:8.0f} {dome.height * 1e3:9.2f} {dome.bulge:6.3f} {dome.depth_rms * 1e3:15.3f} "
               f"{surface_error(inflated, interior)[0] * 1e3:18.3f} {to_rest * 1e3:20.3f}", flush=True)
 
 
