@@ -193,14 +193,32 @@ class Calibration:
                 "membrane": self.membrane, "rest_height_ratio": self.rest_height_ratio,
                 "reference_force_n": self.reference_force_n, "config": self.front_end_config()}
 
-    def membrane_model(self, vertices, triangles, boundary=None):
+    def membrane_model(self, vertices, triangles, boundary=None, reference_pressure_pa: float | None = None):
         """The calibrated `fem.BubbleModel` on a given reference mesh (vertices (M, 3) m,
         triangles (T, 3) int, rim indices ``boundary``): its membrane model, E*t and Poisson
-        ratio, and the nonlinear one's rest shape (the sparsity is the estimate's, ``self.sparsity``)."""
-        from fem import BubbleModel
+        ratio, and the nonlinear one's rest shape (the sparsity is the estimate's, ``self.sparsity``).
 
+        A nonlinear calibration about an equilibrium reference (``front_end.lift.equilibrium_reference``)
+        takes the rest shape that the reference's gauge pressure (``reference_pressure_pa``, absolute,
+        less the recorded ambient) inflates to the given mesh at the recorded rest E*t and Poisson
+        ratio (`fem.rest_shape`): the given mesh must be an inflation's equilibrium, as a simulator's
+        reference is (a sensor builds its own equilibrium mesh instead, `tactile.bubble.BubbleSensor`)."""
+        from fem import BubbleModel
+        from fem.rest_shape import inflated_rest_shape
+
+        lift = self.front_end_config().lift
+        if self.membrane != "nonlinear" or not lift.equilibrium_reference:
+            return BubbleModel(vertices, triangles, boundary, stiffness=self.stiffness, poisson=self.poisson,
+                               membrane=self.membrane, rest_height_ratio=self.rest_height_ratio)
+        if reference_pressure_pa is None:
+            raise ValueError(f"reference_pressure_pa: {self.source} is about an equilibrium reference; give the "
+                             "reference's absolute pressure, Pa")
+        gauge = reference_pressure_pa - lift.ambient_pressure_pa
+        plain = BubbleModel(vertices, triangles, boundary)  # validates the mesh and finds the rim
+        rest = inflated_rest_shape(plain.vertices, plain.triangles, plain.rim, lift.rest_stiffness_n_per_m,
+                                   lift.rest_poisson, gauge).vertices
         return BubbleModel(vertices, triangles, boundary, stiffness=self.stiffness, poisson=self.poisson,
-                           membrane=self.membrane, rest_height_ratio=self.rest_height_ratio)
+                           membrane="nonlinear", rest_vertices=rest, reference_gauge=gauge)
 
     def reference_frame_numbers(self) -> list[int] | None:
         """The frame numbers of the reference frames, which a recording estimated with this

@@ -158,7 +158,8 @@ def model_only_errors(recording_dirs, calibration: Calibration, model_for=None) 
     estimated, truth, normals = [], [], []
     for directory in recording_dirs:
         ground = read_ground_truth(directory)
-        model = (calibration.membrane_model(ground.reference_vertices, ground.triangles, ground.rim)
+        model = (calibration.membrane_model(ground.reference_vertices, ground.triangles, ground.rim,
+                                            reference_pressure_pa=float(ground.reference_pressure_pa))
                  if model_for is None else model_for(ground))
         previous, estimates = None, []
         for k in range(len(ground.t_s)):

@@ -43,6 +43,9 @@ def add_demo_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rest-height-ratios", type=float, nargs="+", default=[1.0],
                         help="the nonlinear model's rest shapes searched, shares of the reference dome's height "
                              "(CalibrationConfig.rest_height_ratios; default: 1, the reference unstressed)")
+    parser.add_argument("--equilibrium-reference", action="store_true",
+                        help="the simulated bubble's reference mesh is the inflation of a stress-free dome fitted "
+                             "to the reference depth (LiftConfig.equilibrium_reference), instead of the fitted dome")
 
 
 def run_model_check(out: Path, rng: np.random.Generator) -> dict:
@@ -97,21 +100,24 @@ def print_error_table(title: str, table: dict) -> None:
               f"{100 * shear_share:.1f}% of peak {table['peak_shear_n']:.2f} N")
 
 
-def run_simulated(out: Path, data: Path, membrane: str = "linear", rest_height_ratios=(1.0,)) -> dict:
+def run_simulated(out: Path, data: Path, membrane: str = "linear", rest_height_ratios=(1.0,),
+                  equilibrium_reference: bool = False) -> dict:
     """Calibrate on the first press of each indenter (``membrane`` and ``rest_height_ratios``: the
-    `CalibrationConfig` choices), estimate the others, print the tables."""
+    `CalibrationConfig` choices; ``equilibrium_reference``: `LiftConfig`'s), estimate the others,
+    print the tables."""
     from calibration.bubble import CalibrationConfig, calibrate
     from calibration.bubble_estimates import (estimate_recording, model_only_errors, pooled_errors,
                                               simulated_split)
     from calibration.commands import parse_rows, write_estimates
-    from tactile.bubble import FlowConfig, FrontEndConfig, load_sensor, open_recording
+    from tactile.bubble import FlowConfig, FrontEndConfig, LiftConfig, load_sensor, open_recording
 
     description = load_sensor(data / "sensors" / "sim-bubble.json")
     fitting, held_out = simulated_split(data / "recordings")
     print(f"2. Simulated soft bubble: calibrating on {len(fitting)} presses ({CALIBRATION_ROWS} of each), "
           f"estimating {len(held_out)} others")
     # The shipped recordings are 160 x 120: the flow runs at their size, refined to their own pixels.
-    front_end = FrontEndConfig(flow=FlowConfig(scale=1.0, full_resolution=True))
+    front_end = FrontEndConfig(flow=FlowConfig(scale=1.0, full_resolution=True),
+                               lift=LiftConfig(equilibrium_reference=equilibrium_reference))
     sources = []
     for directory in fitting:
         recording = open_recording(directory)
@@ -120,6 +126,8 @@ def run_simulated(out: Path, data: Path, membrane: str = "linear", rest_height_r
     command = "tars demo" + (f" --membrane {membrane}" if membrane != "linear" else "")
     if ratios != (1.0,):
         command += " --rest-height-ratios " + " ".join(f"{r:g}" for r in ratios)
+    if equilibrium_reference:
+        command += " --equilibrium-reference"
     calibration = calibrate(sources, description, CalibrationConfig(membrane=membrane, rest_height_ratios=ratios),
                             front_end=front_end, progress=True, command=command)
     calibration.save(out / "sim-bubble-calibration.json")
@@ -193,7 +201,8 @@ def run_sensing(args: argparse.Namespace) -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     run_model_check(out, np.random.default_rng(args.seed))
-    run_simulated(out, Path(args.data), getattr(args, "membrane", "linear"), getattr(args, "rest_height_ratios", (1.0,)))
+    run_simulated(out, Path(args.data), getattr(args, "membrane", "linear"), getattr(args, "rest_height_ratios", (1.0,)),
+                  getattr(args, "equilibrium_reference", False))
     dataset = os.environ.get("TARS_PUNYO_PRESS")
     if dataset and Path(dataset, "frames.csv").exists():
         run_real(out, Path(args.data), Path(dataset))

@@ -113,3 +113,17 @@ def test_force_scaled_sparsity_reads_the_light_frames_at_the_heavy_frames_gain()
     assert abs(gain(scaled, heavy) - gain(fixed, heavy)) < 0.015
     fixed_errors, scaled_errors = pooled_errors([fixed]), pooled_errors([scaled])
     assert scaled_errors["vector_rmse_n"] <= 1.05 * fixed_errors["vector_rmse_n"]  # the noise let in stays small
+
+
+def test_the_equilibrium_calibration_reads_exact_displacements_within_the_target():
+    """Fed the simulator's own displacements of the ten held-out presses, on the simulator's mesh with
+    the rest shape its reference pressure inflates from (`Calibration.membrane_model`), the camera-fitted
+    equilibrium calibration reads 2.8% of the peak normal force (measured when shipped; the issue's
+    exact-displacement target is 3%), where the pre-stressed file reads 8.5% (the README's table)."""
+    from calibration.bubble_estimates import model_only_errors
+
+    calibration = Calibration.load(DATA / "calibrations" / "sim-bubble-equilibrium.json")
+    errors = model_only_errors(simulated_split(DATA / "recordings")[1], calibration)
+    assert errors["normal_rmse_n"] / errors["peak_normal_n"] < 0.03
+    with pytest.raises(ValueError, match="reference_pressure_pa"):
+        calibration.membrane_model(np.zeros((3, 3)), np.array([[0, 1, 2]]))
