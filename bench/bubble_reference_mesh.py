@@ -16,6 +16,11 @@ Run: ``.venv/bin/python bench/bubble_reference_mesh.py [--recording data/recordi
    the simulator's stress-free mesh. The depth's misfit is smallest near the simulator's own E*t:
    the reference shape itself measures E*t against the pressure.
 
+3. Timings, one core: `fem.rest_shape.inflated_rest_shape` on the simulator's own reference at its
+   own E*t and Poisson ratio (Newton steps and seconds, and the RMS distance to its stress-free
+   mesh), and one `fit_equilibrium_mesh` (what a sensor with ``LiftConfig.equilibrium_reference``
+   does at start), medians of three.
+
 The gauge pressure and the true surfaces come from the recording's ``ground_truth.npz``.
 """
 
@@ -35,6 +40,7 @@ RADIUS_BANDS = ((0.0, 0.6), (0.6, 0.8), (0.8, 0.9), (0.9, 1.01))
 def main() -> None:
     from scipy.interpolate import LinearNDInterpolator
 
+    from fem.rest_shape import inflated_rest_shape
     from tactile.bubble import load_sensor, open_recording
     from tactile.bubble.mesh_fit import _rho, fit_equilibrium_mesh, fit_reference_mesh, median_depth, surface_points
     from tactile.sim.bubble_recording import read_ground_truth
@@ -80,6 +86,19 @@ def main() -> None:
         to_rest = np.sqrt(np.mean(np.sum((rest - truth.rest_vertices) ** 2, axis=1)))
         print(f"{stiffness:8.0f} {dome.height * 1e3:9.2f} {dome.bulge:6.3f} {dome.depth_rms * 1e3:15.3f} "
               f"{surface_error(inflated, interior)[0] * 1e3:18.3f} {to_rest * 1e3:20.3f}", flush=True)
+
+    simulator = truth.parameters["config"]
+    own = (simulator["young"] * simulator["thickness"], simulator["poisson"])
+    found = inflated_rest_shape(truth.reference_vertices, truth.triangles, truth.rim, *own, gauge)
+    inverse_s = common.median_seconds(
+        lambda: inflated_rest_shape(truth.reference_vertices, truth.triangles, truth.rim, *own, gauge), 3, warmup=0)
+    to_rest = np.sqrt(np.mean(np.sum((found.vertices - truth.rest_vertices) ** 2, axis=1)))
+    print(f"inflated_rest_shape on the simulator's reference at its own {own[0]:g} N/m, Poisson {own[1]:g}: "
+          f"{found.steps} Newton steps, {inverse_s:.2f} s, {to_rest * 1e3:.3f} mm RMS from its stress-free mesh")
+    stiffness = args.stiffness[len(args.stiffness) // 2]
+    fit_s = common.median_seconds(
+        lambda: fit_equilibrium_mesh(description, points, fit, gauge, stiffness, args.poisson), 3, warmup=0)
+    print(f"fit_equilibrium_mesh at {stiffness:g} N/m: {fit_s:.2f} s")
 
 
 if __name__ == "__main__":

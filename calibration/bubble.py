@@ -203,7 +203,7 @@ class Calibration:
         less the recorded ambient) inflates to the given mesh at the recorded rest E*t and Poisson
         ratio (`fem.rest_shape`): the given mesh must be an inflation's equilibrium, as a simulator's
         reference is (a sensor builds its own equilibrium mesh instead, `tactile.bubble.BubbleSensor`)."""
-        from fem import BubbleModel
+        from fem import BubbleModel, validation
         from fem.rest_shape import inflated_rest_shape
 
         lift = self.front_end_config().lift
@@ -213,11 +213,11 @@ class Calibration:
         if reference_pressure_pa is None:
             raise ValueError(f"reference_pressure_pa: {self.source} is about an equilibrium reference; give the "
                              "reference's absolute pressure, Pa")
-        gauge = reference_pressure_pa - lift.ambient_pressure_pa
-        plain = BubbleModel(vertices, triangles, boundary)  # validates the mesh and finds the rim
-        rest = inflated_rest_shape(plain.vertices, plain.triangles, plain.rim, lift.rest_stiffness_n_per_m,
-                                   lift.rest_poisson, gauge).vertices
-        return BubbleModel(vertices, triangles, boundary, stiffness=self.stiffness, poisson=self.poisson,
+        gauge = lift.reference_gauge_pa(reference_pressure_pa)
+        vertices, triangles, rim = validation.membrane_mesh(vertices, triangles, boundary)
+        rest = inflated_rest_shape(vertices, triangles, rim, lift.rest_stiffness_n_per_m, lift.rest_poisson,
+                                   gauge).vertices
+        return BubbleModel(vertices, triangles, rim, stiffness=self.stiffness, poisson=self.poisson,
                            membrane="nonlinear", rest_vertices=rest, reference_gauge=gauge)
 
     def reference_frame_numbers(self) -> list[int] | None:
@@ -379,7 +379,7 @@ def _preferred_rest_stiffness(recording, description, config: CalibrationConfig,
     points = surface_points(depth, recording.ray_x, recording.ray_y, description.mesh_from_camera)
     lift = front_end.lift
     return preferred_rest_stiffness(description, points, fit_dome(points, description),
-                                    pressure - lift.ambient_pressure_pa, lift.rest_poisson)
+                                    lift.reference_gauge_pa(pressure), lift.rest_poisson)
 
 
 def fit_mount(estimated: np.ndarray, raw: np.ndarray, huber: float, iterations: int = 30):

@@ -14,7 +14,7 @@ its own triangles' corners only, so vertices more than two edges apart are pertu
 (a distance-2 colouring of the mesh, about 20 colours), 6 force evaluations per colour.
 
 On the simulated bubble's reference (390 vertices, the simulator's own E*t and Poisson ratio)
-Newton converges in 5 steps, 0.3 s on one core, to 0.014 mm RMS of the simulator's stress-free
+Newton converges in 5 steps, 0.23 s on one core (`bench/bubble_reference_mesh.py`), to 0.014 mm RMS of the simulator's stress-free
 mesh (``tests/fem/test_rest_shape.py`` checks a round trip: a known dome inflated, then
 recovered). At other parameters an exact X0 may not exist (on the same reference at 800 N/m and
 a Poisson ratio of 0.3 Newton stalls with every vertex balanced to 1.6% of its pressure force):

@@ -82,6 +82,11 @@ class LiftConfig:
         if not 0.0 < near < far:
             raise ValueError(f"lift config: depth_range_m must be 0 < near < far m, got {self.depth_range_m}")
 
+    def reference_gauge_pa(self, reference_pressure_pa: float) -> float:
+        """Pa: the gauge pressure of a reference whose absolute pressure is ``reference_pressure_pa``
+        (less ``ambient_pressure_pa``), what inflates an equilibrium reference."""
+        return float(reference_pressure_pa) - self.ambient_pressure_pa
+
 
 def window_depth(depth: np.ndarray, pixels: np.ndarray, config: LiftConfig) -> np.ndarray:
     """(P,) m: median of the valid depths in a window around each (x, y) pixel; NaN if too few.

@@ -141,10 +141,6 @@ class RestDomeFit:
     gauge: float
     depth_rms: float
 
-    def to_dict(self) -> dict:
-        return {"rest_height_m": self.height, "rest_bulge": self.bulge, "stiffness_n_per_m": self.stiffness,
-                "poisson": self.poisson, "gauge_pa": self.gauge, "depth_rms_m": self.depth_rms}
-
 
 def fit_equilibrium_mesh(description: SensorDescription, points: np.ndarray, start: DomeFit, gauge: float,
                          stiffness: float, poisson: float):

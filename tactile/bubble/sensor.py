@@ -60,7 +60,7 @@ def equilibrium_reference(description: SensorDescription, reference_depth: np.nd
                          "lift.equilibrium_reference; tars calibrate chooses and records it")
     points = surface_points(reference_depth, ray_x, ray_y, description.mesh_from_camera)
     fit = fit_dome(points, description)
-    gauge = pressure_pa - lift.ambient_pressure_pa
+    gauge = lift.reference_gauge_pa(pressure_pa)
     vertices, rest, triangles, rim, _ = fit_equilibrium_mesh(description, points, fit, gauge,
                                                              lift.rest_stiffness_n_per_m, lift.rest_poisson)
     return vertices, triangles, rim, fit, rest, gauge
