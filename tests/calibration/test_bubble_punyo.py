@@ -65,6 +65,27 @@ def test_shipped_calibration_beats_the_reference(recording, description, shipped
     assert shipped.mount_fitted and shipped.report["mount_rotation_from_nominal_deg"] > 30
 
 
+def test_shipped_equilibrium_calibration_reads_the_held_out_press_better(recording, description, shipped):
+    """`punyo-press-equilibrium.json` (the command in it: ``--membrane auto
+    --lift-equilibrium-reference``) chose the nonlinear membrane, pre-stressed from the stress-free
+    dome whose inflation is the reference depth, for its lower loss on the 20 frames, and it reads
+    the held-out press frames better than the shipped linear file (measured 0.245 against
+    0.261 N; the nonlinear model about the depth-fitted dome read 0.728 N)."""
+    calibration = Calibration.load(ROOT / "data" / "calibrations" / "punyo-press-equilibrium.json")
+    candidates = calibration.report["membrane_candidates"]
+    assert calibration.membrane == "nonlinear" and calibration.front_end["lift"]["equilibrium_reference"]
+    assert candidates["nonlinear"]["huber_loss_n2"] < candidates["linear"]["huber_loss_n2"], candidates
+    scan = calibration.report["rest_stiffness_depth_rms_m"]  # the dome's E*t, chosen by the reference depth's misfit
+    assert f'{calibration.front_end["lift"]["rest_stiffness_n_per_m"]:g}' == min(scan, key=scan.get)
+    rows = held_out_press(calibration)
+    assert rows == held_out_press(shipped)
+    errors = estimate_recording(recording, description, calibration, progress=False).errors(rows)
+    linear = estimate_recording(recording, description, shipped, progress=False).errors(rows)
+    assert errors["vector_rmse_n"] < 0.255, errors  # measured 0.245 N
+    assert errors["vector_rmse_n"] < linear["vector_rmse_n"] - 0.008, (errors, linear)
+    assert errors["magnitude_corr"] > 0.98, errors
+
+
 def test_quick_calibration_from_eight_frames(recording, description):
     """With force-scaled sparsity: its reference is the median true |F| of the fitting frames in
     contact, the six inside the press (52 and 58 come before it)."""
