@@ -38,6 +38,12 @@ def shipped():
     return Calibration.load(ROOT / "data" / "calibrations" / "punyo-press.json")
 
 
+@pytest.fixture(scope="module")
+def shipped_table(recording, description, shipped):
+    """The shipped linear calibration's estimates over the whole recording."""
+    return estimate_recording(recording, description, shipped, progress=False)
+
+
 def held_out_press(calibration):
     used = {row for source in calibration.data for row in source["rows"]}
     return [k for k in PRESS if k not in used]
@@ -53,8 +59,8 @@ def test_reference_mesh_fits_the_reference_depth(recording, description):
     assert sensor.tracker.visible.sum() > 0.8 * sensor.model.interior.sum()  # measured 288 of 320
 
 
-def test_shipped_calibration_beats_the_reference(recording, description, shipped):
-    table = estimate_recording(recording, description, shipped, progress=False)
+def test_shipped_calibration_beats_the_reference(recording, shipped, shipped_table):
+    table = shipped_table
     assert len(table.frames) == recording.n_frames
     errors = table.errors(held_out_press(shipped))
     # The reference implementation: 0.44 N RMSE of the force vector over the press, |F|
@@ -65,7 +71,8 @@ def test_shipped_calibration_beats_the_reference(recording, description, shipped
     assert shipped.mount_fitted and shipped.report["mount_rotation_from_nominal_deg"] > 30
 
 
-def test_shipped_equilibrium_calibration_reads_the_held_out_press_better(recording, description, shipped):
+def test_shipped_equilibrium_calibration_reads_the_held_out_press_better(recording, description, shipped,
+                                                                         shipped_table):
     """`punyo-press-equilibrium.json` (the command in it: ``--membrane auto
     --lift-equilibrium-reference``) chose the nonlinear membrane, pre-stressed from the stress-free
     dome whose inflation is the reference depth, for its lower loss on the 20 frames, and it reads
@@ -80,7 +87,7 @@ def test_shipped_equilibrium_calibration_reads_the_held_out_press_better(recordi
     rows = held_out_press(calibration)
     assert rows == held_out_press(shipped)
     errors = estimate_recording(recording, description, calibration, progress=False).errors(rows)
-    linear = estimate_recording(recording, description, shipped, progress=False).errors(rows)
+    linear = shipped_table.errors(rows)
     assert errors["vector_rmse_n"] < 0.255, errors  # measured 0.245 N
     assert errors["vector_rmse_n"] < linear["vector_rmse_n"] - 0.008, (errors, linear)
     assert errors["magnitude_corr"] > 0.98, errors
