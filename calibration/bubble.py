@@ -371,15 +371,14 @@ class Calibration:
 def _preferred_rest_stiffness(recording, description, config: CalibrationConfig, front_end) -> tuple[float, dict]:
     """E*t N/m at which the first recording's reference depth is best fitted by an inflated stress-free
     dome (`tactile.bubble.mesh_fit.preferred_rest_stiffness`), and the misfit of every value tried."""
-    from tactile.bubble.mesh_fit import fit_dome, median_depth, preferred_rest_stiffness, surface_points
+    from tactile.bubble.mesh_fit import median_depth, preferred_rest_stiffness, reference_surface
 
     rows = [int(r) for r in config.reference_frames]
     depth = median_depth([recording.depth(recording.frames[r], description.depth_unit_m) for r in rows])
     pressure = float(np.mean(description.pressure_pa(recording.column(description.pressure_column))[rows]))
-    points = surface_points(depth, recording.ray_x, recording.ray_y, description.mesh_from_camera)
+    points, dome = reference_surface(description, depth, recording.ray_x, recording.ray_y)
     lift = front_end.lift
-    return preferred_rest_stiffness(description, points, fit_dome(points, description),
-                                    lift.reference_gauge_pa(pressure), lift.rest_poisson)
+    return preferred_rest_stiffness(description, points, dome, lift.reference_gauge_pa(pressure), lift.rest_poisson)
 
 
 def fit_mount(estimated: np.ndarray, raw: np.ndarray, huber: float, iterations: int = 30):

@@ -228,7 +228,14 @@ def fit_reference_mesh(description: SensorDescription, reference_depth: np.ndarr
     Returns:
         ``(vertices (M, 3) m, triangles (T, 3), rim (R,), fit: DomeFit)``.
     """
-    points = surface_points(reference_depth, ray_x, ray_y, description.mesh_from_camera)
-    fit = fit_dome(points, description)
+    _, fit = reference_surface(description, reference_depth, ray_x, ray_y)
     vertices, triangles, rim = dome_mesh(description, fit.height, fit.bulge)
     return vertices, triangles, rim, fit
+
+
+def reference_surface(description: SensorDescription, reference_depth: np.ndarray, ray_x: np.ndarray,
+                      ray_y: np.ndarray) -> tuple[np.ndarray, DomeFit]:
+    """``(points (P, 3) m, DomeFit)``: a reference depth's surface points in the mesh frame
+    (`surface_points`) and the dome fitted to them (`fit_dome`); arguments as `fit_reference_mesh`'s."""
+    points = surface_points(reference_depth, ray_x, ray_y, description.mesh_from_camera)
+    return points, fit_dome(points, description)

@@ -28,8 +28,7 @@ from tactile import fields
 from tactile.bubble.description import SensorDescription, SensorDescriptionError
 from tactile.bubble.flow import DenseFlow, FlowConfig
 from tactile.bubble.lifting import LiftConfig, Observation, VertexTracker, ZeroForceFill, window_depth
-from tactile.bubble.mesh_fit import (DomeFit, fit_dome, fit_equilibrium_mesh, fit_reference_mesh, median_depth,
-                                    surface_points)
+from tactile.bubble.mesh_fit import DomeFit, fit_equilibrium_mesh, fit_reference_mesh, median_depth, reference_surface
 from tactile.bubble.recording import Recording
 from tactile.reading import ReadingQuality, TactileReading
 
@@ -58,8 +57,7 @@ def equilibrium_reference(description: SensorDescription, reference_depth: np.nd
     if not lift.rest_stiffness_n_per_m > 0:
         raise ValueError("lift.rest_stiffness_n_per_m: expected the E*t of the reference's inflation (> 0 N/m) with "
                          "lift.equilibrium_reference; tars calibrate chooses and records it")
-    points = surface_points(reference_depth, ray_x, ray_y, description.mesh_from_camera)
-    fit = fit_dome(points, description)
+    points, fit = reference_surface(description, reference_depth, ray_x, ray_y)
     gauge = lift.reference_gauge_pa(pressure_pa)
     vertices, rest, triangles, rim, _ = fit_equilibrium_mesh(description, points, fit, gauge,
                                                              lift.rest_stiffness_n_per_m, lift.rest_poisson)

@@ -204,14 +204,13 @@ def test_the_equilibrium_reference_is_the_inflation_of_a_fitted_stress_free_dome
                     reason="the shipped simulated recordings (data/recordings/sim-*) are not in this checkout")
 def test_the_reference_depth_prefers_the_simulators_stiffness_and_bad_settings_are_named():
     from tactile.bubble import FrontEndConfig
-    from tactile.bubble.mesh_fit import fit_dome, median_depth, preferred_rest_stiffness, surface_points
+    from tactile.bubble.mesh_fit import median_depth, preferred_rest_stiffness, reference_surface
 
     description, recording = load_sensor(SIM_SENSOR), open_recording(SIM_RECORDING)
     depth = median_depth([recording.depth(recording.frames[0], description.depth_unit_m)])
-    points = surface_points(depth, recording.ray_x, recording.ray_y, description.mesh_from_camera)
+    points, dome = reference_surface(description, depth, recording.ray_x, recording.ray_y)
     # The simulator's E*t is 780 N/m; the depth misfit is 0.40, 0.10 and 0.44 mm at these (measured).
-    chosen, misfits = preferred_rest_stiffness(description, points, fit_dome(points, description), 1500.0, 0.45,
-                                               grid=(400.0, 950.0, 3000.0))
+    chosen, misfits = preferred_rest_stiffness(description, points, dome, 1500.0, 0.45, grid=(400.0, 950.0, 3000.0))
     assert chosen == 950.0 and min(misfits[400.0], misfits[3000.0]) > 2 * misfits[950.0], misfits
     unchosen = FrontEndConfig(lift=LiftConfig(equilibrium_reference=True))
     with pytest.raises(ValueError, match="rest_stiffness_n_per_m"):
