@@ -9,8 +9,12 @@ from the true reference surface (`bench/bubble_reference_mesh.py`), and no membr
 equilibrium in it. `fit_equilibrium_mesh` fits the *stress-free* dome instead: its height and
 bulge chosen so that its inflation at the reference gauge pressure (`fem.nonlinear`, at a given
 E*t and Poisson ratio) matches the reference depth; the reference mesh is then that inflation,
-an exact equilibrium, and the stress-free dome its rest shape. On the simulated bubble it finds
-a dome within 0.1 mm of the simulator's and an inflation 0.15-0.17 mm from the true surface.
+an exact equilibrium, and the stress-free dome its rest shape. On the simulated bubble, at 780
+and 950 N/m, it finds a dome 0.16 and 0.15 mm RMS from the simulator's stress-free mesh and an
+inflation 0.15 and 0.17 mm from the true surface (`bench/bubble_reference_mesh.py`). The fit
+searches a grid of domes before least squares refines the best: the depth misfit is not smooth in
+the dome, and from a single start the choice of E*t below moved with a 2 Pa change of the
+gauge on the real press (`bench/bubble_rest_dome_scan.py`).
 `preferred_rest_stiffness` picks the E*t at which such an inflation fits the depth best: the
 reference shape measures E*t against the pressure.
 """
@@ -33,6 +37,9 @@ RIM_MARGIN = 0.97  # only points inside this normalised elliptic radius are fitt
 INFLATION_RHO = 0.9  # an inflated mesh is fitted inside this normalised elliptic radius (the wall beyond is steep)
 INFLATION_NEIGHBOURS = 12  # depth points averaged against each inflated vertex
 INFLATION_REACH_M = 0.004  # m: a vertex whose nearest depth points lie farther than this in x-y is not fitted
+REST_BULGE_GRID = (0.1, 0.3, 0.5, 0.7, 0.9)  # the stress-free dome's bulges of the first, coarse search
+REST_HEIGHT_SHARES = np.linspace(0.45, 1.0, 12)  # its heights there, shares of the depth-fitted dome's
+REST_FIT_STEP = 1e-2  # relative difference step of the least-squares refinement
 REST_STIFFNESS_GRID = (400.0, 550.0, 700.0, 850.0, 950.0, 1100.0, 1300.0, 1600.0, 2000.0, 3000.0)  # N/m
 
 
@@ -142,13 +149,29 @@ class RestDomeFit:
     depth_rms: float
 
 
+def surface_height_residual(vertices: np.ndarray, interior: np.ndarray, points: np.ndarray, tree,
+                            description: SensorDescription) -> np.ndarray:
+    """(M,) m: each vertex's height above the mean of its ``INFLATION_NEIGHBOURS`` nearest surface
+    points in x-y; 0 at the vertices not compared (the rim, beyond ``INFLATION_RHO``, or farther
+    than ``INFLATION_REACH_M`` from the points). ``tree``: a ``scipy.spatial.cKDTree`` of
+    ``points[:, :2]``; ``interior`` (M,) bool."""
+    distances, nearest = tree.query(vertices[:, :2], k=INFLATION_NEIGHBOURS)
+    used = interior & (_rho(vertices, description) < INFLATION_RHO) & (distances.max(axis=1) < INFLATION_REACH_M)
+    return np.where(used, vertices[:, 2] - points[nearest, 2].mean(axis=1), 0.0)
+
+
 def fit_equilibrium_mesh(description: SensorDescription, points: np.ndarray, start: DomeFit, gauge: float,
                          stiffness: float, poisson: float):
     """The stress-free dome whose inflation matches the reference surface, and that inflation.
 
+    The misfit is `surface_height_residual`'s RMS. The domes of ``REST_BULGE_GRID`` x
+    ``REST_HEIGHT_SHARES`` (of the depth-fitted dome's height) are inflated first, 60 Newton
+    solves, then least squares refines the best.
+
     Args:
         description: the sensor description. points: (P, 3) m, reference surface points (mesh
-            frame, `surface_points`). start: the dome fitted to them (`fit_dome`), the first guess.
+            frame, `surface_points`). start: the dome fitted to them (`fit_dome`), whose height
+            scales the grid.
         gauge: Pa, the reference's gauge pressure (> 0). stiffness: E * t, N/m. poisson: nu.
     Returns:
         ``(reference (M, 3) m: the inflation, rest (M, 3) m: the stress-free dome, triangles (T, 3),
@@ -178,17 +201,23 @@ def fit_equilibrium_mesh(description: SensorDescription, points: np.ndarray, sta
         return rest, rest + solved.displacements
 
     def residual(theta):
-        inflated = inflate(theta)[1]
-        distances, nearest = tree.query(inflated[:, :2], k=INFLATION_NEIGHBOURS)
-        used = interior & (_rho(inflated, description) < INFLATION_RHO) & (distances.max(axis=1) < INFLATION_REACH_M)
-        return np.where(used, inflated[:, 2] - points[nearest, 2].mean(axis=1), 0.0)
+        return surface_height_residual(inflate(theta)[1], interior, points, tree, description)
 
+    def misfit(theta) -> float:
+        final = residual(theta)
+        return float(np.sqrt(np.mean(final[final != 0.0] ** 2))) if np.any(final != 0.0) else np.inf
+
+    # The misfit is not smooth in the dome (vertices enter and leave the comparison, neighbour sets
+    # change), and from one start least squares stops in whichever dip it meets first: a grid of
+    # domes first, then least squares from the best, with difference steps wider than the dips.
     low, high = DOME_HEIGHT_RANGE_M
-    guess = [min(max(start.height, low), high), min(max(start.bulge, 0.05), 0.95)]
-    result = least_squares(residual, guess, bounds=([low, 0.01], [high, 1.0]), diff_step=1e-3)
+    grid = [(height, bulge) for bulge in REST_BULGE_GRID
+            for height in np.clip(start.height * REST_HEIGHT_SHARES, low, high)]
+    guess = min(grid, key=misfit)
+    result = least_squares(residual, guess, bounds=([low, 0.01], [high, 1.0]), diff_step=REST_FIT_STEP)
     rest, reference = inflate(result.x)
-    final = residual(result.x)
-    depth_rms = float(np.sqrt(np.mean(final[final != 0.0] ** 2))) if np.any(final != 0.0) else float("nan")
+    depth_rms = misfit(result.x)
+    depth_rms = depth_rms if np.isfinite(depth_rms) else float("nan")  # no vertex over the depth points
     fit = RestDomeFit(height=float(result.x[0]), bulge=float(result.x[1]), stiffness=float(stiffness),
                       poisson=float(poisson), gauge=float(gauge), depth_rms=depth_rms)
     return reference, rest, triangles, rim, fit

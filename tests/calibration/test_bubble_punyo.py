@@ -59,6 +59,30 @@ def test_reference_mesh_fits_the_reference_depth(recording, description):
     assert sensor.tracker.visible.sum() > 0.8 * sensor.model.interior.sum()  # measured 288 of 320
 
 
+def test_the_stress_free_dome_fit_does_not_move_with_a_pascal_of_gauge(recording, description):
+    """The equilibrium reference's dome fit on the real reference depth, at the E*t the shipped
+    file's scan chose (1600 N/m) and at the one it chose before the fit searched a grid (1300),
+    with the gauge moved by 2 Pa (0.04%): the choice's misfit stays within 0.01 mm and below the
+    other's (measured 0.916-0.917 against 0.963-0.997 mm). A single
+    least-squares start (before the grid search) moved 1300 N/m's misfit from 0.986 to 1.082 mm
+    and 1600's from 1.235 to 1.474 under the same change, and the scan chose 1300 or 1100 N/m
+    (`bench/bubble_rest_dome_scan.py`)."""
+    from tactile.bubble.lifting import LiftConfig
+    from tactile.bubble.mesh_fit import fit_equilibrium_mesh, median_depth, reference_surface
+
+    rows = [0, 1, 2, 3, 4]
+    depth = median_depth([recording.depth(recording.frames[r], description.depth_unit_m) for r in rows])
+    points, dome = reference_surface(description, depth, recording.ray_x, recording.ray_y)
+    pressures = description.pressure_pa(recording.column(description.pressure_column))[rows]
+    gauge = LiftConfig().reference_gauge_pa(float(np.mean(pressures)))
+    misfit = {(stiffness, offset): fit_equilibrium_mesh(description, points, dome, gauge + offset, stiffness,
+                                                        0.45)[4].depth_rms
+              for stiffness in (1300.0, 1600.0) for offset in (0.0, 2.0)}
+    assert abs(misfit[1600.0, 2.0] - misfit[1600.0, 0.0]) < 1e-5, misfit
+    for offset in (0.0, 2.0):
+        assert misfit[1600.0, offset] < misfit[1300.0, offset], misfit
+
+
 def test_shipped_calibration_beats_the_reference(recording, shipped, shipped_table):
     table = shipped_table
     assert len(table.frames) == recording.n_frames
@@ -76,7 +100,7 @@ def test_shipped_equilibrium_calibration_reads_the_held_out_press_better(recordi
     """`punyo-press-equilibrium.json` (the command in it: ``--membrane auto
     --lift-equilibrium-reference``) chose the nonlinear membrane, pre-stressed from the stress-free
     dome whose inflation is the reference depth, for its lower loss on the 20 frames, and it reads
-    the held-out press frames better than the shipped linear file (measured 0.245 against
+    the held-out press frames better than the shipped linear file (measured 0.233 against
     0.261 N; the nonlinear model about the depth-fitted dome read 0.728 N)."""
     calibration = Calibration.load(ROOT / "data" / "calibrations" / "punyo-press-equilibrium.json")
     candidates = calibration.report["membrane_candidates"]
@@ -88,8 +112,8 @@ def test_shipped_equilibrium_calibration_reads_the_held_out_press_better(recordi
     assert rows == held_out_press(shipped)
     errors = estimate_recording(recording, description, calibration, progress=False).errors(rows)
     linear = shipped_table.errors(rows)
-    assert errors["vector_rmse_n"] < 0.255, errors  # measured 0.245 N
-    assert errors["vector_rmse_n"] < linear["vector_rmse_n"] - 0.008, (errors, linear)
+    assert errors["vector_rmse_n"] < 0.245, errors  # measured 0.233 N
+    assert errors["vector_rmse_n"] < linear["vector_rmse_n"] - 0.02, (errors, linear)
     assert errors["magnitude_corr"] > 0.98, errors
 
 
