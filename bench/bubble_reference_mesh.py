@@ -2,7 +2,7 @@
 reference would find.
 
 Run: ``.venv/bin/python bench/bubble_reference_mesh.py [--recording data/recordings/sim-sphere-0]
-[--stiffness 400 600 780 1000 1500 3000] [--poisson 0.45]`` (about half a minute on one core).
+[--stiffness 400 600 780 1000 1500 3000] [--poisson 0.45]`` (about a minute on one core).
 
 1. The reference mesh the front end builds (`tactile.bubble.mesh_fit.fit_reference_mesh`: the
    description's elliptic dome, height and bulge fitted to the reference depth) against the

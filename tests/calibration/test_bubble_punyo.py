@@ -65,7 +65,7 @@ def test_the_stress_free_dome_fit_does_not_move_with_a_pascal_of_gauge(recording
     with the gauge moved by 2 Pa (0.04%): the choice's misfit stays within 0.01 mm and below the
     other's (measured 0.916-0.917 against 0.963-0.997 mm). A single
     least-squares start (before the grid search) moved 1300 N/m's misfit from 0.986 to 1.082 mm
-    and 1600's from 1.235 to 1.474 under the same change, and the scan chose 1300 or 1100 N/m
+    and 1600's from 1.235 to 1.474 under the same change, and the scan chose 1100, 1300 or 1600 N/m
     (`bench/bubble_rest_dome_scan.py`)."""
     from tactile.bubble.lifting import LiftConfig
     from tactile.bubble.mesh_fit import fit_equilibrium_mesh, median_depth, reference_surface
