@@ -31,10 +31,11 @@ sys.path.insert(0, str(ROOT))
 def main() -> None:
     from scipy.spatial import cKDTree
 
+    from calibration.bubble import reference_inflation
     from tactile.bubble import load_sensor, open_recording
     from tactile.bubble.lifting import LiftConfig
-    from tactile.bubble.mesh_fit import (REST_STIFFNESS_GRID, _rho, dome_mesh, fit_equilibrium_mesh, median_depth,
-                                         reference_surface, surface_height_residual)
+    from tactile.bubble.mesh_fit import (REST_STIFFNESS_GRID, _rho, dome_mesh, fit_equilibrium_mesh,
+                                         surface_height_residual)
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("recording", type=Path, help="a bubble recording folder (e.g. ../shared/datasets/punyo-press)")
@@ -48,10 +49,8 @@ def main() -> None:
     args = parser.parse_args()
     description, recording = load_sensor(args.sensor), open_recording(args.recording)
     rows = args.reference_frames
-    depth = median_depth([recording.depth(recording.frames[r], description.depth_unit_m) for r in rows])
-    points, dome = reference_surface(description, depth, recording.ray_x, recording.ray_y)
+    points, dome, gauge = reference_inflation(recording, description, rows, LiftConfig())
     pressures = description.pressure_pa(recording.column(description.pressure_column))[rows]
-    gauge = LiftConfig().reference_gauge_pa(float(np.mean(pressures)))
     tree = cKDTree(points[:, :2])
 
     vertices, _, rim = dome_mesh(description, dome.height, dome.bulge)

@@ -368,17 +368,27 @@ class Calibration:
         return FrontEndConfig.from_dict(self.front_end, self.source, "front_end")
 
 
-def _preferred_rest_stiffness(recording, description, config: CalibrationConfig, front_end) -> tuple[float, dict]:
-    """E*t N/m at which the first recording's reference depth is best fitted by an inflated stress-free
-    dome (`tactile.bubble.mesh_fit.preferred_rest_stiffness`), and the misfit of every value tried."""
-    from tactile.bubble.mesh_fit import median_depth, preferred_rest_stiffness, reference_surface
+def reference_inflation(recording, description, rows, lift) -> tuple[np.ndarray, object, float]:
+    """``(points (P, 3) m, DomeFit, gauge Pa)``: what the stress-free dome's fit reads from a recording's
+    reference rows (of frames.csv): their median depth's surface points and the dome fitted to them
+    (`tactile.bubble.mesh_fit.reference_surface`), and their mean pressure as a gauge pressure
+    (``lift``: a `LiftConfig`, whose ambient pressure it subtracts)."""
+    from tactile.bubble.mesh_fit import median_depth, reference_surface
 
-    rows = [int(r) for r in config.reference_frames]
+    rows = [int(r) for r in rows]
     depth = median_depth([recording.depth(recording.frames[r], description.depth_unit_m) for r in rows])
     pressure = float(np.mean(description.pressure_pa(recording.column(description.pressure_column))[rows]))
     points, dome = reference_surface(description, depth, recording.ray_x, recording.ray_y)
-    lift = front_end.lift
-    return preferred_rest_stiffness(description, points, dome, lift.reference_gauge_pa(pressure), lift.rest_poisson)
+    return points, dome, lift.reference_gauge_pa(pressure)
+
+
+def _preferred_rest_stiffness(recording, description, config: CalibrationConfig, front_end) -> tuple[float, dict]:
+    """E*t N/m at which the first recording's reference depth is best fitted by an inflated stress-free
+    dome (`tactile.bubble.mesh_fit.preferred_rest_stiffness`), and the misfit of every value tried."""
+    from tactile.bubble.mesh_fit import preferred_rest_stiffness
+
+    points, dome, gauge = reference_inflation(recording, description, config.reference_frames, front_end.lift)
+    return preferred_rest_stiffness(description, points, dome, gauge, front_end.lift.rest_poisson)
 
 
 def fit_mount(estimated: np.ndarray, raw: np.ndarray, huber: float, iterations: int = 30):

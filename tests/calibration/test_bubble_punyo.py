@@ -67,14 +67,11 @@ def test_the_stress_free_dome_fit_does_not_move_with_a_pascal_of_gauge(recording
     least-squares start (before the grid search) moved 1300 N/m's misfit from 0.986 to 1.082 mm
     and 1600's from 1.235 to 1.474 under the same change, and the scan chose 1100, 1300 or 1600 N/m
     (`bench/bubble_rest_dome_scan.py`)."""
+    from calibration.bubble import reference_inflation
     from tactile.bubble.lifting import LiftConfig
-    from tactile.bubble.mesh_fit import fit_equilibrium_mesh, median_depth, reference_surface
+    from tactile.bubble.mesh_fit import fit_equilibrium_mesh
 
-    rows = [0, 1, 2, 3, 4]
-    depth = median_depth([recording.depth(recording.frames[r], description.depth_unit_m) for r in rows])
-    points, dome = reference_surface(description, depth, recording.ray_x, recording.ray_y)
-    pressures = description.pressure_pa(recording.column(description.pressure_column))[rows]
-    gauge = LiftConfig().reference_gauge_pa(float(np.mean(pressures)))
+    points, dome, gauge = reference_inflation(recording, description, range(5), LiftConfig())
     misfit = {(stiffness, offset): fit_equilibrium_mesh(description, points, dome, gauge + offset, stiffness,
                                                         0.45)[4].depth_rms
               for stiffness in (1300.0, 1600.0) for offset in (0.0, 2.0)}
