@@ -39,6 +39,8 @@ COMMANDS = [
      "train the visuo-tactile affordance network (VTA) on a teacher's rollouts (resumable)"),
     (("train", "student"), "policy.student_commands", "add_train_student_arguments", "run_train_student",
      "distil a teacher into the point-cloud student (VTP) with DAgger (resumable)"),
+    (("train", "consistency"), "policy.student_commands", "add_train_consistency_arguments",
+     "run_train_consistency", "fine-tune a student's encoder to read the 4x sparser cloud as the full one (resumable)"),
     (("evaluate", "policy"), "policy.commands", "add_evaluate_policy_arguments", "run_evaluate_policy",
      "evaluate a policy (scripted, a teacher or a student) on seeded episodes"),
     (("tables",), "policy.experiments.commands", "add_tables_arguments", "run_tables",

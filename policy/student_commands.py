@@ -1,7 +1,8 @@
-"""``tars train vta`` and ``tars train student`` (argparse handlers).
+"""``tars train vta``, ``tars train student`` and ``tars train consistency`` (argparse handlers).
 
 Hyper-parameters are the fields of `policy.learn.vta.VTAConfig` and
-`policy.learn.dagger.StudentConfig` (`tactile.commands`), so a default is written once.
+`policy.learn.dagger.StudentConfig` and `policy.learn.consistency.ConsistencyConfig`
+(`tactile.commands`), so a default is written once.
 """
 
 from __future__ import annotations
@@ -91,4 +92,34 @@ def run_train_student(args: argparse.Namespace) -> int:
           f"{state['wall_s'] / 60:.1f} min of training; best evaluation {100 * best['eval_success']:.0f}% success "
           f"({config.eval_episodes} episodes) at {best['steps']} steps, {best['wall_s'] / 60:.1f} min")
     print(f"wrote {out / 'student.pt'}, {out / 'training.csv'}, {out / 'learning_curve.png'}")
+    return 0
+
+
+def add_train_consistency_arguments(parser: argparse.ArgumentParser) -> None:
+    """``tars train consistency --init DIR [--target DIR] --out DIR [--resume] ...``."""
+    from policy.learn.consistency import ConsistencyConfig
+
+    parser.add_argument("--init", type=Path, required=True,
+                        help="the trained student folder to start from and to collect with")
+    parser.add_argument("--target", type=Path, default=None,
+                        help="the student folder whose full-cloud codes the encoder learns (same network, cloud "
+                             "and VTA; default: --init)")
+    parser.add_argument("--out", type=Path, required=True, help="output student folder")
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out from its checkpoint")
+    add_config_arguments(parser.add_argument_group("training (ConsistencyConfig)"), ConsistencyConfig)
+
+
+def run_train_consistency(args: argparse.Namespace) -> int:
+    """Fine-tune a student's encoder for the sparse cloud; print the code errors and the wall time."""
+    from policy.learn.consistency import ConsistencyConfig, train_consistency
+
+    config = config_from_arguments(ConsistencyConfig, args)
+    state = train_consistency(args.init, args.out, config, target=args.target, resume=args.resume,
+                              command=command_line())
+    first, last = state["log"][0], state["log"][-1]
+    print(f"{state['steps']} samples, {state['updates']} encoder updates, {state['wall_s'] / 60:.1f} min; the sparse "
+          f"cloud's code error (over the code's variance, the first samples): target encoder "
+          f"{state['target_sparse_error']:.4f}, start {first['sparse_code_error']:.4f}, now "
+          f"{last['sparse_code_error']:.4f} (full cloud {last['full_code_error']:.4f})")
+    print(f"wrote {args.out / 'student.pt'}, {args.out / 'training.csv'}, {args.out / 'learning_curve.png'}")
     return 0

@@ -528,10 +528,10 @@ def _save_student(out: Path, network, config: StudentConfig, state: dict, afford
         "network": config.network_config().to_dict(), "config": asdict(config), "command": state["command"],
         "resumed_with": state.get("resumed_with", []), "best": state["best"],
         "observation": "full mode: cloud, cloud_features, cloud_mask, proprio, tactile_wrench (policy.student.inputs)"})
-    _write_reference(out, state["task"], config, network, affordance)
+    write_reference(out, state["task"], config, network, affordance)
 
 
-def _write_reference(out: Path, task: str, config: StudentConfig, network, affordance) -> None:
+def write_reference(out: Path, task: str, config: StudentConfig, network, affordance) -> None:
     """Evaluation seed 0's first observation's network inputs and the student's deterministic
     action on them (a test reloads the folder and checks it)."""
     from policy.rollout.episodes import make_env

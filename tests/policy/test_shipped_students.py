@@ -43,7 +43,9 @@ def test_shipped_student_gives_its_reference_action(relative):
     inputs["mask"] = inputs["mask"].astype(bool)
     np.testing.assert_allclose(student.act(inputs), reference["action"], atol=1e-5)
     config = json.loads((directory / "config.json").read_text())
-    assert config["task"] == task and config["command"].startswith("tars train student")
+    assert config["task"] == task and config["command"].startswith(("tars train student", "tars train consistency"))
+    if config["command"].startswith("tars train consistency"):  # a fine-tune: DAgger trained it first
+        assert config["earlier_stages"][0]["command"].startswith("tars train student")
     for name in ("training.csv", "learning_curve.png", "evaluation.json"):
         assert (directory / name).is_file(), name
 

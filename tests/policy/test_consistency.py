@@ -1,0 +1,106 @@
+"""The consistency stage at a tiny scale: it trains the encoder alone towards the full cloud's
+codes, lowers the sparse cloud's code error, writes a student folder that reloads to its
+reference, resumes an interrupted run to the same weights, and refuses what it cannot use."""
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+
+import torch  # noqa: E402
+
+from policy.learn import consistency  # noqa: E402
+from policy.learn.consistency import ConsistencyConfig, train_consistency  # noqa: E402
+from policy.learn.dagger import StudentConfig, train_student  # noqa: E402
+from policy.student.student import StudentPolicy  # noqa: E402
+
+TINY_STUDENT = dict(points=160, buffer_size=200, batch_size=8, learning_starts=20, eval_episodes=1, components=2,
+                    threads=1, steps=60, eval_every=60, beta_decay_steps=1_000_000)
+TINY = ConsistencyConfig(samples=90, updates=40, batch_size=8, learning_rate=1e-3, checkpoint_every=20, seed=3)
+
+
+@pytest.fixture(scope="module")
+def init(tmp_path_factory):
+    out = tmp_path_factory.mktemp("init")
+    train_student("Lift", StudentConfig(hidden=(16,), **TINY_STUDENT), out, "scripted", progress=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def run(init, tmp_path_factory):
+    out = tmp_path_factory.mktemp("consistency") / "student"
+    state = train_consistency(init, out, TINY, command="tars train consistency (test)", progress=False)
+    return out, state
+
+
+def test_only_the_encoder_trains_and_the_sparse_code_error_falls(init, run):
+    out, state = run
+    before = torch.load(init / "student.pt", weights_only=True)
+    after = torch.load(out / "student.pt", weights_only=True)
+    changed = {key for key in before if not torch.equal(before[key], after[key])}
+    assert changed and all(key.startswith("encoder.") for key in changed)
+    assert any(not key.startswith("encoder.") for key in before)  # the MLP and heads: there, unchanged
+    first, last = state["log"][0], state["log"][-1]
+    assert first["updates"] == 0 and last["updates"] == TINY.updates
+    assert first["sparse_code_error"] > 0 and first["full_code_error"] == 0  # init is its own target
+    assert last["sparse_code_error"] < 0.8 * first["sparse_code_error"]
+
+
+def test_the_folder_is_a_student_that_reloads_to_its_reference(init, run):
+    out, _ = run
+    reference = json.loads((out / "reference.json").read_text())
+    inputs = {key: np.asarray(value, dtype=np.float32) for key, value in reference["inputs"].items()}
+    inputs["mask"] = inputs["mask"].astype(bool)
+    np.testing.assert_allclose(StudentPolicy(out).act(inputs), reference["action"], atol=1e-5)
+    info = json.loads((out / "config.json").read_text())
+    assert info["command"] == "tars train consistency (test)" and info["aggregate"] == []
+    assert info["earlier_stages"][-1]["command"] == json.loads((init / "config.json").read_text())["command"]
+    assert info["consistency"]["config"] == {**TINY.__dict__}
+    assert (out / "training.csv").read_text().count("\n") == 1 + 1 + TINY.updates // TINY.checkpoint_every
+    assert (out / "learning_curve.png").stat().st_size > 0
+
+
+def test_an_interrupted_run_resumes_to_the_same_weights(init, run, tmp_path, monkeypatch):
+    out = tmp_path / "interrupted"
+    save = consistency._save_checkpoint
+    calls = []
+
+    def save_then_stop(*args):
+        save(*args)
+        calls.append(1)
+        if len(calls) == 2:  # during collection: 20+ steps in, at an episode's end
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(consistency, "_save_checkpoint", save_then_stop)
+    with pytest.raises(KeyboardInterrupt):
+        train_consistency(init, out, TINY, progress=False)
+    monkeypatch.setattr(consistency, "_save_checkpoint", save)
+    state = train_consistency(init, out, TINY, resume=True, command="resumed", progress=False)
+    assert state["resumed_with"] == ["resumed"] and state["steps"] == TINY.samples
+    expected = torch.load(run[0] / "student.pt", weights_only=True)
+    resumed = torch.load(out / "student.pt", weights_only=True)
+    assert all(torch.equal(expected[key], resumed[key]) for key in expected)
+
+
+def test_it_refuses_what_it_cannot_use(init, run, tmp_path):
+    out, _ = run
+    with pytest.raises(ValueError, match="already holds a student run"):
+        train_consistency(init, out, TINY, progress=False)
+    with pytest.raises(ValueError, match=r"settings \['learning_rate'\] differ"):
+        train_consistency(init, out, ConsistencyConfig(**{**TINY.__dict__, "learning_rate": 1e-2}), resume=True,
+                          progress=False)
+    with pytest.raises(ValueError, match="init: expected a student folder"):
+        train_consistency(tmp_path, tmp_path / "x", TINY, progress=False)
+    other = tmp_path / "wider"
+    train_student("Lift", StudentConfig(hidden=(24,), **TINY_STUDENT), other, "scripted", progress=False)
+    with pytest.raises(ValueError, match=r"target: .* differs from init .* \['network'\]"):
+        train_consistency(init, tmp_path / "y", TINY, target=other, progress=False)
+
+
+@pytest.mark.parametrize("field, value", [("samples", 0), ("episode_offset", -1), ("episode_offset", 4_999_990),
+                                          ("learning_rate", 0.0), ("batch_size", 2.5)])
+def test_bad_settings_are_refused(field, value):
+    with pytest.raises(ValueError, match=field):
+        ConsistencyConfig(**{**TINY.__dict__, field: value})
