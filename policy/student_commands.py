@@ -96,12 +96,12 @@ def run_train_student(args: argparse.Namespace) -> int:
 
 
 def add_train_consistency_arguments(parser: argparse.ArgumentParser) -> None:
-    """``tars train consistency --init DIR [--target DIR] --out DIR [--resume] ...``."""
+    """``tars train consistency --init DIR [--target-student DIR] --out DIR [--resume] ...``."""
     from policy.learn.consistency import ConsistencyConfig
 
     parser.add_argument("--init", type=Path, required=True,
                         help="the trained student folder to start from and to collect with")
-    parser.add_argument("--target", type=Path, default=None,
+    parser.add_argument("--target-student", type=Path, default=None,
                         help="the student folder whose full-cloud codes the encoder learns (same network, cloud "
                              "and VTA; default: --init)")
     parser.add_argument("--out", type=Path, required=True, help="output student folder")
@@ -114,7 +114,7 @@ def run_train_consistency(args: argparse.Namespace) -> int:
     from policy.learn.consistency import ConsistencyConfig, train_consistency
 
     config = config_from_arguments(ConsistencyConfig, args)
-    state = train_consistency(args.init, args.out, config, target=args.target, resume=args.resume,
+    state = train_consistency(args.init, args.out, config, target=args.target_student, resume=args.resume,
                               command=command_line())
     first, last = state["log"][0], state["log"][-1]
     print(f"{state['steps']} samples, {state['updates']} encoder updates, {state['wall_s'] / 60:.1f} min; the sparse "

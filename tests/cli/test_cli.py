@@ -1,5 +1,6 @@
 """The ``tars`` command line: help lists the commands, the demo runs and recovers the force."""
 
+import argparse
 import subprocess
 import sys
 
@@ -40,3 +41,18 @@ def test_unknown_command_is_refused():
         assert exit_.code == 2
     else:
         raise AssertionError("an unknown command was accepted")
+
+
+def test_no_option_shadows_the_command_words():
+    # "command" and "target" hold the command's words ("train", "student"): an option of that
+    # name would overwrite them after parsing (a --target once broke `tars train consistency`).
+    from policy.cli import COMMANDS
+
+    parser = build_parser()
+    for words, *_ in COMMANDS:
+        subparsers = parser
+        for word in words:
+            choices = next(a for a in subparsers._actions if isinstance(a, argparse._SubParsersAction)).choices
+            subparsers = choices[word]
+        shadowing = [a.option_strings for a in subparsers._actions if a.dest in ("command", "target")]
+        assert not shadowing, (words, shadowing)
