@@ -50,9 +50,9 @@ def test_shipped_student_gives_its_reference_action(relative):
         assert (directory / name).is_file(), name
 
 
-# Fewest successes of 10 fixed-seed episodes (seeds 100-109). PickPlace's student is at its
-# target with no margin (80/100 on seeds 0-99, but 5 of these 10): at a 50% rate, 2 or more come
-# up 99% of the time, and a broken student gets none.
+# Fewest successes of 10 fixed-seed episodes (seeds 100-109). PickPlace's student is near its
+# target (82/100 on seeds 0-99, 77/100 on seeds 200-299; 7 of these 10, its DAgger student's 5):
+# at a 50% rate, 2 or more come up 99% of the time, and a broken student gets none.
 MIN_SUCCESSES = {"PickPlace": 2}
 
 
