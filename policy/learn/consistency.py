@@ -135,22 +135,17 @@ def train_consistency(init, out, config: ConsistencyConfig = ConsistencyConfig()
         state = {**identity, "steps": 0, "episodes": 0, "chunks": 0, "updates": 0, "wall_s": 0.0, "log": [],
                  "target_sparse_error": None, "command": command, "resumed_with": []}
     task = student.info["task"]
-    started = time.perf_counter()
-    if state["steps"] < config.samples:
+    if state["steps"] < config.samples:  # counts its own time into state["wall_s"]
         _collect(student, task, config, samples, rng, state, checkpoint, optimiser, progress)
+    started = time.perf_counter()
     targets = _codes(reference.network.encoder, samples["full"])
     scale = targets.var(0).mean()
 
     def errors() -> dict:
-        with torch.no_grad():
-            return {f"{name}_code_error": round(float(
-                (encoder(*_rows(samples[name], slice(0, ERROR_ROWS))) - targets[:ERROR_ROWS]).square().mean() / scale), 5)
-                for name in ("sparse", "full")}
+        return {f"{name}_code_error": _code_error(encoder, samples[name], targets, scale) for name in ("sparse", "full")}
 
     if state["target_sparse_error"] is None:
-        with torch.no_grad():
-            state["target_sparse_error"] = round(float((reference.network.encoder(
-                *_rows(samples["sparse"], slice(0, ERROR_ROWS))) - targets[:ERROR_ROWS]).square().mean() / scale), 5)
+        state["target_sparse_error"] = _code_error(reference.network.encoder, samples["sparse"], targets, scale)
     if not state["log"]:
         state["log"].append({"updates": 0, "wall_s": round(state["wall_s"], 1), "loss": None, **errors()})
     for parameter in student.network.parameters():
@@ -235,6 +230,16 @@ def _codes(encoder, cloud: dict):
     count = len(cloud["mask"])
     with torch.no_grad():
         return torch.cat([encoder(*_rows(cloud, slice(k, k + TARGET_BATCH))) for k in range(0, count, TARGET_BATCH)])
+
+
+def _code_error(encoder, cloud: dict, targets, scale) -> float:
+    """The mean squared distance of ``encoder``'s codes of ``cloud``'s first ``ERROR_ROWS``
+    samples to their ``targets``, over ``scale`` (the targets' mean variance), to 5 decimals."""
+    import torch
+
+    with torch.no_grad():
+        codes = encoder(*_rows(cloud, slice(0, ERROR_ROWS)))
+    return round(float((codes - targets[:ERROR_ROWS]).square().mean() / scale), 5)
 
 
 def _collect(student, task: str, config: ConsistencyConfig, samples: dict, rng, state: dict, checkpoint: Path,

@@ -3,6 +3,7 @@ codes, lowers the sparse cloud's code error, writes a student folder that reload
 reference, resumes an interrupted run to the same weights, and refuses what it cannot use."""
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -31,8 +32,9 @@ def init(tmp_path_factory):
 @pytest.fixture(scope="module")
 def run(init, tmp_path_factory):
     out = tmp_path_factory.mktemp("consistency") / "student"
+    start = time.perf_counter()
     state = train_consistency(init, out, TINY, command="tars train consistency (test)", progress=False)
-    return out, state
+    return out, {**state, "elapsed_s": time.perf_counter() - start}
 
 
 def test_only_the_encoder_trains_and_the_sparse_code_error_falls(init, run):
@@ -46,6 +48,7 @@ def test_only_the_encoder_trains_and_the_sparse_code_error_falls(init, run):
     assert first["updates"] == 0 and last["updates"] == TINY.updates
     assert first["sparse_code_error"] > 0 and first["full_code_error"] == 0  # init is its own target
     assert last["sparse_code_error"] < 0.8 * first["sparse_code_error"]
+    assert 0 < first["wall_s"] < last["wall_s"] <= state["elapsed_s"]  # each second counted once
 
 
 def test_the_folder_is_a_student_that_reloads_to_its_reference(init, run):
