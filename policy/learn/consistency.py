@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from policy import seeds as seed_ranges
+from policy.learn.resume import check_only_steps_changed
 from tactile.files import atomic_path, portable_path, write_csv_atomic, write_json_atomic, write_torch_atomic
 
 LOG_COLUMNS = ("updates", "wall_s", "loss", "sparse_code_error", "full_code_error")
@@ -293,7 +294,7 @@ def _save_chunk(checkpoint: Path, samples: dict, start: int, state: dict) -> Non
 
 
 def _save_checkpoint(checkpoint: Path, config, student, optimiser, rng, state: dict) -> None:
-    """The chunks first, then state.pt: a checkpoint without state.pt is partial."""
+    """``state.pt``, written after the chunks it counts: without it a checkpoint is partial."""
     write_torch_atomic(checkpoint / "state.pt", {
         "config": asdict(config), "encoder": student.network.encoder.state_dict(),
         "optimiser": optimiser.state_dict(), "rng": rng.bit_generator.state, "state": state})
@@ -307,13 +308,12 @@ def _load_checkpoint(checkpoint: Path, identity: dict, config, samples: dict, st
     except (OSError, RuntimeError) as error:
         raise ValueError(f"resume: no readable consistency checkpoint in {str(checkpoint)!r} ({error})") from error
     state = stored["state"]
-    differ = [key for key in identity if state.get(key) != identity[key]]
-    if differ:
-        raise ValueError(f"resume: the checkpoint in {str(checkpoint)!r} has {[state.get(k) for k in differ]} as "
-                         f"{differ}, not {[identity[k] for k in differ]}")
-    changed = sorted(key for key, value in asdict(config).items() if key != "updates" and stored["config"][key] != value)
-    if changed:
-        raise ValueError(f"resume: settings {changed} differ from the checkpoint's; only updates may change")
+    differ = [key for key in ("init_weights", "target_weights") if state[key] != identity[key]]
+    if differ:  # the weights decide, however their folders are spelt
+        raise ValueError(f"resume: the checkpoint in {str(checkpoint)!r} started from init {state['init']!r} and "
+                         f"target {state['target']!r}, whose {differ} are not those of {identity['init']!r} and "
+                         f"{identity['target']!r}")
+    check_only_steps_changed(stored["config"], asdict(config), steps="updates")
     for chunk in range(state["chunks"]):
         with np.load(checkpoint / f"samples-{chunk:03d}.npz") as arrays:
             start = int(arrays["start"])

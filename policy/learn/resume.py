@@ -10,12 +10,12 @@ from pathlib import Path
 from tactile.files import portable_path
 
 
-def check_only_steps_changed(stored: dict, given: dict) -> None:
-    """Raise ``ValueError`` naming the settings other than ``steps`` in which ``given`` differs
-    from ``stored`` (both ``dataclasses.asdict`` of the same config class)."""
-    changed = sorted(k for k in given if k != "steps" and given[k] != stored.get(k))
+def check_only_steps_changed(stored: dict, given: dict, steps: str = "steps") -> None:
+    """Raise ``ValueError`` naming the settings other than ``steps`` (the name of the run's length)
+    in which ``given`` differs from ``stored`` (both ``dataclasses.asdict`` of the same config class)."""
+    changed = sorted(k for k in given if k != steps and given[k] != stored.get(k))
     if changed:
-        raise ValueError(f"resume: settings {changed} differ from the checkpoint's; only steps may change")
+        raise ValueError(f"resume: settings {changed} differ from the checkpoint's; only {steps} may change")
 
 
 def same_source(stored, given) -> bool:

@@ -94,12 +94,27 @@ def test_it_refuses_what_it_cannot_use(init, run, tmp_path):
     with pytest.raises(ValueError, match=r"settings \['learning_rate'\] differ"):
         train_consistency(init, out, ConsistencyConfig(**{**TINY.__dict__, "learning_rate": 1e-2}), resume=True,
                           progress=False)
+    with pytest.raises(ValueError, match=r"whose \['init_weights', 'target_weights'\] are not"):
+        train_consistency(other_init(init, tmp_path), out, TINY, resume=True, progress=False)
     with pytest.raises(ValueError, match="init: expected a student folder"):
         train_consistency(tmp_path, tmp_path / "x", TINY, progress=False)
     other = tmp_path / "wider"
     train_student("Lift", StudentConfig(hidden=(24,), **TINY_STUDENT), other, "scripted", progress=False)
     with pytest.raises(ValueError, match=r"target: .* differs from init .* \['network'\]"):
         train_consistency(init, tmp_path / "y", TINY, target=other, progress=False)
+
+
+def other_init(init, tmp_path):
+    """A copy of the student folder ``init`` with one encoder weight changed."""
+    import shutil
+
+    copy = tmp_path / "changed"
+    shutil.copytree(init, copy)
+    weights = torch.load(copy / "student.pt", weights_only=True)
+    key = next(k for k in weights if k.startswith("encoder."))
+    weights[key] = weights[key] + 1e-3
+    torch.save(weights, copy / "student.pt")
+    return copy
 
 
 @pytest.mark.parametrize("field, value", [("samples", 0), ("episode_offset", -1), ("episode_offset", 4_999_990),
