@@ -35,7 +35,6 @@ Output folder, a student folder as `policy.learn.dagger` writes one (`StudentPol
 from __future__ import annotations
 
 import hashlib
-import shutil
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -331,7 +330,7 @@ def _save_student(out: Path, init: Path, student, config: ConsistencyConfig, sta
     """The student folder's files (see the module docstring)."""
     import json
 
-    from policy.learn.dagger import StudentConfig, write_reference
+    from policy.learn.dagger import StudentConfig, copy_vta, write_reference
 
     info = json.loads((init / "config.json").read_text())
     earlier = info.pop("earlier_stages", []) + [{key: info.get(key) for key in (
@@ -345,11 +344,8 @@ def _save_student(out: Path, init: Path, student, config: ConsistencyConfig, sta
                                  "target_sparse_code_error": state["target_sparse_error"],
                                  "first": state["log"][0], "last": state["log"][-1]}})
     write_torch_atomic(out / "student.pt", student.network.state_dict())
-    if info.get("vta") and not (out / "vta" / "vta.pt").exists():
-        (out / "vta").mkdir(parents=True, exist_ok=True)
-        for name in ("vta.pt", "config.json"):
-            with atomic_path(out / "vta" / name) as temporary:
-                shutil.copyfile(init / "vta" / name, temporary)
+    if info.get("vta"):
+        copy_vta(init / "vta", out)
     write_json_atomic(out / "config.json", info)
     write_reference(out, info["task"], StudentConfig.from_dict(info["config"]), student.network, student.vta)
     write_csv_atomic(out / "training.csv", LOG_COLUMNS, state["log"])

@@ -515,11 +515,8 @@ def _update(network, optimiser, batch: dict, auxiliary_weight: float = 0.0) -> f
 def _save_student(out: Path, network, config: StudentConfig, state: dict, affordance, vta) -> None:
     """The student folder's files for the current network (see the module docstring)."""
     write_torch_atomic(out / "student.pt", network.state_dict())
-    if affordance is not None and not (out / "vta" / "vta.pt").exists():
-        (out / "vta").mkdir(parents=True, exist_ok=True)
-        for name in ("vta.pt", "config.json"):
-            with atomic_path(out / "vta" / name) as temporary:
-                shutil.copyfile(Path(vta) / name, temporary)
+    if affordance is not None:
+        copy_vta(vta, out)
     write_json_atomic(out / "config.json", {
         "format_version": 1, "kind": "vtp_student", "task": state["task"], "teacher": portable_path(state["teacher"]),
         "vta": "vta" if affordance is not None else None, "vta_source": state["vta"],
@@ -529,6 +526,17 @@ def _save_student(out: Path, network, config: StudentConfig, state: dict, afford
         "resumed_with": state.get("resumed_with", []), "best": state["best"],
         "observation": "full mode: cloud, cloud_features, cloud_mask, proprio, tactile_wrench (policy.student.inputs)"})
     write_reference(out, state["task"], config, network, affordance)
+
+
+def copy_vta(vta, out: Path) -> None:
+    """Copy the VTA folder ``vta``'s ``vta.pt`` and ``config.json`` into the student folder
+    ``out``'s ``vta/``, unless it holds them already."""
+    if (out / "vta" / "vta.pt").exists():
+        return
+    (out / "vta").mkdir(parents=True, exist_ok=True)
+    for name in ("vta.pt", "config.json"):
+        with atomic_path(out / "vta" / name) as temporary:
+            shutil.copyfile(Path(vta) / name, temporary)
 
 
 def write_reference(out: Path, task: str, config: StudentConfig, network, affordance) -> None:
