@@ -89,12 +89,8 @@ class ConsistencyConfig:
         if not self.learning_rate > 0:
             raise ValueError(f"learning_rate: expected a positive rate, got {self.learning_rate!r}")
 
-    @classmethod
-    def from_dict(cls, values: dict) -> "ConsistencyConfig":
-        return cls(**values)
 
-
-def weights_digest(path: Path) -> str:
+def _student_digest(path: Path) -> str:
     """16 hex digits of the SHA-256 of a student folder's ``student.pt``."""
     return hashlib.sha256((Path(path) / "student.pt").read_bytes()).hexdigest()[:16]
 
@@ -120,8 +116,8 @@ def train_consistency(init, out, config: ConsistencyConfig = ConsistencyConfig()
     student = _student(init, "init")
     reference = _student(target, "target")
     _check_same_inputs(student, reference, init, target)
-    identity = {"init": portable_path(init), "init_weights": weights_digest(init),
-                "target": portable_path(target), "target_weights": weights_digest(target)}
+    identity = {"init": portable_path(init), "init_weights": _student_digest(init),
+                "target": portable_path(target), "target_weights": _student_digest(target)}
     encoder = student.network.encoder
     optimiser = torch.optim.Adam(encoder.parameters(), lr=config.learning_rate)
     rng = np.random.default_rng(config.seed)
@@ -195,13 +191,13 @@ def _student(path: Path, argument: str):
 def _check_same_inputs(student, reference, init: Path, target: Path) -> None:
     """ValueError when the students in ``init`` and ``target`` differ in network, cloud,
     ablations or VTA weights (the target must code the inputs the student collects)."""
+    from policy.student.student import vta_weights
+
     keys = ("network", "points")
     differ = [key for key in keys if student.info.get(key) != reference.info.get(key)]
     if (student.modality_flags, student.touch) != (reference.modality_flags, reference.touch):
         differ.append("modality flags or touch")
-    vtas = [Path(path) / "vta" / "vta.pt" if info.get("vta") else None
-            for path, info in ((init, student.info), (target, reference.info))]
-    if (vtas[0] is None) != (vtas[1] is None) or (vtas[0] is not None and vtas[0].read_bytes() != vtas[1].read_bytes()):
+    if vta_weights(init, student.info) != vta_weights(target, reference.info):
         differ.append("VTA")
     if differ:
         raise ValueError(f"target: the student in {str(target)!r} differs from init {str(init)!r} in {differ}")

@@ -400,7 +400,7 @@ def _start_from(init: str, network, config: StudentConfig, vta: str | None) -> N
 
     import torch
 
-    from policy.student.student import read_student_config
+    from policy.student.student import read_student_config, vta_weights
 
     try:
         info = read_student_config(init)
@@ -415,10 +415,8 @@ def _start_from(init: str, network, config: StudentConfig, vta: str | None) -> N
     if differ:
         raise ValueError(f"init: the student in {str(init)!r} differs from this run in {differ}: "
                          f"{ {key: theirs[key] for key in differ} } against { {key: ours[key] for key in differ} }")
-    their_vta = Path(init) / "vta" / "vta.pt" if info.get("vta") else None
-    our_vta = Path(vta) / "vta.pt" if vta else None
-    if (their_vta is None) != (our_vta is None) or (
-            their_vta is not None and their_vta.read_bytes() != our_vta.read_bytes()):
+    their_vta = vta_weights(init, info)
+    if their_vta != ((Path(vta) / "vta.pt").read_bytes() if vta else None):
         raise ValueError(f"init: the student in {str(init)!r} reads {'no' if their_vta is None else 'another'} "
                          f"affordance network than vta {vta!r}")
     try:
@@ -433,7 +431,7 @@ def _aggregated_sizes(runs, task: str, teacher: str, vta: str | None, config: St
     labelled by ``teacher`` (the same folder or the same weights) through ``vta`` (the same
     weights) on this run's cloud, ablations and auxiliary targets; ValueError naming the first
     that is not."""
-    from policy.student.student import read_student_config
+    from policy.student.student import read_student_config, vta_weights
 
     our_vta = (Path(vta) / "vta.pt").read_bytes() if vta else None
     sizes = []
@@ -447,13 +445,12 @@ def _aggregated_sizes(runs, task: str, teacher: str, vta: str | None, config: St
         except (OSError, ValueError, KeyError) as error:
             raise ValueError(f"aggregate: expected a DAgger run folder with checkpoint/buffer.npz, got "
                              f"{str(run)!r} ({error})") from error
-        their_vta = Path(run) / "vta" / "vta.pt" if info.get("vta") else None
         differ = []
         if info.get("task") != task:
             differ.append(f"task {info.get('task')!r}")
         if not same_teacher(info.get("teacher"), teacher):
             differ.append(f"teacher {info.get('teacher')!r}")
-        if (their_vta is None) != (our_vta is None) or (their_vta is not None and their_vta.read_bytes() != our_vta):
+        if vta_weights(run, info) != our_vta:
             differ.append(f"VTA {info.get('vta_source')!r}")
         if info.get("points") != config.points:
             differ.append(f"points {info.get('points')!r}")

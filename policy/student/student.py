@@ -39,6 +39,13 @@ def read_student_config(path) -> dict:
     return info
 
 
+def vta_weights(path, info: dict | None = None) -> bytes | None:
+    """The bytes of the affordance network's ``vta.pt`` that the student folder ``path`` carries,
+    None when it reads none (``info``: its `read_student_config`, read here when not given)."""
+    info = read_student_config(path) if info is None else info
+    return (Path(path) / "vta" / "vta.pt").read_bytes() if info.get("vta") else None
+
+
 def student_environment(path, downsample: int = 1, tactile_source: str = "oracle",
                         gelsight_model=None) -> tuple[str, dict]:
     """(observation mode, environment keywords) the student in folder ``path`` reads: full mode
