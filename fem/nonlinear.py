@@ -35,10 +35,14 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from fem import geometry
 from fem.assembly import assemble
 from fem.element import shape_function_gradients
+from fem.sparse_solver import spd_factor
+
+STEP_RESIDUAL = 1e-8  # a Newton step's linear residual, relative, above which it is solved again with pivoting
 
 
 @dataclass(frozen=True, eq=False)
@@ -136,6 +140,12 @@ def internal_stiffness(positions: np.ndarray, material: MaterialTriangles, stiff
     Block (a, b) of a triangle: ``A0 [ (G_a . S G_b) I + lam (F G_a)(F G_b)^T
     + mu ((G_a . G_b) F F^T + (F G_b)(F G_a)^T) ]``.
     """
+    return _assemble_blocks(_internal_stiffness_blocks(positions, material, stiffness, poisson, prestress),
+                            material.triangles, len(positions))
+
+
+def _internal_stiffness_blocks(positions, material, stiffness, poisson, prestress) -> np.ndarray:
+    """(T, 3, 3, 3, 3) N/m [t, a, b, i, j]: `internal_stiffness`'s per-triangle blocks."""
     lam, mu = lame_constants(stiffness, poisson)
     G = material.gradients  # (T, 3, 3) [t, a, k]
     deformation = deformation_gradients(positions, material)
@@ -148,8 +158,7 @@ def internal_stiffness(positions: np.ndarray, material: MaterialTriangles, stiff
               + mu * (metric[:, :, :, None, None] * left_cauchy[:, None, None]
                       + np.einsum("tbi,taj->tabij", pushed, pushed))
               + stressed[:, :, :, None, None] * np.eye(3))
-    return _assemble_blocks(material.areas[:, None, None, None, None] * blocks, material.triangles,
-                            len(positions))
+    return material.areas[:, None, None, None, None] * blocks
 
 
 def area_normals(positions: np.ndarray, triangles: np.ndarray, sign: float) -> np.ndarray:
@@ -178,6 +187,11 @@ def area_normal_stiffness(positions: np.ndarray, triangles: np.ndarray, sign: fl
     ``a_i = sum_t |c_t| / 6``: ``d(a n)_i = n_i sum_t (c_t/|c_t|) . dc_t / 6
     + sign a_i (I - n_i n_i^T) sum_t dc_t / |s_i|``, and ``dc_t / dx_b = [x_{b+2} - x_{b+1}]x``.
     """
+    return _assemble_blocks(_area_normal_stiffness_blocks(positions, triangles, sign), triangles, len(positions))
+
+
+def _area_normal_stiffness_blocks(positions, triangles, sign) -> np.ndarray:
+    """(T, 3, 3, 3, 3) m [t, a, b, i, j]: `area_normal_stiffness`'s per-triangle blocks."""
     n = len(positions)
     crosses = geometry.triangle_crosses(positions, triangles)  # (T, 3)
     doubled = np.linalg.norm(crosses, axis=1)  # (T,) 2 A_t
@@ -195,8 +209,7 @@ def area_normal_stiffness(positions: np.ndarray, triangles: np.ndarray, sign: fl
     response = along + turning  # (T, 3, 3, 3) [t, a, i, k]: d(a n)_i / d c_t
     x = positions[triangles]  # (T, 3, 3)
     d_cross = _skew(np.stack([x[:, (b + 2) % 3] - x[:, (b + 1) % 3] for b in range(3)], axis=1))  # [t, b, k, j]
-    blocks = np.einsum("taik,tbkj->tabij", response, d_cross, optimize=True)
-    return _assemble_blocks(blocks, triangles, n)
+    return np.einsum("taik,tbkj->tabij", response, d_cross, optimize=True)
 
 
 def isotropic_prestress(material: MaterialTriangles, tension: float) -> np.ndarray:
@@ -272,11 +285,11 @@ class NonlinearMembrane:
     def tangent(self, displacements: np.ndarray, delta_p: float) -> sp.csr_matrix:
         """(3M, 3M) CSR N/m: ``dF/dU``, internal stiffness minus ``(p0 + dp)`` times the load stiffness."""
         positions = self.reference + displacements
-        elastic = internal_stiffness(positions, self.material, self.stiffness, self.poisson, self.prestress)
+        blocks = _internal_stiffness_blocks(positions, self.material, self.stiffness, self.poisson, self.prestress)
         pressure = self.gauge + delta_p
-        if pressure == 0.0:
-            return elastic
-        return (elastic - pressure * area_normal_stiffness(positions, self.material.triangles, self.sign)).tocsr()
+        if pressure != 0.0:
+            blocks -= pressure * _area_normal_stiffness_blocks(positions, self.material.triangles, self.sign)
+        return _assemble_blocks(blocks, self.material.triangles, len(positions))
 
 
 @dataclass(frozen=True)
@@ -296,11 +309,24 @@ class EquilibriumResult:
     converged: bool
 
 
+def _newton_step(tangent: sp.csc_matrix, remainder: np.ndarray) -> np.ndarray:
+    """``-tangent^-1 remainder``: first an LU in a symmetric fill-reducing ordering without pivoting
+    (`fem.sparse_solver.spd_factor`; a stable inflated membrane's tangent is near-symmetric and
+    definite, and this is about twice as fast as partial pivoting), kept if it solves the system;
+    else SuperLU with partial pivoting."""
+    try:
+        step = spd_factor(tangent).solve(-remainder)
+        if (np.all(np.isfinite(step))
+                and np.linalg.norm(tangent @ step + remainder) <= STEP_RESIDUAL * np.linalg.norm(remainder)):
+            return step
+    except RuntimeError:  # an exactly zero pivot
+        pass
+    return spla.spsolve(tangent, -remainder)
+
+
 def _newton(membrane: NonlinearMembrane, target: np.ndarray, delta_p: float, free_dofs: np.ndarray,
             U: np.ndarray, threshold: float, max_iterations: int) -> tuple[np.ndarray, int, float]:
     """Newton on ``F(U, dp)[free] = target`` from ``U``; returns (U, steps, residual norm N)."""
-    import scipy.sparse.linalg as spla
-
     def out_of_balance(displacements):
         return membrane.residual(displacements, delta_p).ravel()[free_dofs] - target
 
@@ -310,7 +336,7 @@ def _newton(membrane: NonlinearMembrane, target: np.ndarray, delta_p: float, fre
     while norm > threshold and iteration < max_iterations:
         iteration += 1
         tangent = membrane.tangent(U, delta_p)[free_dofs][:, free_dofs].tocsc()
-        step = spla.spsolve(tangent, -remainder)
+        step = _newton_step(tangent, remainder)
         if not np.all(np.isfinite(step)):
             break
         alpha = 1.0

@@ -344,3 +344,22 @@ def test_the_inflation_pre_stress_stiffens_the_membrane_against_a_dent_in_propor
     assert np.all(added > 0.1 * pushes[0]), pushes  # measured: +0.0006 N of 0.0041 N at 0.99
     per_stretch = added / (1.0 - np.array(ratios[1:]))
     assert per_stretch.max() < 1.25 * per_stretch.min(), per_stretch  # measured: 0.062-0.068 N
+
+
+def test_newton_step_solves_a_system_that_needs_pivoting():
+    # The unpivoted LU in the symmetric ordering is tried first. On 2 x 2 blocks [[1e-13, 1], [1, 1]]
+    # (an indefinite matrix whose diagonal pivot is nearly zero) it loses every digit (its residual
+    # is ~1e12 of the right-hand side's), so the check must reject it and the pivoted solve take over.
+    import scipy.sparse as sp
+
+    from fem.nonlinear import _newton_step
+
+    rng = np.random.default_rng(2)
+    coupling = sp.random(40, 40, density=0.05, random_state=5)
+    near_zero_pivots = sp.kron(sp.eye(20), sp.csr_matrix([[1e-13, 1.0], [1.0, 1.0]])) + 1e-3 * (
+        coupling - sp.diags(coupling.diagonal()))
+    definite = sp.random(40, 40, density=0.1, random_state=3) + 40.0 * sp.eye(40)
+    for matrix in (definite.tocsc(), near_zero_pivots.tocsc()):
+        remainder = rng.normal(size=40)
+        step = _newton_step(matrix, remainder)
+        np.testing.assert_allclose(matrix @ step, -remainder, atol=1e-9)

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from scipy.optimize import minimize_scalar
 
 cp = pytest.importorskip("cvxpy")
 
@@ -134,11 +133,17 @@ def test_dual_bound_takes_the_best_point_on_each_segment(problem):
             expected = dual(y)
             best_point = y
         else:
-            search = minimize_scalar(lambda t: -dual(best_point + t * (y - best_point)), bounds=(0.0, 1.0),
-                                     method="bounded", options={"xatol": 1e-12})
-            ends = {0.0: dual(best_point), 1.0: dual(y), search.x: -search.fun}
-            t = max(ends, key=ends.get)
-            expected = ends[t]
+            # D along the segment is a parabola: its vertex from three values, not from K's products
+            # the bound uses (a numerical line search stops ~1e-8 off in t, and the later segments'
+            # start points inherit that)
+            on_segment = lambda t: dual(best_point + t * (y - best_point))  # noqa: E731
+            d0, d_half, d1 = on_segment(0.0), on_segment(0.5), on_segment(1.0)
+            curvature = 4.0 * (d1 - 2.0 * d_half + d0)  # D'' (D = d0 + slope t + curvature t^2 / 2)
+            slope = d1 - d0 - 0.5 * curvature
+            vertex = float(np.clip(-slope / curvature, 0.0, 1.0)) if curvature < 0.0 else 1.0
+            candidates = {0.0: d0, 1.0: d1, vertex: on_segment(vertex)}
+            t = max(candidates, key=candidates.get)
+            expected = candidates[t]
             best_point = best_point + t * (y - best_point)
             assert after >= max(before, dual(y)) - 1e-12 * abs(after)
         assert after == pytest.approx(expected, rel=1e-9)

@@ -60,3 +60,21 @@ def test_forces_without_pressure_balance_in_force_and_torque(dome):
 def test_stiffness_scales_with_membrane_stiffness(dome):
     doubled = dome.with_parameters(stiffness=2 * dome.stiffness)
     np.testing.assert_allclose(doubled.K.toarray(), 2 * dome.K.toarray(), rtol=1e-12, atol=1e-9)
+
+
+def test_pattern_assembly_sums_the_blocks_as_coo_does(dome):
+    # The cached pattern (`fem.assembly.AssemblyPattern`) against scipy's own COO duplicate sum,
+    # on random blocks of the dome's triangles (every interior dof pair is shared by 2-6 blocks).
+    import scipy.sparse as sp
+
+    from fem.assembly import assemble, assembly_pattern, element_dofs
+
+    blocks = np.random.default_rng(0).normal(size=(len(dome.triangles), 9, 9))
+    dofs = element_dofs(dome.triangles)
+    n = 3 * dome.n_vertices
+    reference = sp.coo_matrix((blocks.ravel(), (np.repeat(dofs, 9, axis=1).ravel(), np.tile(dofs, (1, 9)).ravel())),
+                              shape=(n, n)).toarray()
+    assembled = assemble(blocks, dome.triangles, dome.n_vertices)
+    np.testing.assert_allclose(assembled.toarray(), reference, rtol=0, atol=1e-12)
+    assert assembled.has_sorted_indices and assembly_pattern(dome.triangles, dome.n_vertices) is \
+        assembly_pattern(dome.triangles.copy(), dome.n_vertices)
