@@ -18,6 +18,10 @@ time through a freshly built sensor:
 2. end to end, `BubbleSensor.read` per frame: what a user pays (the stages plus the reading's
    construction). The two passes must agree frame by frame (verdicts and wrenches), so the
    stage-by-stage mirror cannot drift from the sensor's own code.
+
+Each pass's sensor build is timed too (`BubbleSensor.from_recording`: the reference frames, the
+mesh fit, and with an equilibrium reference the stress-free dome's fit), the first time with the
+imports and per-mesh caches it fills.
 """
 
 import argparse
@@ -119,7 +123,15 @@ def main() -> int:
     decode = (time.perf_counter() - start) / len(rows)
     pressures = description.pressure_pa(recording.column(description.pressure_column))[rows]
 
-    sensor = new_sensor()
+    builds = []
+
+    def timed_sensor():
+        start = time.perf_counter()
+        built = new_sensor()
+        builds.append(time.perf_counter() - start)
+        return built
+
+    sensor = timed_sensor()
     stages, staged = {name: [] for name in STAGES}, []
     for color, depth, pressure in zip(colors, depths, pressures):
         frame, seconds = staged_process(sensor, color, depth, float(pressure))
@@ -127,7 +139,7 @@ def main() -> int:
         for name, value in zip(STAGES, seconds):
             stages[name].append(value)
 
-    sensor = new_sensor()
+    sensor = timed_sensor()
     read_seconds, readings = [], []
     for color, depth, pressure in zip(colors, depths, pressures):
         t0 = time.perf_counter()
@@ -148,6 +160,8 @@ def main() -> int:
           f"sparsity {sensor.sparsity:.3g} m^2/N, "
           f"{sum(r.valid for r in readings)} valid")
     print(f"  (PNG decoding, not counted: {decode * 1e3:.1f} ms/frame)")
+    print(f"  sensor build  {builds[0]:.2f} s the first time (imports and per-mesh caches included), "
+          f"{builds[1]:.2f} s the second")
     total = np.sum([stages[name] for name in stages], axis=0)
     for name, seconds in stages.items():
         seconds = np.array(seconds)
