@@ -43,6 +43,8 @@ COMMANDS = [
      "run_train_consistency", "fine-tune a student's encoder to read the 4x sparser cloud as the full one (resumable)"),
     (("evaluate", "policy"), "policy.commands", "add_evaluate_policy_arguments", "run_evaluate_policy",
      "evaluate a policy (scripted, a teacher or a student) on seeded episodes"),
+    (("evaluate", "gap"), "policy.commands", "add_evaluate_gap_arguments", "run_evaluate_gap",
+     "the paired success gap between evaluations on the same seeds, with its 95% interval"),
     (("tables",), "policy.experiments.commands", "add_tables_arguments", "run_tables",
      "train and evaluate the missing cells of one of the paper's tables (resumable, cached)"),
     (("render",), "policy.envs.commands", "add_render_arguments", "run_render",

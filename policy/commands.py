@@ -1,4 +1,4 @@
-"""``tars train teacher`` and ``tars evaluate policy`` (argparse handlers).
+"""``tars train teacher``, ``tars evaluate policy`` and ``tars evaluate gap`` (argparse handlers).
 
 Hyper-parameters are `policy.learn.teacher.TeacherConfig`'s fields (`tactile.commands`), so a
 default is written once, in the dataclass.
@@ -95,4 +95,25 @@ def run_evaluate_policy(args: argparse.Namespace) -> int:
     print(markdown_table(summary), end="")
     for path in written:
         print(f"wrote {path}")
+    return 0
+
+
+def add_evaluate_gap_arguments(parser: argparse.ArgumentParser) -> None:
+    """``tars evaluate gap --first DIR [DIR ...] --second DIR [DIR ...]``."""
+    parser.add_argument("--first", type=Path, nargs="+", required=True, metavar="DIR",
+                        help="evaluation folders (`tars evaluate policy --out`), e.g. the full cloud's")
+    parser.add_argument("--second", type=Path, nargs="+", required=True, metavar="DIR",
+                        help="as many folders, the i-th run on the same seeds as the i-th --first, e.g. with "
+                             "--downsample 4")
+
+
+def run_evaluate_gap(args: argparse.Namespace) -> int:
+    """Print the paired success gap of each pair of evaluations and of their pool."""
+    from policy.evaluation_gap import gap_table, read_outcomes
+
+    if len(args.first) != len(args.second):
+        raise ValueError(f"--first and --second: expected as many folders in each, got {len(args.first)} and "
+                         f"{len(args.second)}")
+    pairs = [(read_outcomes(first), read_outcomes(second)) for first, second in zip(args.first, args.second)]
+    print(gap_table(pairs), end="")
     return 0
