@@ -144,7 +144,8 @@ def internal_stiffness(positions: np.ndarray, material: MaterialTriangles, stiff
                             material.triangles, len(positions))
 
 
-def _internal_stiffness_blocks(positions, material, stiffness, poisson, prestress) -> np.ndarray:
+def _internal_stiffness_blocks(positions: np.ndarray, material: MaterialTriangles, stiffness: float, poisson: float,
+                               prestress: np.ndarray | None) -> np.ndarray:
     """(T, 3, 3, 3, 3) N/m [t, a, b, i, j]: `internal_stiffness`'s per-triangle blocks."""
     lam, mu = lame_constants(stiffness, poisson)
     G = material.gradients  # (T, 3, 3) [t, a, k]
@@ -190,7 +191,7 @@ def area_normal_stiffness(positions: np.ndarray, triangles: np.ndarray, sign: fl
     return _assemble_blocks(_area_normal_stiffness_blocks(positions, triangles, sign), triangles, len(positions))
 
 
-def _area_normal_stiffness_blocks(positions, triangles, sign) -> np.ndarray:
+def _area_normal_stiffness_blocks(positions: np.ndarray, triangles: np.ndarray, sign: float) -> np.ndarray:
     """(T, 3, 3, 3, 3) m [t, a, b, i, j]: `area_normal_stiffness`'s per-triangle blocks."""
     n = len(positions)
     crosses = geometry.triangle_crosses(positions, triangles)  # (T, 3)
