@@ -30,7 +30,6 @@ class Outcomes:
 
     folder: str
     task: str
-    policy: str
     successes: dict[int, bool]
 
 
@@ -73,14 +72,14 @@ def read_outcomes(folder) -> Outcomes:
         with open(folder / "episodes.csv", newline="") as handle:
             rows = list(csv.DictReader(handle))
         successes = {int(row["seed"]): bool(int(row["success"])) for row in rows}
-        task, policy, count = summary["task"], summary["policy"], int(summary["successes"])
+        task, count = summary["task"], int(summary["successes"])
     except (OSError, ValueError, KeyError, TypeError) as error:
         raise ValueError(f"{folder}: not an evaluation folder (evaluation.json and episodes.csv of "
                          f"`tars evaluate policy --out`): {type(error).__name__}: {error}") from error
     if len(successes) != len(rows) or sum(successes.values()) != count:
         raise ValueError(f"{folder}: episodes.csv ({len(rows)} rows, {sum(successes.values())} successes) does not "
                          f"match evaluation.json ({count} successes) or repeats a seed")
-    return Outcomes(str(folder), task, policy, successes)
+    return Outcomes(str(folder), task, successes)
 
 
 def paired_gap(first: dict[int, bool], second: dict[int, bool]) -> PairedGap:

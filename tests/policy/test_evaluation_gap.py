@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from policy.cli import main
-from policy.evaluation_gap import paired_gap, tango_interval
+from policy.evaluation_gap import paired_gap, read_outcomes, tango_interval
 
 
 def correlated_counts(p1, p2, n, repeats, rng):
@@ -76,14 +76,9 @@ def test_gap_command_prints_each_pair_and_their_pool(tmp_path, capsys):
     assert main(["evaluate", "gap", "--first", *map(str, firsts), "--second", *map(str, seconds)]) == 0
     table = capsys.readouterr().out.splitlines()
     assert len(table) == 5 and "| 0-39 |" in table[2] and "| 100-139 |" in table[3] and "80 episodes" in table[4]
-    pooled = paired_gap({**_read(firsts[0]), **_read(firsts[1])}, {**_read(seconds[0]), **_read(seconds[1])})
+    outcomes = [read_outcomes(folder).successes for folder in (*firsts, *seconds)]
+    pooled = paired_gap({**outcomes[0], **outcomes[1]}, {**outcomes[2], **outcomes[3]})
     assert f"| {100 * pooled.gap:.1f} |" in table[4] and pooled.second_only == 0
-
-
-def _read(folder):
-    from policy.evaluation_gap import read_outcomes
-
-    return read_outcomes(folder).successes
 
 
 def test_gap_command_refuses_unpaired_or_broken_folders(tmp_path, capsys):
