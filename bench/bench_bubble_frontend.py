@@ -4,7 +4,8 @@ Run: ``TARS_PUNYO_PRESS=../shared/datasets/punyo-press .venv/bin/python bench/be
 (add ``--frames 20`` for a quicker run; ``--accuracy`` also prints the shipped calibration's errors
 against the wrist F/T on the frames it was not fitted on; ``--calibration FILE`` uses another
 calibration, e.g. one written by ``tars calibrate ... --membrane nonlinear``, whose membrane model
-the sensor then has; ``--membrane nonlinear`` swaps the model under the calibration's parameters).
+the sensor then has; ``--membrane nonlinear`` swaps the model under the calibration's parameters;
+``--solve-method`` the group-sparse solve's method, `tactile.bubble.FrontEndConfig.solve_method`).
 One core: BLAS and OpenCV limited to one thread. The
 frames are decoded beforehand (PNG decoding is the recording's cost, not the sensor's), then
 streamed in order with the shipped calibration (data/calibrations/punyo-press.json) twice, each
@@ -79,7 +80,7 @@ def staged_process(sensor, color, depth, pressure):
     displacements = sensor.displacements(dataclasses.replace(observation, quality=quality), delta_p)
     t7 = time.perf_counter()
     estimate = sensor.model.estimate(displacements, delta_p, sparsity=sensor.sparsity_after(sensor.last_estimate),
-                                     initial=sensor.last_estimate)
+                                     initial=sensor.last_estimate, method=sensor.config.solve_method)
     sensor.last_estimate = estimate
     t8 = time.perf_counter()
     return (quality, estimate), (checks, flow_s, lifting, verdict, t7 - t6, t8 - t7)
@@ -93,6 +94,9 @@ def main() -> int:
                         help="calibration JSON (default: the shipped one)")
     parser.add_argument("--membrane", choices=("linear", "nonlinear"), default=None,
                         help="membrane model, replacing the calibration's (default: the calibration's own)")
+    parser.add_argument("--solve-method", choices=("admm", "auto", "active-set"), default=None,
+                        help="the group-sparse solve's method, replacing the calibration's front_end.solve_method "
+                             "(default: the calibration's own)")
     args = parser.parse_args()
     dataset = os.environ.get("TARS_PUNYO_PRESS")
     if not dataset or not Path(dataset, "frames.csv").is_file():
@@ -109,6 +113,8 @@ def main() -> int:
     calibration = Calibration.load(args.calibration)
     if args.membrane is not None:
         calibration = replace(calibration, membrane=args.membrane)
+    if args.solve_method is not None:
+        calibration = replace(calibration, front_end={**calibration.front_end, "solve_method": args.solve_method})
     description = calibration.sensor_description(load_sensor(ROOT / "data" / "sensors" / "punyo-press.json"))
     recording = open_recording(dataset)
 
@@ -157,7 +163,7 @@ def main() -> int:
     print(f"{len(rows)} frames of {description.width}x{description.height} px (rows {rows[0]}-{rows[-1]}), "
           f"flow scale {sensor.config.flow.scale}, DIS preset {sensor.config.flow.preset}, "
           f"{sensor.model.n_vertices} vertices, {sensor.model.membrane} membrane, E*t {sensor.model.stiffness:.0f} N/m, "
-          f"sparsity {sensor.sparsity:.3g} m^2/N, "
+          f"sparsity {sensor.sparsity:.3g} m^2/N, solved by {sensor.config.solve_method}, "
           f"{sum(r.valid for r in readings)} valid")
     print(f"  (PNG decoding, not counted: {decode * 1e3:.1f} ms/frame)")
     print(f"  sensor build  {builds[0]:.2f} s the first time (imports and per-mesh caches included), "

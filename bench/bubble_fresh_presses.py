@@ -92,7 +92,8 @@ def press_estimates(directory: Path, calibration: Calibration, debias: bool):
         if debias:  # the refit of this frame's sparse estimate, warm-started from it
             delta_p = estimate.delta_p
             estimate = sensor.model.estimate(sensor.displacements(observation, delta_p), delta_p,
-                                             sparsity=estimate.sparsity, initial=estimate, debias=True)
+                                             sparsity=estimate.sparsity, initial=estimate, debias=True,
+                                             method=sensor.config.solve_method)
         estimated.append(estimate.net_force)
         kept.append(truth[row])
         normals.append(estimate.contact_normal)

@@ -53,6 +53,7 @@ def add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
     fields of `calibration.bubble.CalibrationConfig`, `tactile.bubble.FlowConfig` and
     `tactile.bubble.LiftConfig`."""
     from calibration.bubble import CalibrationConfig
+    from fem.sparse_solver import SOLVE_METHODS
     from tactile.bubble import FlowConfig, LiftConfig
 
     parser.add_argument("recordings", nargs="+", type=Path, help="recording directories (punyo-press layout)")
@@ -67,6 +68,10 @@ def add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
                          exclude=("reference_frames",))
     add_config_arguments(parser.add_argument_group("optical flow (FlowConfig)"), FlowConfig, prefix="flow-")
     add_config_arguments(parser.add_argument_group("lifting to 3D (LiftConfig)"), LiftConfig, prefix="lift-")
+    parser.add_argument("--solve-method", choices=SOLVE_METHODS, default="admm",
+                        help="how the calibrated sensor solves each frame's group-sparse estimate "
+                             "(FrontEndConfig.solve_method, recorded in the file; default 'admm'; the fit itself "
+                             "uses ADMM)")
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
@@ -84,7 +89,8 @@ def run_calibrate(args: argparse.Namespace) -> int:
     reference = tuple(parse_rows(args.reference_frames))
     config = config_from_arguments(CalibrationConfig, args, reference_frames=reference)
     front_end = FrontEndConfig(flow=config_from_arguments(FlowConfig, args, prefix="flow-"),
-                               lift=config_from_arguments(LiftConfig, args, prefix="lift-"))
+                               lift=config_from_arguments(LiftConfig, args, prefix="lift-"),
+                               solve_method=args.solve_method)
     if args.frames is None:
         share = max(config.max_frames // len(recordings), 1)
         rows = [default_rows(r.n_frames, share, reference) for r in recordings]

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fem import BubbleModel, Estimate
+from fem.sparse_solver import SOLVE_METHODS
 from tactile import fields
 from tactile.bubble.description import SensorDescription, SensorDescriptionError
 from tactile.bubble.flow import DenseFlow, FlowConfig
@@ -119,12 +120,20 @@ class FrontEndConfig:
         lift: the lifting's settings.
         contact_threshold_pa: Pa, normal pressure above which a vertex is in contact.
         quality: the thresholds of the frame and reference verdicts.
+        solve_method: how each frame's group-sparse estimate is solved, one of
+            ``fem.sparse_solver.SOLVE_METHODS`` (`fem.BubbleModel.estimate`'s ``method``): "admm"
+            (the default) or "active-set", which first tries an active-set Newton on the forces
+            when the previous frame's contact held few vertices. Every method stops at the same
+            certified duality gap, so the choice moves the forces only within the solver's
+            tolerance; it is a matter of speed, which depends on the calibration's sparsity
+            (README, "Soft bubble: speed").
     """
 
     flow: FlowConfig = field(default_factory=FlowConfig)
     lift: LiftConfig = field(default_factory=LiftConfig)
     contact_threshold_pa: float = 2000.0
     quality: QualityConfig = field(default_factory=QualityConfig)
+    solve_method: str = "admm"
 
     def __post_init__(self):
         for name, kind in (("flow", FlowConfig), ("lift", LiftConfig), ("quality", QualityConfig)):
@@ -134,6 +143,8 @@ class FrontEndConfig:
         if isinstance(threshold, bool) or not isinstance(threshold, (int, float)) or not (
                 np.isfinite(threshold) and threshold >= 0):
             raise ValueError(f"contact_threshold_pa: expected a finite pressure >= 0 Pa, got {threshold!r}")
+        if self.solve_method not in SOLVE_METHODS:
+            raise ValueError(f"solve_method: expected one of {SOLVE_METHODS}, got {self.solve_method!r}")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -143,7 +154,7 @@ class FrontEndConfig:
         """Validate a saved front-end section; raises ``ValueError`` naming ``source`` and the field
         (unknown fields included: a misspelt setting is not silently replaced by its default)."""
         data = fields.mapping(source, name, data)
-        fields.known_keys(source, name, data, ("flow", "lift", "contact_threshold_pa", "quality"))
+        fields.known_keys(source, name, data, ("flow", "lift", "contact_threshold_pa", "quality", "solve_method"))
         parts = {}
         for key, kind in (("flow", FlowConfig), ("lift", LiftConfig), ("quality", QualityConfig)):
             values = dict(fields.mapping(source, f"{name}.{key}", data.get(key, {})))
@@ -156,6 +167,11 @@ class FrontEndConfig:
         if "contact_threshold_pa" in data:
             parts["contact_threshold_pa"] = fields.number(source, f"{name}.contact_threshold_pa",
                                                           data["contact_threshold_pa"], 0.0, 1e6, "Pa")
+        if "solve_method" in data:
+            if data["solve_method"] not in SOLVE_METHODS:
+                raise fields.FieldError(f"{source}: {name}.solve_method: expected one of {SOLVE_METHODS}, got "
+                                        f"{data['solve_method']!r}")
+            parts["solve_method"] = data["solve_method"]
         return cls(**parts)
 
 
@@ -522,7 +538,7 @@ class BubbleSensor:
         displacements = self.displacements(observation, delta_p)
         initial = self.last_estimate if self.last_estimate is not None and self.last_estimate.model is self.model else None
         estimate = self.model.estimate(displacements, delta_p, sparsity=self.sparsity_after(initial),
-                                       initial=initial)
+                                       initial=initial, method=self.config.solve_method)
         self.last_estimate = estimate
         return BubbleFrame(observation.quality, estimate, observation)
 

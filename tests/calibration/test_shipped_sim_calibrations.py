@@ -130,3 +130,36 @@ def test_the_equilibrium_calibration_reads_exact_displacements_near_the_target()
     assert errors["normal_rmse_n"] / errors["peak_normal_n"] < 0.042
     with pytest.raises(ValueError, match="reference_pressure_pa"):
         calibration.membrane_model(np.zeros((3, 3)), np.array([[0, 1, 2]]))
+
+
+def test_the_solve_method_a_calibration_records_reaches_every_frame_and_keeps_its_forces():
+    """``front_end.solve_method`` (`tactile.bubble.FrontEndConfig`): the sensor solves each frame's
+    group-sparse estimate with it. On the held-out press every contact frame of the equilibrium
+    file is then solved by the active-set Newton (both of the nonlinear model's solves), and the
+    forces are ADMM's to within the shared duality-gap certificate (measured: 3.3e-3 N of a
+    1.16 N peak)."""
+    import dataclasses
+
+    from tactile.bubble.sensor import BubbleSensor
+
+    name = "sim-bubble-equilibrium.json"
+    calibration, admm = held_out_table(name)
+    assert calibration.front_end_config().solve_method == "admm"  # older files: the default
+    active = dataclasses.replace(calibration, front_end={**calibration.front_end, "solve_method": "active-set"})
+    assert active.front_end_config().solve_method == "active-set"
+    recording = open_recording(HELD_OUT)
+    description = active.sensor_description(load_sensor(DATA / "sensors" / "sim-bubble.json"))
+    sensor = BubbleSensor.from_recording(recording, description, active.reference_rows(recording),
+                                         **active.sensor_parameters())
+    pressures = description.pressure_pa(recording.column(description.pressure_column))
+    methods = set()
+    for row in range(PEAK_FRAME + 1):
+        frame = recording.frames[row]
+        estimate = sensor.process(recording.color(frame), recording.depth(frame, description.depth_unit_m),
+                                  float(pressures[row])).estimate
+        np.testing.assert_allclose(estimate.net_force, admm.wrench[row, :3], atol=5e-3)
+        methods |= {estimate.solve.method, estimate.linearised.method}
+    assert "active-set" in methods and "admm" not in methods
+    bad = dataclasses.replace(calibration, front_end={**calibration.front_end, "solve_method": "newton"})
+    with pytest.raises(ValueError, match="front_end.solve_method: expected one of"):
+        bad.front_end_config()

@@ -106,6 +106,28 @@ def test_flow_settings_of_older_files_still_load():
         FrontEndConfig.from_dict({"flow": {"full_resolution": "yes"}})
 
 
+def test_nan_median_is_numpys_to_the_bit():
+    """`nan_median` (the depth windows' and the neighbour test's median) against np.nanmedian: the
+    same bits on slices of every valid count from none to all, odd and even, along either axis."""
+    import warnings
+
+    from tactile.bubble.lifting import nan_median
+
+    rng = np.random.default_rng(3)
+    for shape, axis in (((400, 49), 1), ((390, 7, 3), 1), ((6, 50), 0)):
+        values = rng.normal(0.07, 0.01, shape)
+        rate = rng.random(np.delete(shape, axis))  # each slice's share of holes
+        rate.flat[0] = 1.0  # one slice without a number
+        holes = rng.random(shape) < np.expand_dims(rate, axis)
+        values[holes] = np.nan
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            expected = np.nanmedian(values, axis=axis)
+        counts = np.count_nonzero(~holes, axis=axis)
+        assert counts.min() == 0 and (counts % 2 == 0).any() and (counts % 2 == 1).any()
+        np.testing.assert_array_equal(nan_median(values, axis), expected)
+
+
 def test_outlier_vertex_is_rejected():
     rng = np.random.default_rng(1)
     reference = texture(rng)
@@ -356,7 +378,12 @@ def test_front_end_config_is_validated():
             FrontEndConfig(contact_threshold_pa=bad)
     with pytest.raises(ValueError, match="flow: expected a FlowConfig"):
         FrontEndConfig(flow={"scale": 0.5})
-    config = FrontEndConfig(flow=FlowConfig(scale=1.0), contact_threshold_pa=500.0)
+    for bad in ("newton", None, ["admm"]):
+        with pytest.raises(ValueError, match="solve_method: expected one of"):
+            FrontEndConfig(solve_method=bad)
+        with pytest.raises(ValueError, match="c.json: front_end.solve_method: expected one of"):
+            FrontEndConfig.from_dict({"solve_method": bad}, "c.json")
+    config = FrontEndConfig(flow=FlowConfig(scale=1.0), contact_threshold_pa=500.0, solve_method="active-set")
     assert FrontEndConfig.from_dict(config.to_dict()) == config
     assert FrontEndConfig.from_dict({}) == FrontEndConfig()
 
