@@ -122,8 +122,8 @@ class FrontEndConfig:
         quality: the thresholds of the frame and reference verdicts.
         solve_method: how each frame's group-sparse estimate is solved, one of
             ``fem.sparse_solver.SOLVE_METHODS`` (`fem.BubbleModel.estimate`'s ``method``): "admm"
-            (the default) or "active-set", which first tries an active-set Newton on the forces
-            when the previous frame's contact held few vertices. Every method stops at the same
+            (the default), "auto", or "active-set", which first tries an active-set Newton on the
+            forces when the previous frame's contact held few vertices. Every method stops at the same
             certified duality gap, so the choice moves the forces only within the solver's
             tolerance; it is a matter of speed, which depends on the calibration's sparsity
             (README, "Soft bubble: speed").
