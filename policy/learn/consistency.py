@@ -15,7 +15,12 @@ teacher labels anything.
 2. **Targets.** A reference student's encoder (``target``, frozen; by default ``init``) codes
    every full input.
 3. **Train.** Adam on the encoder alone: the mean squared distance of its codes of the sparse and
-   of the full inputs to the targets, each over the targets' mean variance, summed.
+   of the full inputs to the targets, each over the targets' mean variance, summed. With
+   ``metric="trunk"`` the distance is taken after the map the frozen network applies to a code
+   first: the trunk's first linear layer restricted to the code, plus its auxiliary-estimate
+   columns through the auxiliary head, ``M = W_code + W_aux A`` (latent -> hidden). Its output
+   differs between two codes by ``M (c1 - c2)`` whatever the proprioception, so the code's error
+   is weighed by how much the MLP reads each direction of it.
 
 A run resumes from its checkpoint (the samples, in chunks written at episode ends, the encoder,
 the optimiser, the generator and the counters): an interrupted run and an uninterrupted one end
@@ -50,6 +55,7 @@ CLOUD_KEYS = ("points", "features", "mask")
 ERROR_ROWS = 512  # samples (the first collected) on which the code errors are logged
 TARGET_BATCH = 256  # samples per frozen-encoder pass when coding the targets
 EPISODE_BLOCK = seed_ranges.AFFORDANCE_EPISODES - seed_ranges.STUDENT_COLLECTION
+METRICS = ("code", "trunk")  # where a consistency run measures the codes' distance (`ConsistencyConfig.metric`)
 
 
 @dataclass(frozen=True)
@@ -67,6 +73,8 @@ class ConsistencyConfig:
         threads: torch CPU threads.
         checkpoint_every: collection steps between checkpoints (at the next episode's end), and
             updates between log rows and checkpoints.
+        metric: where the codes' distance is measured, one of ``METRICS``: "code" (the code itself)
+            or "trunk" (the frozen trunk's first layer's view of it; module docstring, 3).
     """
 
     samples: int = 15_000
@@ -77,8 +85,11 @@ class ConsistencyConfig:
     seed: int = 7
     threads: int = 1
     checkpoint_every: int = 500
+    metric: str = "code"
 
     def __post_init__(self):
+        if self.metric not in METRICS:
+            raise ValueError(f"metric: expected one of {METRICS}, got {self.metric!r}")
         for name in ("samples", "updates", "batch_size", "threads", "checkpoint_every"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -134,14 +145,16 @@ def train_consistency(init, out, config: ConsistencyConfig = ConsistencyConfig()
     if state["steps"] < config.samples:  # counts its own time into state["wall_s"]
         _collect(student, task, config, samples, rng, state, checkpoint, optimiser, progress)
     started = time.perf_counter()
-    targets = _codes(reference.network.encoder, samples["full"])
+    view = code_view(student.network, config.metric)
+    targets = view(_codes(reference.network.encoder, samples["full"]))
     scale = targets.var(0).mean()
 
     def errors() -> dict:
-        return {f"{name}_code_error": _code_error(encoder, samples[name], targets, scale) for name in ("sparse", "full")}
+        return {f"{name}_code_error": _code_error(encoder, view, samples[name], targets, scale)
+                for name in ("sparse", "full")}
 
     if state["target_sparse_error"] is None:
-        state["target_sparse_error"] = _code_error(reference.network.encoder, samples["sparse"], targets, scale)
+        state["target_sparse_error"] = _code_error(reference.network.encoder, view, samples["sparse"], targets, scale)
     if not state["log"]:
         state["log"].append({"updates": 0, "wall_s": round(state["wall_s"], 1), "loss": None, **errors()})
     for parameter in student.network.parameters():
@@ -156,7 +169,7 @@ def train_consistency(init, out, config: ConsistencyConfig = ConsistencyConfig()
     encoder.train()
     while state["updates"] < config.updates:
         rows = torch.as_tensor(rng.integers(0, config.samples, size=config.batch_size))
-        loss = sum((encoder(*_rows(samples[name], rows)) - targets[rows]).square().mean() / scale
+        loss = sum((view(encoder(*_rows(samples[name], rows))) - targets[rows]).square().mean() / scale
                    for name in ("full", "sparse"))
         optimiser.zero_grad()
         loss.backward()
@@ -228,13 +241,33 @@ def _codes(encoder, cloud: dict):
         return torch.cat([encoder(*_rows(cloud, slice(k, k + TARGET_BATCH))) for k in range(0, count, TARGET_BATCH)])
 
 
-def _code_error(encoder, cloud: dict, targets, scale) -> float:
+def code_view(network, metric: str):
+    """The map a consistency run measures codes (B, latent) through (`ConsistencyConfig.metric`):
+    the identity for "code"; for "trunk", ``c -> c M^T`` with ``M = W_code + W_aux A`` (hidden,
+    latent) from ``network``'s frozen weights (a `policy.networks.vtp.VTPNetwork`), the part of
+    its trunk's first linear layer that a code moves."""
+    import torch
+
+    if metric == "code":
+        return lambda codes: codes
+    first = network.trunk[0]
+    latent = network.config.latent
+    with torch.no_grad():
+        weight = first.weight[:, :latent].clone()
+        if network.config.auxiliary_input:
+            estimate = first.weight[:, -network.config.auxiliary_outputs:]
+            weight += estimate @ network.auxiliary_head.weight
+    return lambda codes: codes @ weight.T
+
+
+def _code_error(encoder, view, cloud: dict, targets, scale) -> float:
     """The mean squared distance of ``encoder``'s codes of ``cloud``'s first ``ERROR_ROWS``
-    samples to their ``targets``, over ``scale`` (the targets' mean variance), to 5 decimals."""
+    samples, seen through ``view``, to their ``targets``, over ``scale`` (the targets' mean
+    variance), to 5 decimals."""
     import torch
 
     with torch.no_grad():
-        codes = encoder(*_rows(cloud, slice(0, ERROR_ROWS)))
+        codes = view(encoder(*_rows(cloud, slice(0, ERROR_ROWS))))
     return round(float((codes - targets[:ERROR_ROWS]).square().mean() / scale), 5)
 
 

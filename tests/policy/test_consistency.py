@@ -117,8 +117,45 @@ def other_init(init, tmp_path):
     return copy
 
 
+def test_a_trunk_metric_run_lowers_its_sparse_error(init, tmp_path):
+    """The same tiny run measured through the trunk's first layer (`ConsistencyConfig.metric`)."""
+    import dataclasses
+
+    state = train_consistency(init, tmp_path / "student", dataclasses.replace(TINY, metric="trunk"), progress=False)
+    first, last = state["log"][0], state["log"][-1]
+    assert first["full_code_error"] == 0 and last["sparse_code_error"] < 0.8 * first["sparse_code_error"]
+    info = json.loads((tmp_path / "student" / "config.json").read_text())
+    assert info["consistency"]["config"]["metric"] == "trunk"
+
+
+@pytest.mark.parametrize("auxiliary", [0, 6])
+def test_the_trunk_view_is_what_the_first_layer_sees_of_a_code(auxiliary):
+    """``metric="trunk"``: two codes' views differ by what they change in the trunk's first linear
+    layer, whatever the proprioception, the auxiliary head's estimate included where the trunk
+    reads it (`consistency.code_view`); "code" is the identity."""
+    from policy.networks.vtp import VTPConfig, VTPNetwork
+
+    torch.manual_seed(0)
+    network = VTPNetwork(VTPConfig(proprio_dim=5, action_dim=3, latent=12, hidden=(20,), components=2,
+                                   auxiliary_outputs=auxiliary, auxiliary_input=bool(auxiliary)))
+    view = consistency.code_view(network, "trunk")
+    codes, proprio = torch.randn(2, 4, 12), torch.randn(4, 5)
+
+    def first_layer(code):
+        proprio_in = (proprio - network.proprio_mean) / network.proprio_std
+        inputs = [code, proprio_in] + ([network.auxiliary_head(code)] if auxiliary else [])
+        return network.trunk[0](torch.cat(inputs, dim=-1))
+
+    with torch.no_grad():
+        torch.testing.assert_close(view(codes[0]) - view(codes[1]), first_layer(codes[0]) - first_layer(codes[1]))
+        code_columns_only = codes[0] @ network.trunk[0].weight[:, :12].T
+        assert torch.allclose(view(codes[0]), code_columns_only) == (not auxiliary)  # the estimate's path counts
+    code = codes[0]
+    assert consistency.code_view(network, "code")(code) is code
+
+
 @pytest.mark.parametrize("field, value", [("samples", 0), ("episode_offset", -1), ("episode_offset", 4_999_990),
-                                          ("learning_rate", 0.0), ("batch_size", 2.5)])
+                                          ("learning_rate", 0.0), ("batch_size", 2.5), ("metric", "action")])
 def test_bad_settings_are_refused(field, value):
     with pytest.raises(ValueError, match=field):
         ConsistencyConfig(**{**TINY.__dict__, field: value})
