@@ -73,8 +73,9 @@ class ConsistencyConfig:
         threads: torch CPU threads.
         checkpoint_every: collection steps between checkpoints (at the next episode's end), and
             updates between log rows and checkpoints.
-        metric: where the codes' distance is measured, one of ``METRICS``: "code" (the code itself)
-            or "trunk" (the frozen trunk's first layer's view of it; module docstring, 3).
+        metric: where the codes' distance is measured: "code" (the code itself) or "trunk" (the
+            frozen trunk's first linear layer's view of it, ``M = W_code + W_aux A``; module
+            docstring, 3).
     """
 
     samples: int = 15_000
