@@ -41,6 +41,8 @@ COMMANDS = [
      "distil a teacher into the point-cloud student (VTP) with DAgger (resumable)"),
     (("train", "consistency"), "policy.student_commands", "add_train_consistency_arguments",
      "run_train_consistency", "fine-tune a student's encoder to read the 4x sparser cloud as the full one (resumable)"),
+    (("train", "average"), "policy.student_commands", "add_train_average_arguments", "run_train_average",
+     "average the weights of students fine-tuned from one another into one student"),
     (("evaluate", "policy"), "policy.commands", "add_evaluate_policy_arguments", "run_evaluate_policy",
      "evaluate a policy (scripted, a teacher or a student) on seeded episodes"),
     (("evaluate", "gap"), "policy.commands", "add_evaluate_gap_arguments", "run_evaluate_gap",

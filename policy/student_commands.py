@@ -1,4 +1,5 @@
-"""``tars train vta``, ``tars train student`` and ``tars train consistency`` (argparse handlers).
+"""``tars train vta``, ``tars train student``, ``tars train consistency`` and ``tars train average``
+(argparse handlers).
 
 Hyper-parameters are the fields of `policy.learn.vta.VTAConfig` and
 `policy.learn.dagger.StudentConfig` and `policy.learn.consistency.ConsistencyConfig`
@@ -122,4 +123,25 @@ def run_train_consistency(args: argparse.Namespace) -> int:
           f"{state['target_sparse_error']:.4f}, start {first['sparse_code_error']:.4f}, now "
           f"{last['sparse_code_error']:.4f} (full cloud {last['full_code_error']:.4f})")
     print(f"wrote {args.out / 'student.pt'}, {args.out / 'training.csv'}, {args.out / 'learning_curve.png'}")
+    return 0
+
+
+def add_train_average_arguments(parser: argparse.ArgumentParser) -> None:
+    """``tars train average --students DIR DIR [...] [--weights W W ...] --out DIR``."""
+    parser.add_argument("--students", type=Path, nargs="+", required=True,
+                        help="student folders of one network, cloud and VTA (e.g. a student and the consistency "
+                             "rounds fine-tuned from it), at least two")
+    parser.add_argument("--weights", type=float, nargs="+", default=None,
+                        help="one positive weight per student, normalised to sum 1 (default: equal)")
+    parser.add_argument("--out", type=Path, required=True, help="output student folder")
+
+
+def run_train_average(args: argparse.Namespace) -> int:
+    """Average students' weights into one student folder; print the shares."""
+    from policy.learn.averaging import average_students
+
+    record = average_students(args.students, args.out, args.weights, command=command_line())
+    shares = ", ".join(f"{path} {share:.3f}" for path, share in zip(record["students"], record["shares"]))
+    print(f"averaged {len(record['students'])} students ({shares}); wrote {args.out / 'student.pt'}, "
+          f"{args.out / 'config.json'}, {args.out / 'reference.json'}")
     return 0

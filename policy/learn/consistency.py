@@ -39,7 +39,6 @@ Output folder, a student folder as `policy.learn.dagger` writes one (`StudentPol
 
 from __future__ import annotations
 
-import hashlib
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -102,11 +101,6 @@ class ConsistencyConfig:
             raise ValueError(f"learning_rate: expected a positive rate, got {self.learning_rate!r}")
 
 
-def _student_digest(path: Path) -> str:
-    """16 hex digits of the SHA-256 of a student folder's ``student.pt``."""
-    return hashlib.sha256((Path(path) / "student.pt").read_bytes()).hexdigest()[:16]
-
-
 def train_consistency(init, out, config: ConsistencyConfig = ConsistencyConfig(), target=None,
                       resume: bool = False, command: str = "", progress: bool = True) -> dict:
     """Fine-tune the encoder of the student in folder ``init`` (see the module docstring) into
@@ -125,11 +119,13 @@ def train_consistency(init, out, config: ConsistencyConfig = ConsistencyConfig()
     target = init if target is None else Path(target)
     checkpoint = out / "checkpoint"
     torch.set_num_threads(config.threads)
-    student = _student(init, "init")
-    reference = _student(target, "target")
-    _check_same_inputs(student, reference, init, target)
-    identity = {"init": portable_path(init), "init_weights": _student_digest(init),
-                "target": portable_path(target), "target_weights": _student_digest(target)}
+    from policy.student.student import check_same_inputs, load_student, student_digest
+
+    student = load_student(init, "init")
+    reference = load_student(target, "target")
+    check_same_inputs(student, reference, init, target, "target", "init")
+    identity = {"init": portable_path(init), "init_weights": student_digest(init),
+                "target": portable_path(target), "target_weights": student_digest(target)}
     encoder = student.network.encoder
     optimiser = torch.optim.Adam(encoder.parameters(), lr=config.learning_rate)
     rng = np.random.default_rng(config.seed)
@@ -191,30 +187,6 @@ def train_consistency(init, out, config: ConsistencyConfig = ConsistencyConfig()
     encoder.eval()
     _save_student(out, init, student, config, state)
     return state
-
-
-def _student(path: Path, argument: str):
-    from policy.student.student import StudentPolicy
-
-    try:
-        return StudentPolicy(path)
-    except (OSError, ValueError) as error:
-        raise ValueError(f"{argument}: expected a student folder, got {str(path)!r} ({error})") from error
-
-
-def _check_same_inputs(student, reference, init: Path, target: Path) -> None:
-    """ValueError when the students in ``init`` and ``target`` differ in network, cloud,
-    ablations or VTA weights (the target must code the inputs the student collects)."""
-    from policy.student.student import vta_weights
-
-    keys = ("network", "points")
-    differ = [key for key in keys if student.info.get(key) != reference.info.get(key)]
-    if (student.modality_flags, student.touch) != (reference.modality_flags, reference.touch):
-        differ.append("modality flags or touch")
-    if vta_weights(init, student.info) != vta_weights(target, reference.info):
-        differ.append("VTA")
-    if differ:
-        raise ValueError(f"target: the student in {str(target)!r} differs from init {str(init)!r} in {differ}")
 
 
 def _empty_samples(count: int, student) -> dict:

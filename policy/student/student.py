@@ -46,6 +46,37 @@ def vta_weights(path, info: dict | None = None) -> bytes | None:
     return (Path(path) / "vta" / "vta.pt").read_bytes() if info.get("vta") else None
 
 
+def load_student(path, argument: str) -> "StudentPolicy":
+    """The `StudentPolicy` in folder ``path``; ``ValueError`` naming the command's ``argument``
+    when it is no student folder."""
+    try:
+        return StudentPolicy(path)
+    except (OSError, ValueError) as error:
+        raise ValueError(f"{argument}: expected a student folder, got {str(path)!r} ({error})") from error
+
+
+def student_digest(path) -> str:
+    """16 hex digits of the SHA-256 of a student folder's ``student.pt``."""
+    import hashlib
+
+    return hashlib.sha256((Path(path) / "student.pt").read_bytes()).hexdigest()[:16]
+
+
+def check_same_inputs(first, other, first_path, other_path, argument: str, first_name: str) -> None:
+    """ValueError, naming ``argument``, when the students ``first`` and ``other`` (loaded from
+    ``first_path`` and ``other_path``; ``first_name`` says what the first one is) differ in
+    network, cloud, ablations or VTA weights: they must read the same inputs alike."""
+    keys = ("network", "points")
+    differ = [key for key in keys if first.info.get(key) != other.info.get(key)]
+    if (first.modality_flags, first.touch) != (other.modality_flags, other.touch):
+        differ.append("modality flags or touch")
+    if vta_weights(first_path, first.info) != vta_weights(other_path, other.info):
+        differ.append("VTA")
+    if differ:
+        raise ValueError(f"{argument}: the student in {str(other_path)!r} differs from {first_name} "
+                         f"{str(first_path)!r} in {differ}")
+
+
 def student_environment(path, downsample: int = 1, tactile_source: str = "oracle",
                         gelsight_model=None) -> tuple[str, dict]:
     """(observation mode, environment keywords) the student in folder ``path`` reads: full mode
