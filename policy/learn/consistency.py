@@ -115,12 +115,12 @@ def train_consistency(init, out, config: ConsistencyConfig = ConsistencyConfig()
     """
     import torch
 
+    from policy.student.student import check_same_inputs, load_student, student_digest
+
     out, init = Path(out), Path(init)
     target = init if target is None else Path(target)
     checkpoint = out / "checkpoint"
     torch.set_num_threads(config.threads)
-    from policy.student.student import check_same_inputs, load_student, student_digest
-
     student = load_student(init, "init")
     reference = load_student(target, "target")
     check_same_inputs(student, reference, init, target, "target", "init")
