@@ -34,6 +34,8 @@ from pathlib import Path
 import common  # noqa: F401  (sets single-threaded BLAS before numpy loads)
 import numpy as np
 
+from fem.sparse_solver import SOLVE_METHODS
+
 ROOT = Path(__file__).resolve().parents[1]
 STAGES = ("input checks", "flow", "lifting", "verdict", "fill", "sparse solve")
 
@@ -94,7 +96,7 @@ def main() -> int:
                         help="calibration JSON (default: the shipped one)")
     parser.add_argument("--membrane", choices=("linear", "nonlinear"), default=None,
                         help="membrane model, replacing the calibration's (default: the calibration's own)")
-    parser.add_argument("--solve-method", choices=("admm", "auto", "active-set"), default=None,
+    parser.add_argument("--solve-method", choices=SOLVE_METHODS, default=None,
                         help="the group-sparse solve's method, replacing the calibration's front_end.solve_method "
                              "(default: the calibration's own)")
     args = parser.parse_args()

@@ -25,6 +25,8 @@ from pathlib import Path
 import common  # noqa: F401  (sets single-threaded BLAS before numpy loads)
 import numpy as np
 
+from fem.sparse_solver import SOLVE_METHODS
+
 ROOT = Path(__file__).resolve().parents[1]
 BUDGET_S = 1.0 / 30.0  # a 30 frames/s camera's frame period
 
@@ -34,7 +36,7 @@ def main() -> int:
     parser.add_argument("--calibration", type=Path, default=ROOT / "data" / "calibrations" / "punyo-press.json",
                         help="calibration JSON (default: the shipped linear one)")
     parser.add_argument("--methods", nargs="+", default=["admm", "active-set"],
-                        choices=("admm", "auto", "active-set"), help="solve methods compared (the first is the base)")
+                        choices=SOLVE_METHODS, help="solve methods compared (the first is the base)")
     parser.add_argument("--repeats", type=int, default=3, help="times the 60 frames are streamed (default 3)")
     args = parser.parse_args()
     dataset = os.environ.get("TARS_PUNYO_PRESS")

@@ -168,11 +168,11 @@ class FrontEndConfig:
             parts["contact_threshold_pa"] = fields.number(source, f"{name}.contact_threshold_pa",
                                                           data["contact_threshold_pa"], 0.0, 1e6, "Pa")
         if "solve_method" in data:
-            if data["solve_method"] not in SOLVE_METHODS:
-                raise fields.FieldError(f"{source}: {name}.solve_method: expected one of {SOLVE_METHODS}, got "
-                                        f"{data['solve_method']!r}")
             parts["solve_method"] = data["solve_method"]
-        return cls(**parts)
+        try:
+            return cls(**parts)
+        except ValueError as error:  # the solve method's check (every other field is checked above)
+            raise fields.FieldError(f"{source}: {name}.{error}") from error
 
 
 @dataclass(frozen=True)
