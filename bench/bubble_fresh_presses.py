@@ -26,7 +26,8 @@ and the gains of all their presses (group-sparse alone, no plot).
    the least-squares slope of estimated on true |F| through the origin, over the press's valid
    frames, and over its light frames (true |F| from 0.05 N to half the press's peak).
    Then the same calibrations fed the simulator's own displacements and pressure on its mesh
-   (`calibration.bubble_estimates.model_only_errors`): what the camera adds or hides.
+   (`calibration.bubble_estimates.model_only_estimates`), their force-vector RMSE and each
+   press's gains beside its peak |F|: what the camera adds or hides.
 3. Writes ``magnitudes.png`` (or ``--plot``; `docs/soft-bubble.md` shows ``--plot
    data/results/bubble-fresh-presses.png``): estimated against true |F| over every fresh
    frame, per estimator.
@@ -43,7 +44,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from calibration.bubble import Calibration  # noqa: E402
-from calibration.bubble_estimates import model_only_errors  # noqa: E402
+from calibration.bubble_estimates import model_only_estimates  # noqa: E402
 from calibration.errors import error_table  # noqa: E402
 from tactile.bubble import load_sensor, open_recording  # noqa: E402
 from tactile.bubble.sensor import BubbleSensor  # noqa: E402
@@ -237,10 +238,15 @@ def main() -> int:
             verdict = "met" if meets_target(figures) else "missed"
             print(f"{label:>26s} {estimator:>20s} | {calibration.stiffness:5.0f} | {figures['vector_pct']:8.1f} | "
                   f"{figures['normal_pct']:8.1f} | {figures['shear_pct']:7.1f} | {gains} ({verdict})", flush=True)
-    for label, calibration in calibrations.items():
-        exact = model_only_errors(directories, calibration)
+    for k, (label, calibration) in enumerate(calibrations.items()):
+        exact = model_only_estimates(directories, calibration)
+        if k == 0:
+            print("the presses' peak |F|, N: " + ", ".join(f"{np.linalg.norm(truth, axis=1).max():.2f}"
+                                                          for _, truth, _ in exact))
+        figures = score([(d.name, *press) for d, press in zip(directories, exact)])
+        gains = ", ".join(f"{g:.2f}/{figures['light_gains'][n]:.2f}" for n, g in figures["gains"].items())
         print(f"{label:>26s}, the simulator's own displacements (no camera), same calibration: vector "
-              f"{100 * exact['vector_rmse_n'] / exact['peak_n']:.1f}% of peak")
+              f"{figures['vector_pct']:.1f}% of peak, gains {gains}")
     path = Path(args.plot) if args.plot else out / "magnitudes.png"
     plot(results, path)
     print(f"wrote {path}")

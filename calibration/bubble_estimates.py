@@ -146,16 +146,17 @@ def pooled_errors(tables) -> dict:
                        normals=np.concatenate([t.contact_normal[v] for t, v in zip(tables, valid)]))
 
 
-def model_only_errors(recording_dirs, calibration: Calibration, model_for=None) -> dict:
-    """Errors of the calibrated FEM (its membrane model and sparsity, force-scaled where the
+def model_only_estimates(recording_dirs, calibration: Calibration, model_for=None) -> list:
+    """Net forces of the calibrated FEM (its membrane model and sparsity, force-scaled where the
     calibration says) fed the simulator's own displacements and pressure (no camera) on the
-    simulator's mesh, over simulated recordings; as `pooled_errors`. ``model_for(ground truth)``
-    builds the `fem.BubbleModel` of a recording instead of the calibration's (a bench's model
-    with the simulator's own rest shape, say)."""
+    simulator's mesh, warm-started frame to frame as the sensor runs: per simulated recording,
+    (estimated (F, 3) N, true (F, 3) N, estimated contact normals (F, 3)) over all its frames.
+    ``model_for(ground truth)`` builds the `fem.BubbleModel` of a recording instead of the
+    calibration's (a bench's model with the simulator's own rest shape, say)."""
     from tactile.bubble.sensor import force_scaled_sparsity
     from tactile.sim.bubble_recording import read_ground_truth
 
-    estimated, truth, normals = [], [], []
+    presses = []
     for directory in recording_dirs:
         ground = read_ground_truth(directory)
         model = (calibration.membrane_model(ground.reference_vertices, ground.triangles, ground.rim,
@@ -167,7 +168,14 @@ def model_only_errors(recording_dirs, calibration: Calibration, model_for=None) 
             sparsity = force_scaled_sparsity(calibration.sparsity, calibration.reference_force_n, previous)
             previous = model.estimate(ground.displacements[k], delta_p, sparsity=sparsity, initial=previous)
             estimates.append(previous)
-        estimated.append(np.array([e.net_force for e in estimates]))
-        truth.append(ground.net_wrench[:, :3])
-        normals.append(np.array([e.contact_normal for e in estimates]))
-    return error_table(np.concatenate(estimated), np.concatenate(truth), normals=np.concatenate(normals))
+        presses.append((np.array([e.net_force for e in estimates]), ground.net_wrench[:, :3],
+                        np.array([e.contact_normal for e in estimates])))
+    return presses
+
+
+def model_only_errors(recording_dirs, calibration: Calibration, model_for=None) -> dict:
+    """`model_only_estimates` of simulated recordings, pooled as `pooled_errors` pools them
+    (`error_table` split along each frame's estimated contact normal)."""
+    estimated, truth, normals = (np.concatenate(part) for part in zip(*model_only_estimates(
+        recording_dirs, calibration, model_for)))
+    return error_table(estimated, truth, normals=normals)
