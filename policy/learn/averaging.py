@@ -37,7 +37,7 @@ def average_students(students, out, weights=None, command: str = "") -> dict:
     import torch
 
     from policy.learn.dagger import StudentConfig, copy_vta, write_reference
-    from policy.student.student import check_same_inputs, load_student, student_digest
+    from policy.student.student import check_same_inputs, fold_stage, load_student, student_digest
 
     paths = [Path(path) for path in students]
     if len(paths) < 2:
@@ -67,10 +67,7 @@ def average_students(students, out, weights=None, command: str = "") -> dict:
     network = loaded[0].network
     network.load_state_dict(averaged)
     info = json.loads((paths[0] / "config.json").read_text())
-    earlier = info.pop("earlier_stages", []) + [{key: info.get(key) for key in (
-        "command", "resumed_with", "init", "aggregate", "teacher", "best", "consistency", "average") if key in info}]
-    for key in ("consistency", "average"):
-        info.pop(key, None)
+    earlier = fold_stage(info)
     record = {"students": [portable_path(path) for path in paths],
               "digests": [student_digest(path) for path in paths], "shares": shares}
     info.update({"init": portable_path(paths[0]), "aggregate": [], "command": command, "resumed_with": [],

@@ -333,11 +333,10 @@ def _save_student(out: Path, init: Path, student, config: ConsistencyConfig, sta
     import json
 
     from policy.learn.dagger import StudentConfig, copy_vta, write_reference
+    from policy.student.student import fold_stage
 
     info = json.loads((init / "config.json").read_text())
-    earlier = info.pop("earlier_stages", []) + [{key: info.get(key) for key in (
-        "command", "resumed_with", "init", "aggregate", "teacher", "best", "consistency") if key in info}]
-    info.pop("consistency", None)
+    earlier = fold_stage(info)
     info.update({"init": state["init"], "aggregate": [], "command": state["command"],
                  "resumed_with": state["resumed_with"], "best": None, "earlier_stages": earlier,
                  "consistency": {"config": asdict(config), "target": state["target"],

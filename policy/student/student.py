@@ -62,6 +62,20 @@ def student_digest(path) -> str:
     return hashlib.sha256((Path(path) / "student.pt").read_bytes()).hexdigest()[:16]
 
 
+# The config.json keys that describe how a student folder's own training stage made it.
+STAGE_KEYS = ("command", "resumed_with", "init", "aggregate", "teacher", "best", "consistency", "average")
+
+
+def fold_stage(info: dict) -> list:
+    """Ready a student's ``config.json`` dict ``info`` for a stage that starts from it: its own stage
+    (the `STAGE_KEYS` it has) is appended to its ``earlier_stages``, and the list and the stage's
+    ``consistency`` and ``average`` records are removed from ``info``. Returns the list."""
+    earlier = info.pop("earlier_stages", []) + [{key: info[key] for key in STAGE_KEYS if key in info}]
+    for key in ("consistency", "average"):
+        info.pop(key, None)
+    return earlier
+
+
 def check_same_inputs(first, other, first_path, other_path, argument: str, first_name: str) -> None:
     """ValueError, naming ``argument``, when the students ``first`` and ``other`` (loaded from
     ``first_path`` and ``other_path``; ``first_name`` says what the first one is) differ in

@@ -80,3 +80,16 @@ def test_it_refuses_what_it_cannot_average(pair, tmp_path):
     average_students([first, second], tmp_path / "f")
     with pytest.raises(ValueError, match="already holds a student"):
         average_students([first, second], tmp_path / "f")
+
+
+def test_a_stage_started_from_an_average_keeps_the_average_among_its_earlier_stages(pair, tmp_path):
+    """`policy.student.student.fold_stage`, which the average and `tars train consistency` share: the
+    folder a stage starts from moves into ``earlier_stages``, its ``average`` record with it."""
+    first, second = pair
+    record = average_students([first, second], tmp_path / "soup")
+    again = average_students([tmp_path / "soup", first], tmp_path / "again", weights=[1, 3])
+    info = json.loads((tmp_path / "again" / "config.json").read_text())
+    assert info["average"] == again
+    assert info["earlier_stages"][-1]["average"] == record
+    assert "average" not in info["earlier_stages"][-2]
+    assert len(info["earlier_stages"]) == len(json.loads((first / "config.json").read_text()).get("earlier_stages", [])) + 2

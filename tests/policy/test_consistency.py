@@ -159,3 +159,16 @@ def test_the_trunk_view_is_what_the_first_layer_sees_of_a_code(auxiliary):
 def test_bad_settings_are_refused(field, value):
     with pytest.raises(ValueError, match=field):
         ConsistencyConfig(**{**TINY.__dict__, field: value})
+
+
+def test_a_round_from_an_averaged_student_files_the_average_as_an_earlier_stage(init, tmp_path):
+    """The output describes its own stage only: the ``average`` record of the folder it started from
+    (`tars train average`) moves into ``earlier_stages`` (`policy.student.student.fold_stage`)."""
+    from policy.learn.averaging import average_students
+
+    record = average_students([init, init], tmp_path / "soup")
+    small = ConsistencyConfig(samples=30, updates=4, batch_size=8, checkpoint_every=20, seed=5)
+    train_consistency(tmp_path / "soup", tmp_path / "round", small, progress=False)
+    info = json.loads((tmp_path / "round" / "config.json").read_text())
+    assert "average" not in info and info["consistency"]["config"]["updates"] == 4
+    assert info["earlier_stages"][-1]["average"] == record
