@@ -1,7 +1,7 @@
 """The simulated bubble's calibrations on freshly simulated presses: force-vector error and gain.
 
 Run: ``.venv/bin/python bench/bubble_fresh_presses.py [--seed 2027] [--calibration FILE ...]``
-(about 2 minutes on one core; writes under ``out/bench/fresh-presses/``; ``--calibration`` runs
+(about 3 minutes on one core; writes under ``out/bench/fresh-presses/``; ``--calibration`` runs
 the given files instead of the shipped ones). With several seeds (``--seed 2027 2028 2030``) it
 prints one line per calibration instead: each seed's force-vector error and verdict, their median,
 and the gains of all their presses (group-sparse alone, no plot).
@@ -17,10 +17,12 @@ and the gains of all their presses (group-sparse alone, no plot).
    rest shape the reference was inflated from, searched) and ``sim-bubble-prestressed-scaled.json``
    (that plus ``--force-scaled-sparsity``) and ``sim-bubble-equilibrium.json`` (the nonlinear,
    force-scaled command about an equilibrium reference, ``--lift-equilibrium-reference``: the
-   inflation of a stress-free dome fitted to the reference depth; all fitted on 4 frames of the
-   first shipped press of each indenter, the commands are in the files),
-   through the RGB-D front end over the fresh presses, group-sparse alone and with the refit
-   of `fem.debias` (``estimate(debias=True)``). It prints the force-vector RMSE as %
+   inflation of a stress-free dome fitted to the reference depth) and ``sim-bubble-refit.json``
+   (that command plus ``--refit support``: each frame's shrinkage removed by `fem.debias`'s
+   support refit, in the fit as in the stream; all fitted on 4 frames of the first shipped press
+   of each indenter, the commands are in the files), through the RGB-D front end over the fresh
+   presses, group-sparse alone and, for the files without a refit of their own, with the
+   "support+ring" refit of `fem.debias` (``estimate(debias="support+ring")``). It prints the force-vector RMSE as %
    of the largest true |F|, the normal / shear RMSE as % of their peaks (split along the
    estimated contact normal, as ``tars demo`` prints them), and each press's magnitude gain:
    the least-squares slope of estimated on true |F| through the origin, over the press's valid
@@ -93,7 +95,7 @@ def press_estimates(directory: Path, calibration: Calibration, debias: bool):
         if debias:  # the refit of this frame's sparse estimate, warm-started from it
             delta_p = estimate.delta_p
             estimate = sensor.model.estimate(sensor.displacements(observation, delta_p), delta_p,
-                                             sparsity=estimate.sparsity, initial=estimate, debias=True,
+                                             sparsity=estimate.sparsity, initial=estimate, debias="support+ring",
                                              method=sensor.config.solve_method)
         estimated.append(estimate.net_force)
         kept.append(truth[row])
@@ -198,7 +200,8 @@ def shipped_calibrations() -> dict:
             "nonlinear, force-scaled": Calibration.load(folder / "sim-bubble-nonlinear-scaled.json"),
             "nonlinear, pre-stressed": Calibration.load(folder / "sim-bubble-prestressed.json"),
             "pre-stressed, force-scaled": Calibration.load(folder / "sim-bubble-prestressed-scaled.json"),
-            "equilibrium reference, force-scaled": Calibration.load(folder / "sim-bubble-equilibrium.json")}
+            "equilibrium reference, force-scaled": Calibration.load(folder / "sim-bubble-equilibrium.json"),
+            "equilibrium, support refit": Calibration.load(folder / "sim-bubble-refit.json")}
 
 
 def main() -> int:
@@ -226,17 +229,19 @@ def main() -> int:
     directories = fresh_recordings(out / f"seed-{seed}", seed)
     print(f"fresh presses: seed {seed}, {len(directories)} presses; gains: slope of estimated on true |F| "
           f"(all frames / light frames, true |F| {LIGHT_FLOOR_N:g} N to {LIGHT_FRACTION:g} x the press's peak)")
-    print(f"{'calibration':>26s} {'estimate':>20s} | {'E*t':>5s} | vector % | normal % | shear % | gains")
+    print(f"{'calibration':>26s} {'estimate':>27s} | {'E*t':>5s} | vector % | normal % | shear % | gains")
     results = {}
     for label, calibration in calibrations.items():
-        for debias in (False, True):
+        own_refit = calibration.front_end_config().refit  # a file calibrated with a refit streams with it
+        for debias in (False,) if own_refit else (False, True):
             presses = [(d.name, *press_estimates(d, calibration, debias)) for d in directories]
             figures = score(presses)
-            estimator = "group-sparse + refit" if debias else "group-sparse"
+            refit = own_refit or ("support+ring" if debias else None)
+            estimator = f"group-sparse + {refit}" if refit else "group-sparse"
             results[f"{label}, {estimator}"] = (presses, figures)
             gains = ", ".join(f"{figures['gains'][n]:.2f}/{figures['light_gains'][n]:.2f}" for n, *_ in presses)
             verdict = "met" if meets_target(figures) else "missed"
-            print(f"{label:>26s} {estimator:>20s} | {calibration.stiffness:5.0f} | {figures['vector_pct']:8.1f} | "
+            print(f"{label:>26s} {estimator:>27s} | {calibration.stiffness:5.0f} | {figures['vector_pct']:8.1f} | "
                   f"{figures['normal_pct']:8.1f} | {figures['shear_pct']:7.1f} | {gains} ({verdict})", flush=True)
     for k, (label, calibration) in enumerate(calibrations.items()):
         exact = model_only_estimates(directories, calibration)

@@ -1,7 +1,8 @@
 """Calibration files on the ten held-out simulated presses, pooled as ``tars demo`` pools them.
 
 Run: ``.venv/bin/python bench/bubble_held_out.py [--calibration FILE ...]`` (about half a minute a
-file on one core; default: the shipped pre-stressed, force-scaled and equilibrium-reference files).
+file on one core; default: the shipped pre-stressed, force-scaled, equilibrium-reference and
+support-refit files).
 
 ``tars demo`` calibrates its own files; this scores files already made (the shipped ones, or any
 ``tars calibrate`` output for the simulated bubble) on the same presses: the ten shipped
@@ -20,7 +21,7 @@ import common  # noqa: F401  (sets single-threaded BLAS before numpy loads)
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-DEFAULT_FILES = ("sim-bubble-prestressed-scaled.json", "sim-bubble-equilibrium.json")
+DEFAULT_FILES = ("sim-bubble-prestressed-scaled.json", "sim-bubble-equilibrium.json", "sim-bubble-refit.json")
 
 
 def main() -> None:

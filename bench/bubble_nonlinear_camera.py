@@ -72,7 +72,7 @@ def score(presses, membrane: str, debias: bool, stiffness: float, scale: float) 
                 continue
             U = fill_sensor.displacements(observation, delta_p)
             previous = model.estimate(U, delta_p, sparsity=scale / stiffness, initial=previous)
-            estimate = model.estimate(U, delta_p, sparsity=scale / stiffness, initial=previous, debias=True) \
+            estimate = model.estimate(U, delta_p, sparsity=scale / stiffness, initial=previous, debias="support+ring") \
                 if debias else previous
             estimated.append(estimate.net_force)
             truth.append(force)

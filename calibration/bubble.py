@@ -477,8 +477,9 @@ def _measure(recording, description, rows, reference_frames, front_end, progress
 class _Objective:
     """Net forces and robust loss of the calibration frames for given parameters (cached)."""
 
-    def __init__(self, sources: list, mount, fit_mount_too: bool, huber: float):
+    def __init__(self, sources: list, mount, fit_mount_too: bool, huber: float, refit: str | None = None):
         self.sources, self.mount, self.fit_mount_too, self.huber = sources, mount, fit_mount_too, huber
+        self.refit = refit
         self.raw = np.concatenate([s.raw_forces for s in sources])
         self._models, self._fills, self._warm, self._cache = {}, {}, {}, {}
         self.evaluations = 0
@@ -504,7 +505,7 @@ class _Objective:
                 initial = self._warm.get(warm_key) if scale_m > 0 else None
                 delta_p = float(source.delta_p[j])
                 estimate = model.estimate(fill(observation, model.pressure_load(delta_p)), delta_p,
-                                          sparsity=scale_m / stiffness, initial=initial)
+                                          sparsity=scale_m / stiffness, initial=initial, debias=self.refit)
                 if scale_m > 0:
                     self._warm[warm_key] = estimate
                 forces.append(estimate.net_force)
@@ -561,7 +562,7 @@ def contact_frames(measured: list, config: CalibrationConfig) -> np.ndarray:
 
 
 def fit_parameters(measured: list, mount, config: CalibrationConfig, progress: bool = False,
-                   membrane: str = "linear", rest_height_ratio: float | None = None):
+                   membrane: str = "linear", rest_height_ratio: float | None = None, refit: str | None = None):
     """The search of the module docstring over measured frames, for one membrane model.
 
     Args:
@@ -573,6 +574,7 @@ def fit_parameters(measured: list, mount, config: CalibrationConfig, progress: b
             frames' models are rebuilt with it).
         rest_height_ratio: the nonlinear model's rest shape (`fem.BubbleModel`), or None for
             the measured models' own.
+        refit: the sparse estimates' refit (`tactile.bubble.FrontEndConfig.refit`), None for none.
     Returns:
         ``(stiffness N/m, poisson, sparsity scale lambda*E m, loss N^2, rotation (3, 3), bias (3,) N,
         estimated net forces (n, 3) N, contact frame count, evaluations)``.
@@ -590,7 +592,7 @@ def fit_parameters(measured: list, mount, config: CalibrationConfig, progress: b
     measured = [dataclasses.replace(m, model=m.model.with_parameters(membrane=membrane,
                                                                      rest_height_ratio=rest_height_ratio))
                 for m in measured]
-    objective = _Objective(measured, mount, mount.calibrate, config.huber_n)
+    objective = _Objective(measured, mount, mount.calibrate, config.huber_n, refit)
     low, high = config.stiffness_bounds
     grid = np.exp(np.linspace(math.log(low), math.log(high), config.stiffness_steps))
     candidates = []
@@ -613,11 +615,12 @@ def fit_parameters(measured: list, mount, config: CalibrationConfig, progress: b
     return stiffness, poisson, scale, loss, rotation, bias, estimated, n_contact, objective.evaluations
 
 
-def fit_membrane(measured: list, mount, config: CalibrationConfig, progress: bool = False):
+def fit_membrane(measured: list, mount, config: CalibrationConfig, progress: bool = False,
+                 refit: str | None = None):
     """`fit_parameters` for the membrane model ``config.membrane`` names, or for each of
     `fem.model.MEMBRANES` on the same frames when it is "auto", keeping the lowest Huber loss
     (the first, linear, on a tie); the nonlinear model at each of ``config.rest_height_ratios``
-    (the first on a tie).
+    (the first on a tie); every fit with the sparse estimates' ``refit``.
 
     Returns:
         ``(membrane, rest_height_ratio, the chosen fit's fit_parameters tuple, candidates)``:
@@ -638,7 +641,8 @@ def fit_membrane(measured: list, mount, config: CalibrationConfig, progress: boo
     fits, candidates = {}, {}
     for name, ratio in searches:
         label = f"{name} at rest height {ratio:g}" if ratio is not None and several else name
-        fit = fits[label] = fit_parameters(measured, mount, config, progress, membrane=name, rest_height_ratio=ratio)
+        fit = fits[label] = fit_parameters(measured, mount, config, progress, membrane=name, rest_height_ratio=ratio,
+                                           refit=refit)
         stiffness, poisson, scale, loss, rotation, bias, estimated, _, evaluations = fit
         residual = np.linalg.norm(estimated - (raw - bias) @ rotation.T, axis=1)
         candidates[label] = {"membrane": name, "rest_height_ratio": ratio, "huber_loss_n2": float(loss),
@@ -658,7 +662,8 @@ def calibrate(sources, description, config: CalibrationConfig = CalibrationConfi
         sources: list of ``(recording, rows)``: opened `tactile.bubble.Recording` objects and the
             frames.csv rows of each used for fitting (at most ``config.max_frames`` in all).
         description: the `tactile.bubble.SensorDescription` (must have a force_torque section).
-        config: the search's settings. front_end: a `tactile.bubble.FrontEndConfig` (default one).
+        config: the search's settings. front_end: a `tactile.bubble.FrontEndConfig` (default one);
+            the fit estimates every frame with its ``refit``, as the calibrated sensor will.
         progress: show progress bars. command: the command line, stored with the result.
     Returns:
         the `Calibration`, whose report holds the fitting-frame errors and the fit time.
@@ -707,7 +712,8 @@ def calibrate(sources, description, config: CalibrationConfig = CalibrationConfi
     if valid_total < config.min_frames:
         raise ValueError(f"frames: only {valid_total} of {total} calibration frames are valid (the front end could not "
                          f"see the others), at least {config.min_frames} are needed")
-    membrane, rest_height_ratio, fit, candidates = fit_membrane(measured, description.force_torque, config, progress)
+    membrane, rest_height_ratio, fit, candidates = fit_membrane(measured, description.force_torque, config, progress,
+                                                                front_end.refit)
     stiffness, poisson, scale, loss, rotation, bias, estimated, n_contact, _ = fit
     evaluations = sum(c["evaluations"] for c in candidates.values())
     fit_seconds = time.perf_counter() - start

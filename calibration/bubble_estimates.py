@@ -148,7 +148,7 @@ def pooled_errors(tables) -> dict:
 
 def model_only_estimates(recording_dirs, calibration: Calibration, model_for=None) -> list:
     """Net forces of the calibrated FEM (its membrane model and sparsity, force-scaled where the
-    calibration says) fed the simulator's own displacements and pressure (no camera) on the
+    calibration says, and its refit) fed the simulator's own displacements and pressure (no camera) on the
     simulator's mesh, warm-started frame to frame as the sensor runs: per simulated recording,
     (estimated (F, 3) N, true (F, 3) N, estimated contact normals (F, 3)) over all its frames.
     ``model_for(ground truth)`` builds the `fem.BubbleModel` of a recording instead of the
@@ -156,6 +156,7 @@ def model_only_estimates(recording_dirs, calibration: Calibration, model_for=Non
     from tactile.bubble.sensor import force_scaled_sparsity
     from tactile.sim.bubble_recording import read_ground_truth
 
+    refit = calibration.front_end_config().refit
     presses = []
     for directory in recording_dirs:
         ground = read_ground_truth(directory)
@@ -166,7 +167,8 @@ def model_only_estimates(recording_dirs, calibration: Calibration, model_for=Non
         for k in range(len(ground.t_s)):
             delta_p = float(ground.pressure_pa[k] - ground.reference_pressure_pa)
             sparsity = force_scaled_sparsity(calibration.sparsity, calibration.reference_force_n, previous)
-            previous = model.estimate(ground.displacements[k], delta_p, sparsity=sparsity, initial=previous)
+            previous = model.estimate(ground.displacements[k], delta_p, sparsity=sparsity, initial=previous,
+                                      debias=refit)
             estimates.append(previous)
         presses.append((np.array([e.net_force for e in estimates]), ground.net_wrench[:, :3],
                         np.array([e.contact_normal for e in estimates])))

@@ -53,6 +53,7 @@ def add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
     fields of `calibration.bubble.CalibrationConfig`, `tactile.bubble.FlowConfig` and
     `tactile.bubble.LiftConfig`."""
     from calibration.bubble import CalibrationConfig
+    from fem.debias import REFITS
     from fem.sparse_solver import SOLVE_METHODS
     from tactile.bubble import FlowConfig, LiftConfig
 
@@ -72,6 +73,10 @@ def add_calibrate_arguments(parser: argparse.ArgumentParser) -> None:
                         help="how the calibrated sensor solves each frame's group-sparse estimate "
                              "(FrontEndConfig.solve_method, recorded in the file; default 'admm'; the fit itself "
                              "uses ADMM)")
+    parser.add_argument("--refit", choices=REFITS, default=None,
+                        help="remove the group-sparse estimate's shrinkage by this low-rank refit (fem.debias; "
+                             "FrontEndConfig.refit, recorded in the file): the fit and the calibrated sensor both "
+                             "use it; default none")
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
@@ -90,7 +95,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     config = config_from_arguments(CalibrationConfig, args, reference_frames=reference)
     front_end = FrontEndConfig(flow=config_from_arguments(FlowConfig, args, prefix="flow-"),
                                lift=config_from_arguments(LiftConfig, args, prefix="lift-"),
-                               solve_method=args.solve_method)
+                               solve_method=args.solve_method, refit=args.refit)
     if args.frames is None:
         share = max(config.max_frames // len(recordings), 1)
         rows = [default_rows(r.n_frames, share, reference) for r in recordings]

@@ -33,6 +33,7 @@ GELSIGHT_SEED = 11  # no training or test set uses it
 
 def add_demo_arguments(parser: argparse.ArgumentParser) -> None:
     from calibration.bubble import MEMBRANE_CHOICES
+    from fem.debias import REFITS
 
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder (default: %(default)s)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the model check's noise")
@@ -46,6 +47,10 @@ def add_demo_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--equilibrium-reference", action="store_true",
                         help="the simulated bubble's reference mesh is the inflation of a stress-free dome fitted "
                              "to the reference depth (LiftConfig.equilibrium_reference), instead of the fitted dome")
+    parser.add_argument("--refit", choices=REFITS, default=None,
+                        help="the simulated bubble's group-sparse estimates refitted to remove their shrinkage "
+                             "(fem.debias; FrontEndConfig.refit), in its calibration's fit as in its stream "
+                             "(default: none)")
 
 
 def run_model_check(out: Path, rng: np.random.Generator) -> dict:
@@ -101,10 +106,10 @@ def print_error_table(title: str, table: dict) -> None:
 
 
 def run_simulated(out: Path, data: Path, membrane: str = "linear", rest_height_ratios=(1.0,),
-                  equilibrium_reference: bool = False) -> dict:
+                  equilibrium_reference: bool = False, refit: str | None = None) -> dict:
     """Calibrate on the first press of each indenter (``membrane`` and ``rest_height_ratios``: the
-    `CalibrationConfig` choices; ``equilibrium_reference``: `LiftConfig`'s), estimate the others,
-    print the tables."""
+    `CalibrationConfig` choices; ``equilibrium_reference``: `LiftConfig`'s; ``refit``:
+    `FrontEndConfig`'s), estimate the others, print the tables."""
     from calibration.bubble import CalibrationConfig, calibrate
     from calibration.bubble_estimates import (estimate_recording, model_only_errors, pooled_errors,
                                               simulated_split)
@@ -117,7 +122,7 @@ def run_simulated(out: Path, data: Path, membrane: str = "linear", rest_height_r
           f"estimating {len(held_out)} others")
     # The shipped recordings are 160 x 120: the flow runs at their size, refined to their own pixels.
     front_end = FrontEndConfig(flow=FlowConfig(scale=1.0, full_resolution=True),
-                               lift=LiftConfig(equilibrium_reference=equilibrium_reference))
+                               lift=LiftConfig(equilibrium_reference=equilibrium_reference), refit=refit)
     sources = []
     for directory in fitting:
         recording = open_recording(directory)
@@ -128,6 +133,8 @@ def run_simulated(out: Path, data: Path, membrane: str = "linear", rest_height_r
         command += " --rest-height-ratios " + " ".join(f"{r:g}" for r in ratios)
     if equilibrium_reference:
         command += " --equilibrium-reference"
+    if refit is not None:
+        command += f" --refit {refit}"
     calibration = calibrate(sources, description, CalibrationConfig(membrane=membrane, rest_height_ratios=ratios),
                             front_end=front_end, progress=True, command=command)
     calibration.save(out / "sim-bubble-calibration.json")
@@ -202,7 +209,7 @@ def run_sensing(args: argparse.Namespace) -> None:
     out.mkdir(parents=True, exist_ok=True)
     run_model_check(out, np.random.default_rng(args.seed))
     run_simulated(out, Path(args.data), getattr(args, "membrane", "linear"), getattr(args, "rest_height_ratios", (1.0,)),
-                  getattr(args, "equilibrium_reference", False))
+                  getattr(args, "equilibrium_reference", False), getattr(args, "refit", None))
     dataset = os.environ.get("TARS_PUNYO_PRESS")
     if dataset and Path(dataset, "frames.csv").exists():
         run_real(out, Path(args.data), Path(dataset))

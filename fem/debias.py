@@ -9,22 +9,26 @@ high-frequency ones barely observable). This refit keeps the sparse estimate's s
 frees only a few fields on and next to its support S:
 
     f(theta) = f_sparse + Phi theta,
-    Phi = [f_sparse, a_S e_x, a_S e_y, a_S e_z, a_R e_x, a_R e_y, a_R e_z]
+    Phi = [f_sparse, a_S e_x, a_S e_y, a_S e_z (, a_R e_x, a_R e_y, a_R e_z)]
 
 (the sparse forces themselves, so their size; a uniform traction over the support along each
-axis, a the lumped vertex areas, so the net force's direction; and the same over the ring R
-of free vertices that share an edge with S, where the lasso cut off the contact's light
-edge), fitted by least squares to the observed displacements through the forward model
-``u = K^-1 (f + b)``:
+axis, a the lumped vertex areas, so the net force's direction; and, in the "support+ring"
+refit, the same over the ring R of free vertices that share an edge with S, where the lasso
+cut off the contact's light edge), fitted by least squares to the observed displacements
+through the forward model ``u = K^-1 (f + b)``:
 
     theta = argmin |K^-1 Phi theta - (U - u_sparse)|^2.
 
-Seven unknowns against all the free displacements: the noise they let through is small,
-and the contact stays where the sparse estimate put it. Cost: one sparse solve with K's LU
-for seven right-hand sides and a 7-column least-squares problem. On the synthetic dome
-presses (390 vertices, 0.1 mm noise) it brings the net normal force's gain from 0.6-0.9 to
-0.98-1.04 (``tests/fem/test_debias.py``); the ring fields matter: without them light
-presses still read 10-20% low.
+Four or seven unknowns against all the free displacements: the noise they let through is
+small, and the contact stays where the sparse estimate put it. Cost: one sparse solve with K's
+LU for four or seven right-hand sides and a small least-squares problem.
+
+The two refits (`REFITS`) suit different errors. On synthetic dome presses with white vertex
+noise (390 vertices, 0.1 mm) "support+ring" brings the net normal force's gain from 0.6-0.9 to
+0.98-1.04 (``tests/fem/test_debias.py``), and without the ring light presses still read 10-20%
+low. Through the RGB-D front end the ring's fields let in more error than they remove:
+"support", calibrated with it (``tars calibrate --refit support``), is the one the simulated
+bubble's shipped file uses (README, "Soft bubble: accuracy"; `docs/soft-bubble.md`).
 """
 
 from __future__ import annotations
@@ -33,7 +37,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-REFIT_FIELDS = 7  # the sparse forces' size; uniform tractions along x, y, z over the support and its ring
+REFITS = ("support", "support+ring")  # the fields freed: see the module docstring
 
 
 def support_of(forces: np.ndarray, floor: float, relative: float = 1e-9) -> np.ndarray:
@@ -74,7 +78,7 @@ def refit_fields(forces: np.ndarray, areas: np.ndarray, support: np.ndarray, rin
 
 def debiased_forces(forward: spla.SuperLU, observed: np.ndarray, solved: np.ndarray, load: np.ndarray,
                     forces: np.ndarray, areas: np.ndarray, adjacency: sp.spmatrix,
-                    floor: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+                    floor: float = 0.0, refit: str = "support+ring") -> tuple[np.ndarray, np.ndarray]:
     """The refit over the free dofs: ``(displacements (n,) m, forces (n,) N)``.
 
     Args:
@@ -86,12 +90,16 @@ def debiased_forces(forward: spla.SuperLU, observed: np.ndarray, solved: np.ndar
         areas: (n / 3,) m^2, lumped areas of the free vertices.
         adjacency: (n / 3, n / 3) sparse, the free vertices' edge graph.
         floor: N, forces at most this are round-off, not support (`support_of`).
+        refit: one of `REFITS`: the fields on the support alone, or on the ring around it too.
     Returns the sparse estimate unchanged when it has no support.
     """
+    if refit not in REFITS:
+        raise ValueError(f"refit: expected one of {REFITS}, got {refit!r}")
     support = support_of(forces, floor)
     if len(support) == 0:
         return solved, forces
-    fields = refit_fields(forces, areas, support, ring_of(support, adjacency))
-    responses = forward.solve(fields)  # (n, 4) m per unit theta: K^-1 Phi
+    ring = ring_of(support, adjacency) if refit == "support+ring" else np.zeros(0, dtype=np.int64)
+    fields = refit_fields(forces, areas, support, ring)
+    responses = forward.solve(fields)  # (n, 4) or (n, 7) m per unit theta: K^-1 Phi
     theta, *_ = np.linalg.lstsq(responses, observed - solved, rcond=1e-10)
     return solved + responses @ theta, forces + fields @ theta

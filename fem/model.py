@@ -237,7 +237,7 @@ class BubbleModel:
 
     def estimate(self, displacements, delta_p: float, sparsity: float = 0.0,
                  initial: Estimate | None = None, tolerance: float = DEFAULT_TOLERANCE,
-                 max_iterations: int = MAX_SWEEPS, method: str = "admm", debias: bool = False,
+                 max_iterations: int = MAX_SWEEPS, method: str = "admm", debias: str | None = None,
                  expand_at: str = "estimate") -> Estimate:
         """Forces on the membrane from observed displacements and the pressure change.
 
@@ -260,10 +260,12 @@ class BubbleModel:
                 products with K where lambda is small against the forces, else ADMM) or
                 "active-set" (also active-set Newton for small contacts); every method stops at
                 the same certified duality gap. ``estimate.solve.method`` says which one did.
-            debias: with sparsity > 0, remove the sparse estimate's shrinkage by the low-rank refit
-                of `fem.debias` (its size and uniform tractions over its support and the ring
-                around it refitted to the displacements); ``displacements`` and ``forces`` are
-                then the refit's, the warm-start state stays the sparse solve's.
+            debias: with sparsity > 0, remove the sparse estimate's shrinkage by a low-rank refit
+                of `fem.debias`, one of ``fem.debias.REFITS``: "support" (its size and uniform
+                tractions over its support refitted to the displacements) or "support+ring" (and
+                over the ring of vertices around it); None (default) keeps the sparse forces.
+                ``displacements`` and ``forces`` are then the refit's, the warm-start state stays
+                the sparse solve's.
             expand_at: nonlinear membrane, sparsity > 0: where the forces' higher-order part is
                 taken: "estimate" (default; at a first, linearised group-sparse estimate, two
                 solves) or "observation" (``f(u) = F(U) + K0 (u - U)``, one solve: best on
@@ -278,6 +280,8 @@ class BubbleModel:
         sparsity = validation.finite_scalar("sparsity", sparsity, "m^2/N", minimum=0.0)
         if initial is not None and (not isinstance(initial, Estimate) or initial.model is not self):
             raise ValueError("initial: expected an Estimate produced by this same model")
+        if debias is not None and debias not in debiasing.REFITS:
+            raise ValueError(f"debias: expected None or one of {debiasing.REFITS}, got {debias!r}")
         load = self.pressure_load(delta_p)
         if sparsity == 0.0:
             if self.membrane == "nonlinear":
@@ -329,13 +333,14 @@ class BubbleModel:
                                   int(max_iterations), method)
             solved = np.zeros(3 * self.n_vertices)
             solved[free] = result.u
-        if debias:
+        if debias is not None:
             load_free = load.ravel()[free]
             forces_free = self._stiffness_free @ result.u - load_free
             data_force = np.abs(self._stiffness_free @ observed - load_free).max(initial=0.0)
             solved[free], _ = debiasing.debiased_forces(self._forward_lu, observed, result.u, load_free,
                                                         forces_free, self.vertex_areas[self.interior],
-                                                        self._free_adjacency, floor=1e-9 * data_force)
+                                                        self._free_adjacency, floor=1e-9 * data_force,
+                                                        refit=debias)
         solved = solved.reshape(-1, 3)
         if not result.converged or (linearised is not None and not linearised.converged):
             # One text for every frame: Python shows it once per process, callers count the frames.

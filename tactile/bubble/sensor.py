@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fem import BubbleModel, Estimate
+from fem.debias import REFITS
 from fem.sparse_solver import SOLVE_METHODS
 from tactile import fields
 from tactile.bubble.description import SensorDescription, SensorDescriptionError
@@ -127,6 +128,11 @@ class FrontEndConfig:
             certified duality gap, so the choice moves the forces only within the solver's
             tolerance; it is a matter of speed, which depends on the calibration's sparsity
             (README, "Soft bubble: speed").
+        refit: how each frame's group-sparse estimate is finished: None (its own forces) or one
+            of ``fem.debias.REFITS`` (`fem.BubbleModel.estimate`'s ``debias``: the shrinkage
+            removed by a low-rank refit). Unlike the solve method it moves the forces, so a
+            calibration fits its parameters with the refit it records (``tars calibrate
+            --refit``).
     """
 
     flow: FlowConfig = field(default_factory=FlowConfig)
@@ -134,6 +140,7 @@ class FrontEndConfig:
     contact_threshold_pa: float = 2000.0
     quality: QualityConfig = field(default_factory=QualityConfig)
     solve_method: str = "admm"
+    refit: str | None = None
 
     def __post_init__(self):
         for name, kind in (("flow", FlowConfig), ("lift", LiftConfig), ("quality", QualityConfig)):
@@ -145,6 +152,8 @@ class FrontEndConfig:
             raise ValueError(f"contact_threshold_pa: expected a finite pressure >= 0 Pa, got {threshold!r}")
         if self.solve_method not in SOLVE_METHODS:
             raise ValueError(f"solve_method: expected one of {SOLVE_METHODS}, got {self.solve_method!r}")
+        if self.refit is not None and self.refit not in REFITS:
+            raise ValueError(f"refit: expected null or one of {REFITS}, got {self.refit!r}")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -154,7 +163,8 @@ class FrontEndConfig:
         """Validate a saved front-end section; raises ``ValueError`` naming ``source`` and the field
         (unknown fields included: a misspelt setting is not silently replaced by its default)."""
         data = fields.mapping(source, name, data)
-        fields.known_keys(source, name, data, ("flow", "lift", "contact_threshold_pa", "quality", "solve_method"))
+        fields.known_keys(source, name, data, ("flow", "lift", "contact_threshold_pa", "quality", "solve_method",
+                                               "refit"))
         parts = {}
         for key, kind in (("flow", FlowConfig), ("lift", LiftConfig), ("quality", QualityConfig)):
             values = dict(fields.mapping(source, f"{name}.{key}", data.get(key, {})))
@@ -167,11 +177,12 @@ class FrontEndConfig:
         if "contact_threshold_pa" in data:
             parts["contact_threshold_pa"] = fields.number(source, f"{name}.contact_threshold_pa",
                                                           data["contact_threshold_pa"], 0.0, 1e6, "Pa")
-        if "solve_method" in data:
-            parts["solve_method"] = data["solve_method"]
+        for key in ("solve_method", "refit"):
+            if key in data:
+                parts[key] = data[key]
         try:
             return cls(**parts)
-        except ValueError as error:  # the solve method's check (every other field is checked above)
+        except ValueError as error:  # the solve method's and the refit's checks (every other field is checked above)
             raise fields.FieldError(f"{source}: {name}.{error}") from error
 
 
@@ -538,7 +549,8 @@ class BubbleSensor:
         displacements = self.displacements(observation, delta_p)
         initial = self.last_estimate if self.last_estimate is not None and self.last_estimate.model is self.model else None
         estimate = self.model.estimate(displacements, delta_p, sparsity=self.sparsity_after(initial),
-                                       initial=initial, method=self.config.solve_method)
+                                       initial=initial, method=self.config.solve_method,
+                                       debias=self.config.refit)
         self.last_estimate = estimate
         return BubbleFrame(observation.quality, estimate, observation)
 

@@ -338,6 +338,10 @@ def test_calibrate_command_offers_the_membrane_choice():
     assert parser.parse_args(base + ["--membrane", "auto"]).membrane == "auto"
     with pytest.raises(SystemExit):
         parser.parse_args(base + ["--membrane", "quadratic"])
+    assert parser.parse_args(base).refit is None
+    assert parser.parse_args(base + ["--refit", "support"]).refit == "support"
+    with pytest.raises(SystemExit):
+        parser.parse_args(base + ["--refit", "ring"])
 
 
 def test_demo_offers_the_membrane_choice():
@@ -351,3 +355,19 @@ def test_demo_offers_the_membrane_choice():
     assert parser.parse_args(["--membrane", "nonlinear"]).membrane == "nonlinear"
     with pytest.raises(SystemExit):
         parser.parse_args(["--membrane", "stiff"])
+    assert parser.parse_args(["--refit", "support+ring"]).refit == "support+ring"
+
+
+def test_a_fit_with_the_refit_lands_nearer_the_true_stiffness():
+    """With exact displacements and a fixed, large lambda, the lasso's shrinkage is what the fit
+    must absorb: without the refit it takes E*t 13% too stiff, so that its shrunk forces match
+    the F/T; with the "support" refit in the loop it lands within 3% (measured: 1693 and 1542
+    N/m against 1500), and the Huber loss is 19 times lower."""
+    measured, _ = synthetic_frames()
+    mount = replace(nominal_mount(False), rotation=TRUE_ROTATION, force_bias=TRUE_BIAS)
+    config = CalibrationConfig(poisson_grid=(TRUE_POISSON,), sparsity_scales_m=(1e-2,), refine_steps=12)
+    plain = fit_parameters([measured], mount, config)
+    refitted = fit_parameters([measured], mount, config, refit="support")
+    assert plain[0] > 1.10 * TRUE_STIFFNESS
+    assert refitted[0] == pytest.approx(TRUE_STIFFNESS, rel=0.04)
+    assert refitted[3] < 0.1 * plain[3]

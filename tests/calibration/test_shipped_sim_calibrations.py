@@ -7,7 +7,8 @@ fit with force-scaled sparsity (`tactile.bubble.sensor`), `sim-bubble-prestresse
 fit over rest shapes (`CalibrationConfig.rest_height_ratios`), `sim-bubble-prestressed-scaled.json` that
 fit with force-scaled sparsity, `sim-bubble-equilibrium.json` the force-scaled nonlinear fit about an
 equilibrium reference (`LiftConfig.equilibrium_reference`: the inflation of a stress-free dome fitted
-to the reference depth, at the E*t the depth prefers).
+to the reference depth, at the E*t the depth prefers), `sim-bubble-refit.json` that fit with every
+frame's shrinkage removed by the support refit (`FrontEndConfig.refit`, `fem.debias`).
 """
 
 from functools import lru_cache
@@ -30,13 +31,15 @@ REFERENCE_PEAK_FORCE = {"sim-bubble.json": (0.0351, 0.1244, -0.6864),
                         "sim-bubble-nonlinear-scaled.json": (-0.0172, 0.2048, -0.9149),
                         "sim-bubble-prestressed.json": (0.0043, 0.2275, -0.8162),
                         "sim-bubble-prestressed-scaled.json": (0.0021, 0.2279, -0.8305),
-                        "sim-bubble-equilibrium.json": (0.0346, 0.2094, -0.8682)}
+                        "sim-bubble-equilibrium.json": (0.0346, 0.2094, -0.8682),
+                        "sim-bubble-refit.json": (-0.0193, 0.2571, -1.0021)}
 LIGHT_FRAME = 4  # a press-in frame, true |F| 0.60 N (0.235, -0.137, -0.539 N): where force-scaled sparsity acts
 REFERENCE_LIGHT_FORCE = {"sim-bubble-nonlinear.json": (0.1870, -0.1183, -0.3500),
                          "sim-bubble-nonlinear-scaled.json": (0.1503, -0.1107, -0.4918),
                          "sim-bubble-prestressed.json": (0.1873, -0.1115, -0.3354),
                          "sim-bubble-prestressed-scaled.json": (0.1808, -0.1134, -0.5924),
-                         "sim-bubble-equilibrium.json": (0.1881, -0.1330, -0.5362)}
+                         "sim-bubble-equilibrium.json": (0.1881, -0.1330, -0.5362),
+                         "sim-bubble-refit.json": (0.1871, -0.1296, -0.5813)}
 
 
 def gain(table, rows=None) -> float:
@@ -61,6 +64,7 @@ def test_a_shipped_calibration_reproduces_its_reference_estimate(name):
     assert calibration.membrane == ("linear" if name == "sim-bubble.json" else "nonlinear")
     assert calibration.rest_height_ratio == (0.97 if "prestressed" in name else None)
     assert f"--out data/calibrations/{name}" in calibration.command
+    assert calibration.front_end_config().refit == ("support" if name == "sim-bubble-refit.json" else None)
     assert calibration.front_end["flow"]["full_resolution"] is True  # the flow refined to the 160 x 120 pixels
     assert table.valid.all()
     assert int(np.argmax(np.linalg.norm(table.truth, axis=1))) == PEAK_FRAME
@@ -163,3 +167,35 @@ def test_the_solve_method_a_calibration_records_reaches_every_frame_and_keeps_it
     bad = dataclasses.replace(calibration, front_end={**calibration.front_end, "solve_method": "newton"})
     with pytest.raises(ValueError, match="front_end.solve_method: expected one of"):
         bad.front_end_config()
+
+
+def test_the_refit_file_reads_the_plotted_press_near_its_size_and_the_refit_is_what_does_it():
+    """`sim-box_edge-1` (the press ``tars demo`` plots) through the support-refit file: gain 0.92,
+    and 0.94 on its light frames (below the reference force), against the equilibrium file's 0.79
+    and 0.82, of which the refit is most: the same parameters streamed without it read 0.83 and
+    0.85 (measured when shipped)."""
+    import dataclasses
+
+    calibration, refitted = held_out_table("sim-bubble-refit.json")
+    _, equilibrium = held_out_table("sim-bubble-equilibrium.json")
+    plain = dataclasses.replace(calibration, front_end={**calibration.front_end, "refit": None})
+    unrefitted = estimate_recording(open_recording(HELD_OUT), load_sensor(DATA / "sensors" / "sim-bubble.json"),
+                                    plain, progress=False)
+    truth = np.linalg.norm(refitted.truth, axis=1)
+    light = np.flatnonzero((truth > 0.05) & (truth < calibration.reference_force_n))
+    assert len(light) >= 8
+    assert gain(refitted) > 0.9 and gain(refitted, light) > 0.9
+    assert gain(refitted) > gain(unrefitted) + 0.06 and gain(refitted, light) > gain(unrefitted, light) + 0.06
+    assert gain(unrefitted) > gain(equilibrium)  # the stiffer E*t the refit's fit chose (737 against 692 N/m)
+    assert calibration.stiffness > 1.05 * Calibration.load(DATA / "calibrations" / "sim-bubble-equilibrium.json").stiffness
+
+
+def test_the_refit_file_reads_exact_displacements_near_the_target():
+    """The ten held-out presses' exact displacements (as the equilibrium file's test above) through
+    the support-refit file, the refit included (`model_only_errors` uses the file's): 3.2% of the
+    peak normal force against the equilibrium file's 3.8% (measured when shipped; target 3%)."""
+    from calibration.bubble_estimates import model_only_errors
+
+    calibration = Calibration.load(DATA / "calibrations" / "sim-bubble-refit.json")
+    errors = model_only_errors(simulated_split(DATA / "recordings")[1], calibration)
+    assert errors["normal_rmse_n"] / errors["peak_normal_n"] < 0.034

@@ -243,11 +243,11 @@ def test_group_sparse_estimate_of_a_large_press_reads_its_true_size(inflated, pe
     observed = displacements + np.random.default_rng(8).normal(0.0, 1e-4, displacements.shape)
     observed[model.rim] = 0.0
     truth = forces[model.interior].sum(axis=0)
-    estimate = model.estimate(observed, 50.0, sparsity=3e-5, debias=True, expand_at="observation")
+    estimate = model.estimate(observed, 50.0, sparsity=3e-5, debias="support+ring", expand_at="observation")
     assert estimate.converged
     assert abs(estimate.net_force[2] / truth[2] - 1.0) < 0.05, (estimate.net_force, truth)
     if peak_pressure == 6000.0:  # 6.5 mm: the linear model, same estimate, reads 20% off
-        linear_force = linear.estimate(observed, 50.0, sparsity=3e-5, debias=True).net_force
+        linear_force = linear.estimate(observed, 50.0, sparsity=3e-5, debias="support+ring").net_force
         assert abs(linear_force[2] / truth[2] - 1.0) > 0.15
 
 

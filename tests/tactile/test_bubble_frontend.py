@@ -383,7 +383,13 @@ def test_front_end_config_is_validated():
             FrontEndConfig(solve_method=bad)
         with pytest.raises(ValueError, match="c.json: front_end.solve_method: expected one of"):
             FrontEndConfig.from_dict({"solve_method": bad}, "c.json")
-    config = FrontEndConfig(flow=FlowConfig(scale=1.0), contact_threshold_pa=500.0, solve_method="active-set")
+    for bad in ("ring", True, ""):
+        with pytest.raises(ValueError, match="refit: expected null or one of"):
+            FrontEndConfig(refit=bad)
+        with pytest.raises(ValueError, match="c.json: front_end.refit: expected null or one of"):
+            FrontEndConfig.from_dict({"refit": bad}, "c.json")
+    config = FrontEndConfig(flow=FlowConfig(scale=1.0), contact_threshold_pa=500.0, solve_method="active-set",
+                            refit="support")
     assert FrontEndConfig.from_dict(config.to_dict()) == config
     assert FrontEndConfig.from_dict({}) == FrontEndConfig()
 
