@@ -15,7 +15,8 @@ time through a freshly built sensor:
    depth and pressure validation), flow (grey conversion + DIS), lifting (flow sampling + depth
    lifting + outlier tests), the quality verdict (local-contrast map, the printed pattern seen at
    the reference and the tracked pixels, the seen fraction), zero-force fill and the sparse
-   solve; their sum per frame gives the stage total;
+   solve (with the calibration's refit, `FrontEndConfig.refit`, when it has one); their sum per
+   frame gives the stage total;
 2. end to end, `BubbleSensor.read` per frame: what a user pays (the stages plus the reading's
    construction). The two passes must agree frame by frame (verdicts and wrenches), so the
    stage-by-stage mirror cannot drift from the sensor's own code.
@@ -82,7 +83,8 @@ def staged_process(sensor, color, depth, pressure):
     displacements = sensor.displacements(dataclasses.replace(observation, quality=quality), delta_p)
     t7 = time.perf_counter()
     estimate = sensor.model.estimate(displacements, delta_p, sparsity=sensor.sparsity_after(sensor.last_estimate),
-                                     initial=sensor.last_estimate, method=sensor.config.solve_method)
+                                     initial=sensor.last_estimate, method=sensor.config.solve_method,
+                                     debias=sensor.config.refit)
     sensor.last_estimate = estimate
     t8 = time.perf_counter()
     return (quality, estimate), (checks, flow_s, lifting, verdict, t7 - t6, t8 - t7)
@@ -165,7 +167,8 @@ def main() -> int:
     print(f"{len(rows)} frames of {description.width}x{description.height} px (rows {rows[0]}-{rows[-1]}), "
           f"flow scale {sensor.config.flow.scale}, DIS preset {sensor.config.flow.preset}, "
           f"{sensor.model.n_vertices} vertices, {sensor.model.membrane} membrane, E*t {sensor.model.stiffness:.0f} N/m, "
-          f"sparsity {sensor.sparsity:.3g} m^2/N, solved by {sensor.config.solve_method}, "
+          f"sparsity {sensor.sparsity:.3g} m^2/N, solved by {sensor.config.solve_method}"
+          f"{f', {sensor.config.refit} refit' if sensor.config.refit else ''}, "
           f"{sum(r.valid for r in readings)} valid")
     print(f"  (PNG decoding, not counted: {decode * 1e3:.1f} ms/frame)")
     print(f"  sensor build  {builds[0]:.2f} s the first time (imports and per-mesh caches included), "

@@ -88,7 +88,8 @@ def sparse_net_forces(press, stiffness: float, poisson: float, scale: float, deb
     options = {"sparsity": scale / stiffness, "expand_at": expand_at}
     for U, dp in zip(truth.displacements, press["delta_p"]):
         previous = model.estimate(U, float(dp), initial=previous, **options)
-        estimate = model.estimate(U, float(dp), initial=previous, debias="support+ring", **options) if debias else previous
+        estimate = (model.estimate(U, float(dp), initial=previous, debias="support+ring", **options) if debias
+                    else previous)
         forces.append(estimate.net_force)
     return np.array(forces)
 

@@ -187,7 +187,8 @@ def test_the_refit_file_reads_the_plotted_press_near_its_size_and_the_refit_is_w
     assert gain(refitted) > 0.9 and gain(refitted, light) > 0.9
     assert gain(refitted) > gain(unrefitted) + 0.06 and gain(refitted, light) > gain(unrefitted, light) + 0.06
     assert gain(unrefitted) > gain(equilibrium)  # the stiffer E*t the refit's fit chose (737 against 692 N/m)
-    assert calibration.stiffness > 1.05 * Calibration.load(DATA / "calibrations" / "sim-bubble-equilibrium.json").stiffness
+    plain_file = Calibration.load(DATA / "calibrations" / "sim-bubble-equilibrium.json")
+    assert calibration.stiffness > 1.05 * plain_file.stiffness
 
 
 def test_the_refit_file_reads_exact_displacements_near_the_target():
