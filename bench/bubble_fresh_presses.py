@@ -148,8 +148,13 @@ def plot(results: dict, path: Path) -> None:
         axis.plot([0, top], [0, top], "k-", lw=0.8)
         for bound in GAIN_RANGE:
             axis.plot([0, top], [0, bound * top], "k:", lw=0.6)
-        axis.set_title(f"{label}\nvector RMSE {figures['vector_pct']:.1f}% of peak", fontsize=9)
+        calibration, estimator = label.rsplit(", ", 1)
+        axis.set_title(f"{calibration}\n{estimator}: vector RMSE {figures['vector_pct']:.1f}% of peak", fontsize=8)
         axis.legend(fontsize=7, title="press, gain", title_fontsize=7, loc="upper left")
+    for index in range(len(results), rows * columns):  # an odd count of estimators leaves the last panel empty
+        axes[-1][index % columns].set_visible(False)
+        axes[-2][index % columns].xaxis.set_tick_params(labelbottom=True)
+        axes[-2][index % columns].set_xlabel("true |F| (N)")
     for axis in axes[-1]:
         axis.set_xlabel("true |F| (N)")
     for axis in axes[:, 0]:

@@ -82,7 +82,8 @@ def report(label: str, sensor, seconds: np.ndarray) -> None:
 def main() -> int:
     print(common.machine_line())
     data = ROOT / "data"
-    sensor, inputs = stream_inputs(data / "recordings" / "sim-box_edge-1", data / "calibrations" / "sim-bubble-refit.json")
+    sensor, inputs = stream_inputs(data / "recordings" / "sim-box_edge-1",
+                                   data / "calibrations" / "sim-bubble-refit.json")
     report("simulated sim-box_edge-1 (160x120), sim-bubble-refit.json", sensor, timings(sensor, inputs))
     dataset = os.environ.get("TARS_PUNYO_PRESS")
     if dataset and Path(dataset, "frames.csv").exists():
