@@ -36,7 +36,6 @@ sys.path.insert(0, str(ROOT))
 from calibration.bubble import Calibration  # noqa: E402
 from tactile.bubble import FlowConfig, load_sensor, open_recording  # noqa: E402
 from tactile.bubble.flow import DenseFlow  # noqa: E402
-from tactile.bubble.sensor import BubbleSensor  # noqa: E402
 from tactile.sim.bubble_recording import read_ground_truth  # noqa: E402
 
 SETTINGS = {  # label -> FlowConfig of the simulated 160 x 120 images
@@ -55,9 +54,8 @@ def press_case(directory: Path, calibration: Calibration) -> dict:
     from scipy.spatial import cKDTree
 
     recording = open_recording(directory)
-    description = calibration.sensor_description(load_sensor(directory / "sensor.json"))
-    sensor = BubbleSensor.from_recording(recording, description, calibration.reference_rows(recording),
-                                         **calibration.sensor_parameters())
+    sensor = calibration.calibrated_sensor(recording, load_sensor(directory / "sensor.json"))
+    description = sensor.description
     ground = read_ground_truth(directory)
     tracker = sensor.tracker
     _, nearest = cKDTree(ground.reference_vertices).query(sensor.model.vertices)

@@ -4,7 +4,8 @@ Run: ``.venv/bin/python bench/bubble_fresh_presses.py [--seed 2027] [--calibrati
 (about 3 minutes on one core; writes under ``out/bench/fresh-presses/``; ``--calibration`` runs
 the given files instead of the shipped ones). With several seeds (``--seed 2027 2028 2030``) it
 prints one line per calibration instead: each seed's force-vector error and verdict, their median,
-and the gains of all their presses (group-sparse alone, no plot).
+and the gains of all their presses (group-sparse as each file streams, with its own refit where
+it records one; no plot).
 
 1. Simulates one press of each indenter with a seed no shipped file used (``tars simulate
    bubble --presses 1 --seed SEED --width 160 --height 120 --frame-every 40``, the shipped
@@ -49,7 +50,6 @@ from calibration.bubble import Calibration  # noqa: E402
 from calibration.bubble_estimates import model_only_estimates  # noqa: E402
 from calibration.errors import error_table  # noqa: E402
 from tactile.bubble import load_sensor, open_recording  # noqa: E402
-from tactile.bubble.sensor import BubbleSensor  # noqa: E402
 from tactile.sim.bubble_commands import INDENTER_SIZES, simulate_recordings  # noqa: E402
 
 DATA = ROOT / "data"
@@ -71,9 +71,8 @@ def streamed(directory: Path, calibration: Calibration):
     """One press streamed through the calibrated sensor (`BubbleSensor.process`): (sensor, {row:
     (estimate, observation)} over its valid frames, true net forces (F, 3) N of every row)."""
     recording = open_recording(directory)
-    description = calibration.sensor_description(load_sensor(directory / "sensor.json"))
-    sensor = BubbleSensor.from_recording(recording, description, calibration.reference_rows(recording),
-                                         **calibration.sensor_parameters())
+    sensor = calibration.calibrated_sensor(recording, load_sensor(directory / "sensor.json"))
+    description = sensor.description
     pressures = description.pressure_pa(recording.column(description.pressure_column))
     mount = description.force_torque
     truth = mount.forces_in_sensor(np.column_stack([recording.column(c) for c in mount.columns[:3]]))
@@ -129,8 +128,8 @@ def score(presses) -> dict:
 
 
 def plot(results: dict, path: Path) -> None:
-    """Estimated against true |F| per estimator (one panel each, one colour per press; two estimators
-    of each calibration to a row)."""
+    """Estimated against true |F| per estimator (one panel each, in the order of ``results``, two to a
+    row; one colour per press)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -153,8 +152,9 @@ def plot(results: dict, path: Path) -> None:
         axis.legend(fontsize=7, title="press, gain", title_fontsize=7, loc="upper left")
     for index in range(len(results), rows * columns):  # an odd count of estimators leaves the last panel empty
         axes[-1][index % columns].set_visible(False)
-        axes[-2][index % columns].xaxis.set_tick_params(labelbottom=True)
-        axes[-2][index % columns].set_xlabel("true |F| (N)")
+        if rows > 1:  # the panel above it then shows the x axis
+            axes[-2][index % columns].xaxis.set_tick_params(labelbottom=True)
+            axes[-2][index % columns].set_xlabel("true |F| (N)")
     for axis in axes[-1]:
         axis.set_xlabel("true |F| (N)")
     for axis in axes[:, 0]:
@@ -176,10 +176,12 @@ def meets_target(figures: dict) -> bool:
 
 
 def summarise_seeds(out: Path, seeds: list[int], calibrations: dict) -> None:
-    """Per calibration (group-sparse): each seed's force-vector RMSE (% of that seed's peak) and
-    verdict, their median, and the per-press gains of all the seeds' presses."""
+    """Per calibration, as its sensor streams (group-sparse, with the file's own refit where it
+    records one): each seed's force-vector RMSE (% of that seed's peak) and verdict, their median,
+    and the per-press gains of all the seeds' presses."""
     folders = {seed: fresh_recordings(out / f"seed-{seed}", seed) for seed in seeds}
-    print(f"fresh presses: seeds {' '.join(map(str, seeds))}, one press per indenter each; group-sparse; "
+    print(f"fresh presses: seeds {' '.join(map(str, seeds))}, one press per indenter each; group-sparse "
+          f"(with each file's own refit); "
           f"force-vector RMSE % of each seed's peak |F| (target {FORCE_TARGET:g}%, every gain in "
           f"{GAIN_RANGE[0]:g}-{GAIN_RANGE[1]:g}; * missed), then (RMSE / peak |F| N)")
     for label, calibration in calibrations.items():
@@ -213,7 +215,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seed", type=int, nargs="+", default=[2027],
                         help="seed of the fresh presses (the shipped ones: 0); with several, one line per "
-                             "calibration (group-sparse): each seed's error and verdict, their median, and the "
+                             "calibration (as each file streams): each seed's error and verdict, their median, and the "
                              "gains of all their presses")
     parser.add_argument("--out", default=str(ROOT / "out" / "bench" / "fresh-presses"), help="working folder")
     parser.add_argument("--plot", default=None, help="where to write the plot (default: OUT/magnitudes.png)")

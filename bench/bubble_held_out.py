@@ -25,25 +25,28 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from bubble_fresh_presses import GAIN_RANGE  # noqa: E402  (drawn as the fresh-press target's bounds)
+from bubble_fresh_presses import gain as magnitude_gain  # noqa: E402
+
 DEFAULT_FILES = ("sim-bubble-prestressed-scaled.json", "sim-bubble-equilibrium.json", "sim-bubble-refit.json")
-GAIN_RANGE = (0.85, 1.15)  # drawn as the fresh-press target's bounds
 
 
-def magnitudes(tables, directories) -> tuple[np.ndarray, np.ndarray, list[str]]:
-    """Over the valid frames of `EstimateTable`s of the recordings ``directories``: true |F| (n,) N,
-    estimated |F| (n,) N, and each frame's indenter (``sim-box_edge-1`` gives ``box_edge``)."""
+def net_forces(tables, directories) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """Over the valid frames of `EstimateTable`s of the recordings ``directories``: true net forces
+    (n, 3) N, estimated ones (n, 3) N, and each frame's indenter (``sim-box_edge-1`` gives ``box_edge``)."""
     truth, estimated, kinds = [], [], []
     for table, directory in zip(tables, directories):
         valid = table.valid
-        truth.append(np.linalg.norm(table.truth[valid], axis=1))
-        estimated.append(np.linalg.norm(table.wrench[valid, :3], axis=1))
+        truth.append(table.truth[valid])
+        estimated.append(table.wrench[valid, :3])
         kinds += [directory.name.removeprefix("sim-").rsplit("-", 1)[0]] * int(valid.sum())
     return np.concatenate(truth), np.concatenate(estimated), kinds
 
 
 def plot(panels: dict, path: Path) -> None:
     """One panel per calibration file: estimated against true |F|, coloured by indenter, with the
-    identity and the 0.85 / 1.15 gain lines. ``panels`` {file name: (truth, estimated, kinds, gain)}."""
+    identity and the fresh-press target's gain lines. ``panels`` {file name: (true |F| (n,) N,
+    estimated |F| (n,) N, kinds, gain)}."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -95,9 +98,9 @@ def main() -> None:
         errors = pooled_errors(tables)
         normal = 100 * errors["normal_rmse_n"] / errors["peak_normal_n"]
         shear = 100 * errors["shear_rmse_n"] / errors["peak_shear_n"]
-        truth, estimated, kinds = magnitudes(tables, held_out)
-        gain = float(estimated @ truth / (truth @ truth))
-        panels[path.name] = (truth, estimated, kinds, gain)
+        truth, estimated, kinds = net_forces(tables, held_out)
+        gain = magnitude_gain(estimated, truth)
+        panels[path.name] = (np.linalg.norm(truth, axis=1), np.linalg.norm(estimated, axis=1), kinds, gain)
         print(f"{path.name:>38}: normal {errors['normal_rmse_n']:.3f} N ({normal:.1f}%), shear "
               f"{errors['shear_rmse_n']:.3f} N ({shear:.1f}%), vector {errors['vector_rmse_n']:.3f} N, "
               f"gain {gain:.2f}", flush=True)

@@ -30,15 +30,13 @@ def stream_inputs(recording_dir: Path, calibration_path: Path, rows=None):
     lambda m^2/N, the previous estimate or None)."""
     from calibration.bubble import Calibration
     from tactile.bubble import load_sensor, open_recording
-    from tactile.bubble.sensor import BubbleSensor
 
     calibration = Calibration.load(calibration_path)
     recording = open_recording(recording_dir)
     sensor_file = recording_dir / "sensor.json"
-    description = calibration.sensor_description(load_sensor(
+    sensor = calibration.calibrated_sensor(recording, load_sensor(
         sensor_file if sensor_file.exists() else ROOT / "data" / "sensors" / f"{calibration.sensor}.json"))
-    sensor = BubbleSensor.from_recording(recording, description, calibration.reference_rows(recording),
-                                         **calibration.sensor_parameters())
+    description = sensor.description
     pressures = description.pressure_pa(recording.column(description.pressure_column))
     inputs = []
     for row in rows if rows is not None else range(recording.n_frames):

@@ -362,6 +362,15 @@ class Calibration:
         """The description with this calibration's F/T mount (unchanged when it has none)."""
         return description if self.mount is None else description.with_force_torque(self.mount)
 
+    def calibrated_sensor(self, recording, description):
+        """The calibrated `tactile.bubble.BubbleSensor` on ``recording``'s reference frames
+        (`reference_rows`), with ``description``'s F/T mount replaced by this calibration's
+        (`sensor_description`; the sensor's ``description``)."""
+        from tactile.bubble.sensor import BubbleSensor
+
+        return BubbleSensor.from_recording(recording, self.sensor_description(description),
+                                           self.reference_rows(recording), **self.sensor_parameters())
+
     def front_end_config(self):
         from tactile.bubble.sensor import FrontEndConfig
 

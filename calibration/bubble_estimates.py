@@ -89,11 +89,8 @@ def estimate_recording(recording, description, calibration: Calibration, progres
         calibration: the `Calibration`.
         progress: show a progress bar.
     """
-    from tactile.bubble.sensor import BubbleSensor
-
-    description = calibration.sensor_description(description)
-    reference = calibration.reference_rows(recording)
-    sensor = BubbleSensor.from_recording(recording, description, reference, **calibration.sensor_parameters())
+    sensor = calibration.calibrated_sensor(recording, description)
+    description = sensor.description
     pressures = description.pressure_pa(recording.column(description.pressure_column))
     n = recording.n_frames
     wrench, area = np.zeros((n, 6)), np.zeros(n)
@@ -125,7 +122,7 @@ def estimate_recording(recording, description, calibration: Calibration, progres
                          contact_area=area, normal_pressure=pressure, contact_normal=normals, truth=truth,
                          vertices=np.asarray(sensor.model.vertices), triangles=np.asarray(sensor.model.triangles),
                          valid=valid, seen=seen, reasons=tuple(reasons), converged=converged,
-                         reference_frames=tuple(int(recording.frames[r]) for r in reference))
+                         reference_frames=tuple(int(recording.frames[r]) for r in calibration.reference_rows(recording)))
 
 
 def simulated_split(recordings_dir) -> tuple[list[Path], list[Path]]:

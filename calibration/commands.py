@@ -150,6 +150,10 @@ def format_calibration(calibration) -> str:
 
         lines.append(f"force-scaled sparsity: the full lambda from {calibration.reference_force_n:.3g} N (the contact "
                      f"frames' median force), less in proportion below it, down to {SPARSITY_SHARE_FLOOR:g} x lambda")
+    refit = calibration.front_end_config().refit
+    if refit is not None:
+        lines.append(f"refit: each frame's group-sparse estimate refitted on its {refit} (fem.debias), in the fit as "
+                     f"in the stream")
     candidates = calibration.report.get("membrane_candidates", {})
     if len(candidates) > 1:
         lines.append("membrane models fitted on the same frames (the lower loss kept): " + "; ".join(

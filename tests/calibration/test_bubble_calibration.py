@@ -358,6 +358,27 @@ def test_demo_offers_the_membrane_choice():
     assert parser.parse_args(["--refit", "support+ring"]).refit == "support+ring"
 
 
+def test_the_demo_calibrates_and_records_with_its_refit(monkeypatch, tmp_path):
+    """``tars demo --refit``: the simulated bubble's calibration fits with the refit in its front end
+    and records it in the command (`calibration.bubble.calibrate` stopped at its call)."""
+    import calibration.bubble as bubble
+    from calibration.demo import run_simulated
+
+    class Called(Exception):
+        pass
+
+    def stop(sources, description, config, front_end, progress, command):
+        raise Called(front_end, command)
+
+    monkeypatch.setattr(bubble, "calibrate", stop)
+    for refit in (None, "support"):
+        with pytest.raises(Called) as called:
+            run_simulated(tmp_path, DATA, membrane="nonlinear", refit=refit)
+        front_end, command = called.value.args
+        assert front_end.refit == refit
+        assert command.endswith(" --refit support") == (refit == "support")
+
+
 def test_a_fit_with_the_refit_lands_nearer_the_true_stiffness():
     """With exact displacements and a fixed, large lambda, the lasso's shrinkage is what the fit
     must absorb: without the refit it takes E*t 13% too stiff, so that its shrunk forces match

@@ -11,6 +11,7 @@ to the reference depth, at the E*t the depth prefers), `sim-bubble-refit.json` t
 frame's shrinkage removed by the support refit (`FrontEndConfig.refit`, `fem.debias`).
 """
 
+import dataclasses
 from functools import lru_cache
 from pathlib import Path
 
@@ -142,19 +143,14 @@ def test_the_solve_method_a_calibration_records_reaches_every_frame_and_keeps_it
     file is then solved by the active-set Newton (both of the nonlinear model's solves), and the
     forces are ADMM's to within the shared duality-gap certificate (measured: 3.3e-3 N of a
     1.16 N peak)."""
-    import dataclasses
-
-    from tactile.bubble.sensor import BubbleSensor
-
     name = "sim-bubble-equilibrium.json"
     calibration, admm = held_out_table(name)
     assert calibration.front_end_config().solve_method == "admm"  # older files: the default
     active = dataclasses.replace(calibration, front_end={**calibration.front_end, "solve_method": "active-set"})
     assert active.front_end_config().solve_method == "active-set"
     recording = open_recording(HELD_OUT)
-    description = active.sensor_description(load_sensor(DATA / "sensors" / "sim-bubble.json"))
-    sensor = BubbleSensor.from_recording(recording, description, active.reference_rows(recording),
-                                         **active.sensor_parameters())
+    sensor = active.calibrated_sensor(recording, load_sensor(DATA / "sensors" / "sim-bubble.json"))
+    description = sensor.description
     pressures = description.pressure_pa(recording.column(description.pressure_column))
     methods = set()
     for row in range(PEAK_FRAME + 1):
@@ -174,8 +170,6 @@ def test_the_refit_file_reads_the_plotted_press_near_its_size_and_the_refit_is_w
     and 0.94 on its light frames (below the reference force), against the equilibrium file's 0.79
     and 0.82, of which the refit is most: the same parameters streamed without it read 0.83 and
     0.85 (measured when shipped)."""
-    import dataclasses
-
     calibration, refitted = held_out_table("sim-bubble-refit.json")
     _, equilibrium = held_out_table("sim-bubble-equilibrium.json")
     plain = dataclasses.replace(calibration, front_end={**calibration.front_end, "refit": None})
@@ -194,9 +188,27 @@ def test_the_refit_file_reads_the_plotted_press_near_its_size_and_the_refit_is_w
 def test_the_refit_file_reads_exact_displacements_near_the_target():
     """The ten held-out presses' exact displacements (as the equilibrium file's test above) through
     the support-refit file, the refit included (`model_only_errors` uses the file's): 3.2% of the
-    peak normal force against the equilibrium file's 3.8% (measured when shipped; target 3%)."""
+    peak normal force against the equilibrium file's 3.8% (measured when shipped; target 3%). Its
+    parameters without the refit read them at 2.8%: on exact data the refit trades normal force for
+    shear (3.9% against 4.7% of the peak shear), the vector error the same."""
     from calibration.bubble_estimates import model_only_errors
 
     calibration = Calibration.load(DATA / "calibrations" / "sim-bubble-refit.json")
-    errors = model_only_errors(simulated_split(DATA / "recordings")[1], calibration)
-    assert errors["normal_rmse_n"] / errors["peak_normal_n"] < 0.034
+    held_out = simulated_split(DATA / "recordings")[1]
+    refitted = model_only_errors(held_out, calibration)
+    plain = model_only_errors(held_out, dataclasses.replace(calibration,
+                                                            front_end={**calibration.front_end, "refit": None}))
+    normal = {name: e["normal_rmse_n"] / e["peak_normal_n"] for name, e in (("refit", refitted), ("plain", plain))}
+    shear = {name: e["shear_rmse_n"] / e["peak_shear_n"] for name, e in (("refit", refitted), ("plain", plain))}
+    assert normal["refit"] < 0.034 and normal["plain"] < 0.03
+    assert normal["refit"] > normal["plain"] + 0.003 and shear["refit"] < shear["plain"] - 0.005
+
+
+def test_the_calibrate_summary_names_the_refit():
+    """`tars calibrate`'s printed summary says when a file refits its estimates."""
+    from calibration.commands import format_calibration
+
+    refitted = format_calibration(Calibration.load(DATA / "calibrations" / "sim-bubble-refit.json"))
+    plain = format_calibration(Calibration.load(DATA / "calibrations" / "sim-bubble-equilibrium.json"))
+    assert "refit: each frame's group-sparse estimate refitted on its support (" in refitted
+    assert "refit:" not in plain
