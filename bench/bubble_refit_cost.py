@@ -41,14 +41,13 @@ def stream_inputs(recording_dir: Path, calibration_path: Path, rows=None):
     inputs = []
     for row in rows if rows is not None else range(recording.n_frames):
         frame = recording.frames[row]
-        observation = sensor.observe(recording.color(frame), recording.depth(frame, description.depth_unit_m))
-        if not observation.quality.valid:
-            continue
-        delta_p = sensor.delta_p(float(pressures[row]))
         previous = sensor.last_estimate
-        inputs.append((sensor.displacements(observation, delta_p), delta_p, sensor.sparsity_after(previous), previous))
-        sensor.last_estimate = sensor.model.estimate(inputs[-1][0], delta_p, sparsity=inputs[-1][2], initial=previous,
-                                                     method=sensor.config.solve_method, debias=sensor.config.refit)
+        result = sensor.process(recording.color(frame), recording.depth(frame, description.depth_unit_m),
+                                float(pressures[row]))
+        if result.estimate is not None:
+            delta_p = result.estimate.delta_p
+            inputs.append((sensor.displacements(result.observation, delta_p), delta_p, result.estimate.sparsity,
+                           previous))
     return sensor, inputs
 
 
